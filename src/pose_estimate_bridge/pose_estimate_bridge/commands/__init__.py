@@ -1,0 +1,1 @@
+"""Subcommands of ./grasp-eval owned by this package."""

@@ -1,0 +1,22 @@
+"""User-facing errors: each names the file (and line or message) and what was wrong.
+
+Raise these for bad input; the CLI prints them as one line and exits 2 instead of
+showing a traceback. Anything else escaping is a bug in grasp_eval.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class InputError(Exception):
+    """Bad user input: a file, a row, a message or a configuration value."""
+
+    def __init__(self, problem: str, *, source: str | Path | None = None,
+                 line: int | None = None) -> None:
+        self.problem = problem
+        self.source = None if source is None else str(source)
+        self.line = line
+        where = self.source or ""
+        if line is not None:
+            where = f"{where}:{line}" if where else f"line {line}"
+        super().__init__(f"{where}: {problem}" if where else problem)

@@ -1,0 +1,90 @@
+"""ROS-side conventions shared by every grasp_eval node: topic names, QoS, conversions.
+
+The one place for them; node modules of all packages import from here. Importing this
+module needs the ROS message packages (not rclpy itself), so pure cores never import it.
+"""
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import numpy as np
+from geometry_msgs.msg import Pose
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from pose_estimate_bridge.se3 import T_from_pos_quat_xyzw, pos_quat_xyzw
+
+# Topics of the graph (see DESIGN.md). Relative names would let a user remap by namespace,
+# but fixed absolute names keep bags and the Foxglove layout unambiguous.
+TOPIC_POSE_ESTIMATED = "/grasp_eval/pose/estimated"
+TOPIC_POSE_GROUND_TRUTH = "/grasp_eval/pose/ground_truth"
+TOPIC_ESTIMATES = "/grasp_eval/estimates"
+TOPIC_TRIAL_RESULTS = "/grasp_eval/trial_results"
+TOPIC_TRIAL_METRICS = "/grasp_eval/trial_metrics"
+TOPIC_SUMMARY = "/grasp_eval/summary"
+TOPIC_WORKERS = "/grasp_eval/workers"
+TOPIC_RUN_STATUS = "/grasp_eval/run_status"
+TOPIC_CAMERA_INFO = "/grasp_eval/camera/camera_info"
+TOPIC_IMAGE = "/grasp_eval/camera/image_raw"
+TOPIC_MARKERS = "/grasp_eval/markers"
+TOPIC_TF = "/tf"
+TOPIC_TF_STATIC = "/tf_static"
+
+# Trial traffic: reliable and never silently overwritten. Flow control (a bounded window of
+# trials in flight) keeps the queues far below Fast DDS's resource limits.
+QOS_RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                          history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
+# Latest-state topics (summary, run status, /tf_static): a late subscriber gets the last one.
+QOS_LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         history=HistoryPolicy.KEEP_LAST,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Visualisation streams: losing a frame is fine, blocking the simulator is not.
+QOS_BEST_EFFORT = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT,
+                             history=HistoryPolicy.KEEP_LAST)
+
+
+def pose_to_T(pose: Pose) -> np.ndarray:
+    """geometry_msgs/Pose (metres) -> 4x4 transform."""
+    p, q = pose.position, pose.orientation
+    return T_from_pos_quat_xyzw((p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
+
+
+def T_to_pose(T: np.ndarray) -> Pose:
+    """4x4 transform (metres) -> geometry_msgs/Pose."""
+    pos, quat = pos_quat_xyzw(T)
+    msg = Pose()
+    msg.position.x, msg.position.y, msg.position.z = (float(v) for v in pos)
+    msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = (
+        float(v) for v in quat)
+    return msg
+
+
+def wait_until(predicate: Callable[[], bool], timeout_s: float, spin: Callable[[float], None]) -> bool:
+    """Spin until `predicate()` holds or `timeout_s` passes; returns whether it held.
+
+    Used to wait for publisher/subscription matching instead of sleeping a guessed time.
+    """
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            return False
+        spin(min(0.05, remaining))
+    return True
+
+
+def msg_to_dict(msg: object) -> object:
+    """A ROS message as plain Python data (dicts, lists, floats), recursively.
+
+    rosidl_runtime_py is not shipped as a wheel; this covers what grasp_eval needs
+    (comparisons in tests, JSON dumps of bags).
+    """
+    if hasattr(msg, "get_fields_and_field_types"):
+        return {name: msg_to_dict(getattr(msg, name)) for name in msg.get_fields_and_field_types()}
+    if isinstance(msg, (list, tuple)):
+        return [msg_to_dict(v) for v in msg]
+    if isinstance(msg, np.ndarray):
+        return msg.tolist()
+    if isinstance(msg, (bytes, bytearray)):
+        return list(msg)
+    return msg

@@ -1,0 +1,55 @@
+"""Test-session setup shared by every test.
+
+ROS isolation: each pytest session gets its own ROS_DOMAIN_ID (from domain_coordinator,
+which hands out ids no other live process holds) and loopback-only discovery, before any
+test can start a node or a subprocess.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import random
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+SHARED_DATA = Path(os.environ.get("GRASP_EVAL_SHARED", REPO_ROOT.parent / "shared")) / "data"
+
+
+_domain_stack = contextlib.ExitStack()
+
+
+def _reserve_ros_domain() -> int:
+    """A ROS_DOMAIN_ID no other live test session holds, kept until the session ends."""
+    from domain_coordinator import domain_id
+
+    start = random.randrange(100)
+    counter = iter(range(start, start + 100))
+    return _domain_stack.enter_context(domain_id(lambda: next(counter) % 100 + 1))
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # Before any test starts a node or a subprocess: own domain, loopback-only discovery.
+    os.environ["ROS_DOMAIN_ID"] = str(_reserve_ros_domain())
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.pop("ROS_STATIC_PEERS", None)
+    config.addinivalue_line("markers", "shared_data: optional test that needs ../shared/data")
+    config.addinivalue_line("markers", "ros: integration test with real ROS 2 processes")
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    _domain_stack.close()
+
+
+def pytest_report_header(config: pytest.Config) -> str:
+    return (f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} "
+            f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')}")
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """Path of ../shared/data; skips the test (with the reason) when it is absent."""
+    if not SHARED_DATA.is_dir():
+        pytest.skip(f"optional: real data not found at {SHARED_DATA} (a fresh clone has none)")
+    return SHARED_DATA
