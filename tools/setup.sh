@@ -49,6 +49,7 @@ if [[ ! -d ros2_ws/install || "$(cat "$STAMPS/msgs" 2>/dev/null)" != "$msg_hash"
   echo "setup: building grasp_eval_msgs and tf2_msgs with colcon in ros2_ws/"
   # shellcheck source=env.sh
   source "$ROOT/tools/env.sh"
+  mkdir -p ros2_ws/log
   (
     cd ros2_ws
     colcon --log-base log build --merge-install \
