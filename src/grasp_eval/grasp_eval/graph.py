@@ -1,0 +1,127 @@
+"""Starting the node graph as processes (there is no `ros2 launch` in the wheels).
+
+A `Graph` owns the child processes of one run: each node is `python -m <module> --ros-args
+--params-file <run>/params.yaml -r __node:=<name>`, its output goes to `<run>/logs/<name>.log`.
+Simulator workers that die are restarted under the same name (the bridge re-dispatches what
+they held). Stopping sends SIGINT in dependency order (producers first, the recorder last)
+so the bag is closed cleanly.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+
+class _NoAliasDumper(yaml.SafeDumper):
+    """rcl's params parser rejects YAML anchors/aliases: write every value out."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
+
+
+@dataclass
+class Proc:
+    """One node process of the graph."""
+
+    name: str
+    module: str
+    params: dict[str, Any]
+    restart: bool = False
+    max_restarts: int = 5
+    popen: subprocess.Popen | None = None
+    restarts: int = 0
+    log_path: Path | None = None
+    extra_args: list[str] = field(default_factory=list)
+    ros_args: bool = True  # False: a tool with its own argparse options (recorder, Foxglove)
+
+    @property
+    def alive(self) -> bool:
+        return self.popen is not None and self.popen.poll() is None
+
+    @property
+    def returncode(self) -> int | None:
+        return None if self.popen is None else self.popen.poll()
+
+    def tail(self, lines: int = 15) -> str:
+        if self.log_path is None or not self.log_path.exists():
+            return ""
+        return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
+
+
+class Graph:
+    """The processes of one run, started and stopped together."""
+
+    def __init__(self, run_dir: Path) -> None:
+        self.run_dir = run_dir
+        self.procs: dict[str, Proc] = {}
+        (run_dir / "logs").mkdir(parents=True, exist_ok=True)
+        self.params_file = run_dir / "params.yaml"
+
+    def add(self, proc: Proc) -> Proc:
+        self.procs[proc.name] = proc
+        return proc
+
+    def write_params(self) -> Path:
+        """All node parameters in one ROS 2 params file (also stored with the bag)."""
+        doc = {name: {"ros__parameters": p.params} for name, p in self.procs.items() if p.ros_args}
+        self.params_file.write_text(yaml.dump(doc, Dumper=_NoAliasDumper, sort_keys=False))
+        return self.params_file
+
+    def start(self, name: str) -> Proc:
+        proc = self.procs[name]
+        proc.log_path = self.run_dir / "logs" / f"{name}.log"
+        log = open(proc.log_path, "ab")
+        cmd = [sys.executable, "-u", "-m", proc.module, *proc.extra_args]
+        if proc.ros_args:
+            cmd += ["--ros-args", "--params-file", str(self.params_file), "-r", f"__node:={name}"]
+        # Each node in its own process group: a Ctrl-C in the terminal reaches the run
+        # script only, which then stops the nodes in order.
+        proc.popen = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                      stdin=subprocess.DEVNULL, start_new_session=True,
+                                      env=os.environ.copy())
+        log.close()
+        return proc
+
+    def supervise(self) -> list[str]:
+        """Restart dead restartable processes; returns what happened, for the log."""
+        events = []
+        for proc in self.procs.values():
+            if proc.popen is None or proc.alive or not proc.restart:
+                continue
+            code = proc.returncode
+            if code == 0 or proc.restarts >= proc.max_restarts:
+                continue  # exit 0 means the node finished its job
+            proc.restarts += 1
+            self.start(proc.name)
+            events.append(f"{proc.name} exited with {code}; restarted ({proc.restarts}/{proc.max_restarts})")
+        return events
+
+    def stop(self, names: list[str], timeout_s: float = 20.0) -> None:
+        """SIGINT the given processes, wait, then SIGKILL what is left."""
+        for name in names:
+            proc = self.procs.get(name)
+            if proc is not None and proc.alive:
+                proc.restart = False
+                proc.popen.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + timeout_s
+        for name in names:
+            proc = self.procs.get(name)
+            if proc is None or proc.popen is None:
+                continue
+            try:
+                proc.popen.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.popen.kill()
+                proc.popen.wait()
+
+    def stop_all(self, order: list[str] | None = None) -> None:
+        names = order or list(self.procs)
+        self.stop([n for n in names if n in self.procs])

@@ -1,0 +1,85 @@
+"""``./grasp-eval metrics``: pose errors of a BOP results CSV against a BOP dataset.
+
+Each estimate is matched to a GT instance (pose_estimate_bridge.matching); every matched
+instance gives one output row with all six metrics of :func:`metrics_node.pose_error.pose_errors`
+(MSPD with the image's own cam_K). Counts of matches, false positives, misses, instances
+below the visibility threshold and skipped / re-orthonormalised rows go to stderr.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+OUTPUT_COLUMNS = ("scene_id", "im_id", "obj_id", "gt_id", "score", "re_deg", "te_mm",
+                  "te_view_mm", "add_s_mm", "mssd_mm", "mspd_px")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--dataset", type=Path, required=True,
+                        help="BOP dataset directory (models/, test/ ...)")
+    parser.add_argument("--split", default=None, help="dataset split (default: the test split)")
+    parser.add_argument("--results", type=Path, required=True, help="BOP19 results CSV")
+    parser.add_argument("--min-visib", type=float, default=0.0,
+                        help="ignore GT instances with visib_fract below this (paper: 0.5)")
+    parser.add_argument("--on-bad-row", choices=("error", "skip"), default="error",
+                        help="a malformed results row stops the run (error) or is skipped")
+    parser.add_argument("--out", type=Path, required=True, help="output CSV, one row per match")
+
+
+def _count(v: object) -> int:
+    """A MatchReport / ReadReport field as a count (it may be a list of items or a number)."""
+    return int(v) if isinstance(v, (int, float)) else len(v)  # type: ignore[arg-type]
+
+
+def _fmt(v: float) -> str:
+    return repr(float(v))  # shortest text that reads back to the same float
+
+
+def run(args: argparse.Namespace) -> int:
+    from metrics_node.pose_error import pose_errors
+    from metrics_node.symmetry import symmetry_transformations
+    from pose_estimate_bridge.bop import BopDataset
+    from pose_estimate_bridge.errors import InputError
+    from pose_estimate_bridge.matching import match_estimates
+    from pose_estimate_bridge.results import read_bop_results
+
+    if not 0.0 <= args.min_visib <= 1.0:
+        raise InputError(f"--min-visib must be in [0, 1], got {args.min_visib}")
+    dataset = BopDataset(args.dataset, split=args.split)
+    estimates, read = read_bop_results(args.results, dataset, on_bad_row=args.on_bad_row)
+    report = match_estimates(dataset, estimates, min_visib=args.min_visib)
+
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.out.with_name(args.out.name + ".part")  # no half-written output on error
+    with tmp.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(OUTPUT_COLUMNS)
+        for m in report.matches:
+            est, gt = m.estimate, m.gt
+            info = dataset.models_info[gt.obj_id]
+            try:
+                errs = pose_errors(est.R, est.t_mm, gt.R, gt.t_mm, info,
+                                   dataset.model_points(gt.obj_id),
+                                   dataset.camera(gt.scene_id, gt.im_id).K,
+                                   symmetry_transformations(info))
+            except InputError as exc:
+                tmp.unlink(missing_ok=True)
+                raise InputError(f"scene {gt.scene_id} image {gt.im_id} object {gt.obj_id}: "
+                                 f"{exc}", source=args.results, line=est.line) from None
+            w.writerow([gt.scene_id, gt.im_id, gt.obj_id, gt.gt_id, _fmt(est.score)]
+                       + [_fmt(errs[k]) for k in OUTPUT_COLUMNS[5:]])
+    tmp.replace(args.out)
+
+    print(f"metrics: {len(report.matches)} matched GT instances written to {args.out}; "
+          f"{_count(report.false_positives)} false positives, {_count(report.misses)} misses, "
+          f"{_count(report.below_min_visib)} GT instances below visib_fract {args.min_visib:g}"
+          f" ({_count(getattr(report, 'ignored_estimates', 0))} estimates matched to them, ignored), "
+          f"{_count(getattr(report, 'outside_targets', 0))} estimates outside the dataset's targets",
+          file=sys.stderr)
+    print(f"metrics: {read.rows} rows read, {_count(read.skipped)} skipped, "
+          f"{_count(read.reorthonormalised)} rotations re-orthonormalised", file=sys.stderr)
+    for line, problem in list(read.skipped)[:10] if not isinstance(read.skipped, int) else ():
+        print(f"  skipped {args.results}:{line}: {problem}", file=sys.stderr)
+    return 0

@@ -1,0 +1,67 @@
+"""``./grasp-eval report TRIALS.csv --out DIR``: summary CSV, tables and plots of a trials table.
+
+Writes ``summary.csv`` (one row per estimator/dataset/object/gripper), ``tables.md`` and
+``tables.tex`` (laid out like the paper's Tables I-III) and the PNG figures of
+:mod:`metrics_node.plots`, then prints the Markdown tables. :func:`write_report` is the
+same job for rows already in memory (e.g. read from a bag).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from pose_estimate_bridge.errors import InputError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("trials", type=Path, help="trials CSV (pose_estimate_bridge.trials format)")
+    parser.add_argument("--out", type=Path, required=True, help="output directory (created)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+
+
+def write_report(rows: Sequence[Any], out_dir: Path | str, plots: bool = True) -> dict[str, Path]:
+    """Write summary.csv, tables.md, tables.tex and (unless ``plots`` is False) the PNGs.
+
+    Returns name -> path, names ``summary``, ``tables_md``, ``tables_tex`` and one per plot.
+    """
+    from metrics_node.aggregate import summarize, write_summary_csv
+    from metrics_node.tables import latex_tables, markdown_tables
+
+    if not rows:
+        raise InputError("no trials to report")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(rows)
+    paths = {"summary": write_summary_csv(out / "summary.csv", summary)}
+    paths["tables_md"] = out / "tables.md"
+    paths["tables_md"].write_text(markdown_tables(summary))
+    paths["tables_tex"] = out / "tables.tex"
+    paths["tables_tex"].write_text(latex_tables(summary))
+    if plots:
+        from metrics_node.plots import write_plots
+
+        paths.update(write_plots(rows, out))
+    return paths
+
+
+def run(args: argparse.Namespace) -> int:
+    from pose_estimate_bridge.trials import read_trials
+
+    rows = read_trials(args.trials)
+    paths = write_report(rows, args.out, plots=not args.no_plots)
+    sys.stdout.write(paths["tables_md"].read_text())
+    n_cells = paths["summary"].read_text().count("\n") - 1
+    print(f"report: {len(rows)} trials in {n_cells} cells; wrote "
+          + ", ".join(str(p) for p in paths.values()), file=sys.stderr)
+    no_errors = sum(r.te_mm is None for r in rows)
+    no_outcome = sum(r.success is None for r in rows)
+    if no_errors:
+        print(f"report: {no_errors} trials have no pose errors (left out of medians and AUCs)",
+              file=sys.stderr)
+    if no_outcome:
+        print(f"report: {no_outcome} trials have no outcome yet (left out of success rates "
+              "and AUCs; see n_no_outcome in summary.csv)", file=sys.stderr)
+    return 0

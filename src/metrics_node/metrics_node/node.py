@@ -1,0 +1,221 @@
+"""The metrics node: pose errors per pose pair, the trials table, running summary, report.
+
+Subscribes to /grasp_eval/estimates (pose pairs) and /grasp_eval/trial_results. For every
+new pose pair it computes the pose errors (pose_error.py) and publishes TrialMetrics; for
+every new trial result it appends one row to the run's trials table (TrialsWriter: flushed
+per row, keyed, so a restarted node resumes without duplicates), and it publishes a running
+EvalSummary (transient local). When the bridge reports the end of the run and every result
+is in, it writes the report (summary.csv, tables, plots) and a final summary, and exits.
+
+Run: python -m metrics_node.node --ros-args -p dataset:=DIR -p trials_csv:=FILE -p report_dir:=DIR
+"""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+import rclpy.executors
+from rclpy.node import Node
+
+from grasp_eval_msgs.msg import (EvalSummary, EvalSummaryRow, GraspTrialResult, PoseEstimate,
+                                 RunStatus, TrialMetrics)
+from pose_estimate_bridge.bop import BopDataset
+from pose_estimate_bridge.errors import InputError
+from pose_estimate_bridge.messages import camera_k_from_msg, pose_pair_from_msg
+from pose_estimate_bridge.ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES,
+                                             TOPIC_RUN_STATUS, TOPIC_SUMMARY, TOPIC_TRIAL_METRICS,
+                                             TOPIC_TRIAL_RESULTS)
+from pose_estimate_bridge.trials import TrialRow, TrialsWriter, read_trials
+
+from .aggregate import SummaryRow, summarize
+from .pose_error import METRIC_KEYS, pose_errors
+from .symmetry import symmetry_transformations
+
+MM, DEG = 1e-3, math.pi / 180.0
+
+
+class MetricsEngine:
+    """Pose errors of pose pairs, with the per-object model data loaded once (pure core)."""
+
+    def __init__(self, dataset: BopDataset | None) -> None:
+        self.dataset = dataset
+        self._models: dict[int, tuple[Any, np.ndarray, Any]] = {}
+
+    def errors(self, pair: TrialRow, K: np.ndarray) -> dict[str, float]:
+        if self.dataset is None:
+            return {}
+        if pair.obj_id not in self._models:
+            info = self.dataset.models_info[pair.obj_id]
+            self._models[pair.obj_id] = (info, self.dataset.model_points(pair.obj_id),
+                                         symmetry_transformations(info))
+        info, pts, syms = self._models[pair.obj_id]
+        return pose_errors(pair.est_R, pair.est_t, pair.gt_R, pair.gt_t, info, pts, K, syms)
+
+
+class MetricsNode(Node):
+    def __init__(self) -> None:
+        super().__init__("grasp_eval_metrics")
+        p = self.declare_parameter
+        self.run_id = p("run_id", "run").value
+        dataset_dir = p("dataset", "").value
+        self.trials_csv = Path(p("trials_csv", "trials.csv").value)
+        self.report_dir = p("report_dir", "").value
+        self.exit_when_done = bool(p("exit_when_done", True).value)
+        self.engine = MetricsEngine(BopDataset(dataset_dir) if dataset_dir else None)
+
+        # Everything already in the table (a resumed run) counts; nothing is written twice.
+        self.rows: dict[tuple, TrialRow] = {}
+        if self.trials_csv.exists():
+            self.rows = {r.key(): r for r in read_trials(self.trials_csv)}
+        self.writer = TrialsWriter(self.trials_csv)
+        self.writer.open()
+        self.pairs: dict[str, tuple[TrialRow, dict[str, float]]] = {}
+        self.pending: dict[str, list[GraspTrialResult]] = {}  # results that came before their pair
+        self.expected: set[tuple] = set(self.rows)   # trial keys this run must produce
+        self.errored: set[tuple] = set()
+        self.run_done = False
+        self.finished = False
+        self._dirty = True
+
+        self.pub_metrics = self.create_publisher(TrialMetrics, TOPIC_TRIAL_METRICS, QOS_RELIABLE)
+        self.pub_summary = self.create_publisher(EvalSummary, TOPIC_SUMMARY, QOS_LATCHED)
+        self.create_subscription(PoseEstimate, TOPIC_ESTIMATES, self._on_estimate, QOS_RELIABLE)
+        self.create_subscription(GraspTrialResult, TOPIC_TRIAL_RESULTS, self._on_result, QOS_RELIABLE)
+        self.create_subscription(RunStatus, TOPIC_RUN_STATUS, self._on_status, QOS_LATCHED)
+        self.create_timer(1.0, self._publish_summary)
+
+    # -- callbacks -------------------------------------------------------------------------
+    def _on_estimate(self, msg: PoseEstimate) -> None:
+        if msg.run_id != self.run_id:
+            return
+        if msg.trial_id in self.pairs:  # a re-dispatch: same pose pair, maybe fewer grippers
+            pair = self.pairs[msg.trial_id][0]
+            self.expected.update(pair.with_outcome(gripper=g).key() for g in msg.grippers)
+            return
+        pair = pose_pair_from_msg(msg)
+        self.expected.update(pair.with_outcome(gripper=g).key() for g in msg.grippers)
+        try:
+            errors = self.engine.errors(pair, camera_k_from_msg(msg))
+        except InputError as exc:
+            self.get_logger().error(f"{msg.trial_id}: metrics not computed: {exc}")
+            errors = {}
+        self.pairs[msg.trial_id] = (pair, errors)
+        if errors:
+            self.pub_metrics.publish(self._metrics_msg(msg, errors))
+        for result in self.pending.pop(msg.trial_id, []):
+            self._on_result(result)
+
+    def _on_result(self, msg: GraspTrialResult) -> None:
+        if msg.run_id != self.run_id:
+            return
+        if msg.pose_pair_id not in self.pairs:
+            self.pending.setdefault(msg.pose_pair_id, []).append(msg)
+            return
+        pair, errors = self.pairs[msg.pose_pair_id]
+        if msg.status != GraspTrialResult.STATUS_OK:
+            self.errored.add(pair.with_outcome(gripper=msg.gripper).key())
+            self.get_logger().error(f"{msg.trial_id}: trial failed to run: {msg.error}")
+            self._dirty = True
+            self._check_finished()
+            return
+        row = pair.with_outcome(gripper=msg.gripper, success=bool(msg.success),
+                                fail_stage=msg.fail_stage or None,
+                                final_dev_mm=float(msg.final_deviation) / MM,
+                                **{k: errors.get(k) for k in METRIC_KEYS})
+        if row.key() in self.rows:
+            return  # duplicate result (a worker presumed lost finished after all)
+        self.writer.write(row)
+        self.rows[row.key()] = row
+        self._dirty = True
+        self._check_finished()
+
+    def _on_status(self, msg: RunStatus) -> None:
+        if msg.run_id != self.run_id:
+            return
+        if msg.state == RunStatus.STATE_DONE:
+            self.run_done = True
+            self._check_finished()
+
+    # -- outputs ---------------------------------------------------------------------------
+    def _check_finished(self) -> None:
+        if self.finished or not self.run_done:
+            return
+        if not self.expected <= (set(self.rows) | self.errored):
+            return
+        self.finished = True
+        self.writer.close()
+        if self.report_dir:
+            from .commands.report import write_report
+
+            paths = write_report(list(self.rows.values()), Path(self.report_dir))
+            self.get_logger().info(f"report written to {self.report_dir} ({len(paths)} files)")
+        self._dirty = True
+        self._publish_summary()
+
+    def _publish_summary(self) -> None:
+        if not self._dirty:
+            return
+        self._dirty = False
+        msg = EvalSummary()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.run_id = self.run_id
+        msg.trials_expected = len(self.expected)
+        msg.trials_done = len(self.rows) + len(self.errored)
+        msg.trials_errored, msg.finished = len(self.errored), self.finished
+        msg.rows = [summary_row_msg(s) for s in summarize(list(self.rows.values()))]
+        self.pub_summary.publish(msg)
+
+    def _metrics_msg(self, est: PoseEstimate, e: dict[str, float]) -> TrialMetrics:
+        msg = TrialMetrics()
+        msg.header.stamp, msg.header.frame_id = self.get_clock().now().to_msg(), est.header.frame_id
+        msg.run_id, msg.trial_id = est.run_id, est.trial_id
+        msg.estimator, msg.dataset = est.estimator, est.dataset
+        msg.scene_id, msg.im_id, msg.obj_id, msg.gt_id = est.scene_id, est.im_id, est.obj_id, est.gt_id
+        msg.rotation_error = e["re_deg"] * DEG
+        msg.translation_error, msg.translation_error_view = e["te_mm"] * MM, e["te_view_mm"] * MM
+        msg.add_s, msg.mssd, msg.mspd = e["add_s_mm"] * MM, e["mssd_mm"] * MM, e["mspd_px"]
+        return msg
+
+
+def summary_row_msg(s: SummaryRow) -> EvalSummaryRow:
+    """A summary cell in SI units (the tables use deg and mm)."""
+    m = EvalSummaryRow()
+    m.estimator, m.dataset, m.obj_id, m.gripper, m.n = s.estimator, s.dataset, s.obj_id, s.gripper, s.n
+    m.rotation_error_median = s.re_med_deg * DEG
+    m.translation_error_median, m.translation_error_p90 = s.te_med_mm * MM, s.te_p90_mm * MM
+    m.add_s_median, m.mssd_median, m.mspd_median = s.add_s_med_mm * MM, s.mssd_med_mm * MM, s.mspd_med_px
+    m.success_rate = s.success_rate
+    m.auc_rotation_error, m.auc_translation_error = s.auc_re, s.auc_te
+    m.auc_add_s, m.auc_mssd = s.auc_add_s, s.auc_mssd
+    return m
+
+
+def main(argv: list[str] | None = None) -> int:
+    rclpy.init(args=argv)
+    try:
+        node = MetricsNode()
+    except InputError as exc:
+        print(f"grasp_eval_metrics: error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = rclpy.executors.SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok() and not (node.finished and node.exit_when_done):
+            executor.spin_once(timeout_sec=0.1)
+        node.pub_summary.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
+        return 0
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        return 130
+    finally:
+        node.writer.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,57 @@
+"""PoseEstimate <-> pose pair (TrialRow) conversions, used by every node of the graph.
+
+Poses travel in metres (SI on topics); the trials table keeps BOP's millimetres.
+"""
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+
+from grasp_eval_msgs.msg import PoseEstimate
+
+from .pose_pairs import pose_pair_id
+from .ros_common import T_to_pose, pose_to_T
+from .se3 import make_T
+from .trials import TrialRow
+
+MM = 1e-3
+
+
+def pose_estimate_msg(row: TrialRow, K: np.ndarray, *, run_id: str, seq: int,
+                      grippers: list[str], frame_id: str = "camera") -> PoseEstimate:
+    """The PoseEstimate of a pose pair (header stamp left to the caller)."""
+    msg = PoseEstimate()
+    msg.header.frame_id = frame_id
+    msg.run_id, msg.trial_id, msg.seq = run_id, pose_pair_id(row), seq
+    msg.grippers = list(grippers)
+    msg.estimator, msg.dataset = row.estimator, row.dataset
+    msg.scene_id, msg.im_id, msg.obj_id, msg.gt_id = row.scene_id, row.im_id, row.obj_id, row.gt_id
+    msg.score = -1.0 if row.score is None else float(row.score)
+    msg.visib_fract = -1.0 if row.visib_fract is None else float(row.visib_fract)
+    msg.camera_k = [float(v) for v in np.asarray(K, dtype=float).reshape(9)]
+    msg.estimate = T_to_pose(make_T(row.est_R, np.asarray(row.est_t) * MM))
+    msg.ground_truth = T_to_pose(make_T(row.gt_R, np.asarray(row.gt_t) * MM))
+    return msg
+
+
+def pose_pair_from_msg(msg: PoseEstimate) -> TrialRow:
+    """The pose pair (gripper "") carried by a PoseEstimate, back in the table's mm."""
+    T_est, T_gt = pose_to_T(msg.estimate), pose_to_T(msg.ground_truth)
+    return TrialRow(estimator=msg.estimator, dataset=msg.dataset, scene_id=int(msg.scene_id),
+                    im_id=int(msg.im_id), obj_id=int(msg.obj_id), gt_id=int(msg.gt_id),
+                    gripper="", score=None if msg.score < 0 else float(msg.score),
+                    visib_fract=None if msg.visib_fract < 0 else float(msg.visib_fract),
+                    gt_R=T_gt[:3, :3], gt_t=T_gt[:3, 3] / MM,
+                    est_R=T_est[:3, :3], est_t=T_est[:3, 3] / MM)
+
+
+def camera_k_from_msg(msg: PoseEstimate) -> np.ndarray:
+    return np.asarray(msg.camera_k, dtype=float).reshape(3, 3)
+
+
+def pose_stamped(msg: PoseEstimate, which: str) -> PoseStamped:
+    """`/grasp_eval/pose/estimated` or `.../ground_truth` of a PoseEstimate (same stamp)."""
+    out = PoseStamped()
+    out.header = msg.header
+    out.pose = msg.estimate if which == "estimate" else msg.ground_truth
+    return out

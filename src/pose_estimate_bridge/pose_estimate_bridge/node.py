@@ -1,0 +1,180 @@
+"""The bridge node: pose pairs in, dispatched trials out.
+
+Dataset mode: a BOP dataset and one or more BOP results CSVs are matched into pose pairs
+(pose_pairs.py). Each pair is sent, when a simulator worker has a free slot (dispatch.py),
+as a PoseEstimate on /grasp_eval/estimates plus the two PoseStamped on
+/grasp_eval/pose/{estimated,ground_truth}. The run ends explicitly: RunStatus DONE once every
+pair has a result for every gripper. Live mode is in live.py (same dispatching).
+
+Run: python -m pose_estimate_bridge.node --ros-args -p dataset:=DIR -p results:="['a.csv']"
+"""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+import rclpy.executors
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+
+from grasp_eval_msgs.msg import GraspTrialResult, PoseEstimate, RunStatus, WorkerStatus
+
+from .bop import BopDataset
+from .dispatch import Dispatcher
+from .errors import InputError
+from .messages import pose_estimate_msg, pose_stamped
+from .pose_pairs import camera_k, pose_pair_id, pose_pairs_from_results
+from .ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_POSE_ESTIMATED,
+                         TOPIC_POSE_GROUND_TRUTH, TOPIC_RUN_STATUS, TOPIC_TRIAL_RESULTS,
+                         TOPIC_WORKERS)
+from .trials import TrialRow, read_trials
+
+
+class BridgeNode(Node):
+    """Publishes the run's pose pairs to simulator workers, a bounded number at a time."""
+
+    def __init__(self) -> None:
+        super().__init__("grasp_eval_bridge")
+        p = self.declare_parameter
+        self.run_id = p("run_id", "run").value
+        self.dataset_dir = p("dataset", "").value
+        self.results = list(p("results", [""]).value)
+        self.estimators = [e for e in p("estimators", [""]).value if e]
+        self.grippers = list(p("grippers", ["parallel", "underactuated"]).value)
+        self.min_visib = float(p("min_visib", 0.0).value)
+        self.on_bad_row = p("on_bad_row", "error").value
+        self.window = int(p("window", 8).value)
+        self.worker_timeout = float(p("worker_timeout", 10.0).value)
+        self.resume_from = p("resume_from", "").value          # trials CSV of this run
+        self.min_subscribers = int(p("min_subscribers", 1).value)
+        self.limit = int(p("limit", 0).value)                   # 0 = all pose pairs
+
+        self.pub_estimates = self.create_publisher(PoseEstimate, TOPIC_ESTIMATES, QOS_RELIABLE)
+        self.pub_est_pose = self.create_publisher(PoseStamped, TOPIC_POSE_ESTIMATED, QOS_RELIABLE)
+        self.pub_gt_pose = self.create_publisher(PoseStamped, TOPIC_POSE_GROUND_TRUTH, QOS_RELIABLE)
+        self.pub_status = self.create_publisher(RunStatus, TOPIC_RUN_STATUS, QOS_LATCHED)
+        self.create_subscription(WorkerStatus, TOPIC_WORKERS, self._on_worker, QOS_RELIABLE)
+        self.create_subscription(GraspTrialResult, TOPIC_TRIAL_RESULTS, self._on_result, QOS_RELIABLE)
+
+        self.dispatcher = Dispatcher(self.window, self.worker_timeout)
+        self.messages: dict[str, PoseEstimate] = {}
+        self.state = RunStatus.STATE_STARTING
+        self.done_at: float | None = None
+        self._load()
+        self._publish_status("loaded")
+        self.create_timer(0.05, self._tick)
+        self.create_timer(1.0, lambda: self._publish_status())
+
+    # -- setup -----------------------------------------------------------------------------
+    def _load(self) -> None:
+        dataset = BopDataset(Path(self.dataset_dir))
+        pairs, sources = pose_pairs_from_results(
+            dataset, [Path(r) for r in self.results if r], min_visib=self.min_visib,
+            on_bad_row=self.on_bad_row, estimators=self.estimators or None)
+        for s in sources:
+            self.get_logger().info(f"{s.path.name}: estimator {s.estimator!r}: {s.read.summary()}; "
+                                   f"{s.match_summary}")
+            for line, problem in s.read.skipped:
+                self.get_logger().warning(f"{s.path}:{line}: skipped: {problem}")
+        if self.limit > 0:
+            pairs = pairs[: self.limit]
+        done = self._done_trials()
+        for seq, row in enumerate(pairs):
+            pid = pose_pair_id(row)
+            msg = pose_estimate_msg(row, camera_k(dataset, row), run_id=self.run_id, seq=seq,
+                                    grippers=self.grippers)
+            self.messages[pid] = msg
+            self.dispatcher.add(pid, seq, set(self.grippers), already_done=done.get(pid))
+        resumed = sum(1 for s in self.dispatcher.pairs.values() if s.complete)
+        self.get_logger().info(f"{len(pairs)} pose pairs x {len(self.grippers)} grippers"
+                               + (f"; {resumed} pose pairs already done (resumed)" if resumed else ""))
+
+    def _done_trials(self) -> dict[str, set[str]]:
+        done: dict[str, set[str]] = {}
+        if self.resume_from and Path(self.resume_from).exists():
+            for row in read_trials(self.resume_from):
+                if row.success is not None:
+                    done.setdefault(pose_pair_id(row), set()).add(row.gripper)
+        return done
+
+    # -- callbacks -------------------------------------------------------------------------
+    def _on_worker(self, msg: WorkerStatus) -> None:
+        requeued = self.dispatcher.heartbeat(msg.worker, msg.incarnation, msg.capacity,
+                                             list(msg.grippers), time.monotonic())
+        if requeued:
+            self.get_logger().warning(f"worker {msg.worker} restarted: re-dispatching {len(requeued)} pose pairs")
+
+    def _on_result(self, msg: GraspTrialResult) -> None:
+        if msg.run_id != self.run_id:
+            return
+        self.dispatcher.result(msg.pose_pair_id, msg.gripper, msg.worker)
+
+    def _tick(self) -> None:
+        now = time.monotonic()
+        if self.state == RunStatus.STATE_STARTING:
+            if self.pub_estimates.get_subscription_count() < self.min_subscribers:
+                return
+            self.state = RunStatus.STATE_RUNNING
+            self._publish_status("running")
+        if self.state != RunStatus.STATE_RUNNING:
+            return
+        lost = self.dispatcher.expire(now)
+        if lost:
+            self.get_logger().warning(f"a worker went silent: re-dispatching {len(lost)} pose pairs")
+        for a in self.dispatcher.assign(now):
+            msg = self.messages[a.pair_id]
+            first = a.attempt == 0 and msg.assigned_worker == ""
+            msg.assigned_worker, msg.attempt, msg.grippers = a.worker, a.attempt, list(a.grippers)
+            msg.header.stamp = self.get_clock().now().to_msg()
+            if first:
+                # The two plain poses, once per pose pair, for tools that speak only PoseStamped.
+                self.pub_est_pose.publish(pose_stamped(msg, "estimate"))
+                self.pub_gt_pose.publish(pose_stamped(msg, "ground_truth"))
+            self.pub_estimates.publish(msg)
+        if self.dispatcher.finished:
+            self.state = RunStatus.STATE_DONE
+            self.done_at = now
+            self._publish_status("every pose pair has its results")
+
+    def _publish_status(self, message: str = "") -> None:
+        d = self.dispatcher
+        msg = RunStatus()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.run_id, msg.state = self.run_id, self.state
+        msg.pose_pairs_total, msg.pose_pairs_dispatched, msg.pose_pairs_done = (
+            d.total, d.dispatched, d.completed)
+        msg.message = message or f"{d.in_flight} in flight, {d.redispatched} re-dispatched, {d.duplicates} duplicate results"
+        self.pub_status.publish(msg)
+
+
+def main(argv: list[str] | None = None) -> int:
+    rclpy.init(args=argv)
+    try:
+        node = BridgeNode()
+    except InputError as exc:
+        print(f"grasp_eval_bridge: error: {exc}", file=sys.stderr)
+        rclpy.shutdown()
+        return 2
+    executor = rclpy.executors.SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok() and node.state != RunStatus.STATE_DONE:
+            executor.spin_once(timeout_sec=0.1)
+        # Let the last messages be acknowledged before leaving (an exiting publisher loses
+        # unacknowledged data).
+        for pub in (node.pub_estimates, node.pub_status):
+            pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
+        return 0
+    except KeyboardInterrupt:
+        node.state = RunStatus.STATE_ABORTED
+        node._publish_status("interrupted")
+        return 130
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

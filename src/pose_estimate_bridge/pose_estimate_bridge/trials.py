@@ -1,0 +1,416 @@
+"""The per-trial table: one CSV row per (pose pair, gripper), shared by every package.
+
+Columns (in this order)::
+
+    estimator,dataset,scene_id,im_id,obj_id,gt_id,gripper,score,visib_fract,
+    gt_R,gt_t,est_R,est_t,success,fail_stage,final_dev_mm,re_deg,te_mm,te_view_mm,
+    add_s_mm,mssd_mm,mspd_px
+
+R is 9 space-separated values row-major, t 3 values in mm, both camera-from-model, so any
+row can be simulated again. ``success`` is 1/0, or empty when not simulated yet; the
+other outcome and metric columns may be empty. Floats are written with ``repr`` (the
+shortest text that reads back to the same float), so a table round-trips exactly.
+
+A trial is keyed by TRIAL_KEY. TrialsWriter appends one row at a time and flushes it to
+disk, so an interrupted run keeps every finished trial and resumes where it stopped.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import math
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError
+
+TRIAL_COLUMNS: tuple[str, ...] = (
+    "estimator", "dataset", "scene_id", "im_id", "obj_id", "gt_id", "gripper", "score",
+    "visib_fract", "gt_R", "gt_t", "est_R", "est_t", "success", "fail_stage",
+    "final_dev_mm", "re_deg", "te_mm", "te_view_mm", "add_s_mm", "mssd_mm", "mspd_px",
+)
+TRIAL_KEY: tuple[str, ...] = ("estimator", "dataset", "scene_id", "im_id", "obj_id", "gt_id",
+                              "gripper")
+_INT_COLS = ("scene_id", "im_id", "obj_id", "gt_id")
+_STR_COLS = ("estimator", "dataset", "gripper")
+_MATRIX_COLS = ("gt_R", "est_R")
+_VECTOR_COLS = ("gt_t", "est_t")
+_FLOAT_COLS = ("score", "visib_fract", "final_dev_mm", "re_deg", "te_mm", "te_view_mm",
+               "add_s_mm", "mssd_mm", "mspd_px")
+_ORTHO_TOL = 2e-2  # as for results files: rejects garbage, accepts LM-O-grade GT
+
+TrialKey = tuple[str, str, int, int, int, int, str]
+
+
+@dataclass(frozen=True, eq=False)
+class TrialRow:
+    """One trial: a GT/estimate pose pair, a gripper, and (once known) its outcome."""
+
+    estimator: str
+    dataset: str
+    scene_id: int
+    im_id: int
+    obj_id: int
+    gt_id: int
+    gripper: str
+    score: float | None
+    visib_fract: float | None
+    gt_R: np.ndarray       # (3, 3) camera-from-model
+    gt_t: np.ndarray       # (3,) mm
+    est_R: np.ndarray      # (3, 3)
+    est_t: np.ndarray      # (3,) mm
+    success: bool | None = None
+    fail_stage: str | None = None
+    final_dev_mm: float | None = None
+    re_deg: float | None = None
+    te_mm: float | None = None
+    te_view_mm: float | None = None
+    add_s_mm: float | None = None
+    mssd_mm: float | None = None
+    mspd_px: float | None = None
+
+    def __post_init__(self) -> None:
+        # Normalise arrays once so every consumer can rely on shape and dtype.
+        for name, shape in (("gt_R", (3, 3)), ("est_R", (3, 3)), ("gt_t", (3,)), ("est_t", (3,))):
+            arr = np.asarray(getattr(self, name), dtype=float).reshape(shape)
+            object.__setattr__(self, name, arr)
+
+    def key(self) -> TrialKey:
+        """The trial's identity (TRIAL_KEY values)."""
+        return (self.estimator, self.dataset, self.scene_id, self.im_id, self.obj_id,
+                self.gt_id, self.gripper)
+
+    def trial_id(self) -> str:
+        """Readable unique id, ``estimator/dataset/scene/im/obj/gt/gripper``."""
+        return "/".join(str(v) for v in self.key())
+
+    def with_outcome(self, **changes: Any) -> TrialRow:
+        """Copy with some fields changed (success, fail_stage, metrics ...)."""
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def T_gt_mm(self) -> np.ndarray:
+        """4x4 GT camera-from-model transform, translation in mm."""
+        return _T(self.gt_R, self.gt_t)
+
+    @property
+    def T_est_mm(self) -> np.ndarray:
+        """4x4 estimated camera-from-model transform, translation in mm."""
+        return _T(self.est_R, self.est_t)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, TrialRow):
+            return NotImplemented
+        for f in dataclasses.fields(self):
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(a, np.ndarray):
+                if not np.array_equal(a, b):
+                    return False
+            elif a != b:
+                return False
+        return True
+
+    __hash__ = None  # mutable-looking arrays inside; key() is the hashable identity
+
+
+def _T(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = t
+    return T
+
+
+# ---------------------------------------------------------------------------- formatting
+
+
+def _fmt_float(x: float | None) -> str:
+    return "" if x is None else repr(float(x))
+
+
+def _fmt_array(a: np.ndarray) -> str:
+    return " ".join(repr(float(v)) for v in np.asarray(a, dtype=float).ravel())
+
+
+def _check_text(name: str, value: str) -> None:
+    if not isinstance(value, str) or not value:
+        raise ValueError(f"{name} must be a non-empty string, got {value!r}")
+    if any(c in value for c in ',\n\r"/'):
+        raise ValueError(f"{name} {value!r} must not contain , / quotes or newlines")
+
+
+def format_row(row: TrialRow, columns: tuple[str, ...] = TRIAL_COLUMNS) -> list[str]:
+    """The CSV cells of a row in the given column order (unknown columns left empty)."""
+    for name in _STR_COLS:
+        _check_text(name, getattr(row, name))
+    if row.fail_stage is not None:
+        _check_text("fail_stage", row.fail_stage)
+    for name in _FLOAT_COLS:
+        v = getattr(row, name)
+        if v is not None and not math.isfinite(float(v)):
+            raise ValueError(f"{name} must be finite or None, got {v!r}")
+    for name in _MATRIX_COLS + _VECTOR_COLS:
+        if not np.all(np.isfinite(getattr(row, name))):
+            raise ValueError(f"{name} must be finite")
+    cells: dict[str, str] = {}
+    for name in TRIAL_COLUMNS:
+        v = getattr(row, name)
+        if name in _INT_COLS:
+            cells[name] = str(int(v))
+        elif name in _STR_COLS:
+            cells[name] = v
+        elif name in _MATRIX_COLS or name in _VECTOR_COLS:
+            cells[name] = _fmt_array(v)
+        elif name == "success":
+            cells[name] = "" if v is None else ("1" if v else "0")
+        elif name == "fail_stage":
+            cells[name] = v or ""
+        else:
+            cells[name] = _fmt_float(v)
+    return [cells.get(c, "") for c in columns]
+
+
+# ---------------------------------------------------------------------------- parsing
+
+
+class _BadCell(Exception):
+    def __init__(self, column: str, problem: str) -> None:
+        super().__init__(f"column {column}: {problem}")
+
+
+def _parse_cell(name: str, text: str) -> Any:
+    text = text.strip()
+    if name in _INT_COLS:
+        try:
+            return int(text)
+        except ValueError:
+            raise _BadCell(name, f"expected an integer, got {text!r}") from None
+    if name in _STR_COLS:
+        if not text:
+            raise _BadCell(name, "must not be empty")
+        return text
+    if name == "success":
+        if text in ("", "1", "0"):
+            return None if text == "" else text == "1"
+        raise _BadCell(name, f"expected 1, 0 or empty, got {text!r}")
+    if name == "fail_stage":
+        return text or None
+    if name in _MATRIX_COLS or name in _VECTOR_COLS:
+        n = 9 if name in _MATRIX_COLS else 3
+        parts = text.split()
+        if len(parts) != n:
+            raise _BadCell(name, f"expected {n} space-separated numbers, got {len(parts)}")
+        try:
+            arr = np.array([float(p) for p in parts], dtype=float)
+        except ValueError:
+            raise _BadCell(name, f"not all numbers: {text!r}") from None
+        if not np.all(np.isfinite(arr)):
+            raise _BadCell(name, "contains NaN or infinity")
+        if n == 9:
+            R = arr.reshape(3, 3)
+            dev = float(np.abs(R @ R.T - np.eye(3)).max())
+            if dev > _ORTHO_TOL or np.linalg.det(R) <= 0:
+                raise _BadCell(name, f"not a rotation matrix (max |R R^T - I| = {dev:.3g})")
+            return R
+        return arr
+    # optional float
+    if text == "":
+        return None
+    try:
+        v = float(text)
+    except ValueError:
+        raise _BadCell(name, f"expected a number or empty, got {text!r}") from None
+    if not math.isfinite(v):
+        raise _BadCell(name, f"not finite ({text})")
+    return v
+
+
+def _check_header(header: list[str], path: Path) -> dict[str, int]:
+    """Column index of every known column; missing required columns are an error."""
+    header = [h.strip() for h in header]
+    missing = [c for c in TRIAL_COLUMNS if c not in header]
+    if missing:
+        raise InputError(f"trials table lacks column(s) {', '.join(missing)} "
+                         f"(header: {','.join(header)})", source=path, line=1)
+    dup = {c for c in header if header.count(c) > 1}
+    if dup:
+        raise InputError(f"duplicate column(s) {', '.join(sorted(dup))}", source=path, line=1)
+    return {c: header.index(c) for c in TRIAL_COLUMNS}
+
+
+def _row_from_cells(cells: list[str], index: dict[str, int], n_header: int,
+                    path: Path, line: int) -> TrialRow:
+    if len(cells) != n_header:
+        raise InputError(f"expected {n_header} cells, got {len(cells)}", source=path, line=line)
+    try:
+        values = {c: _parse_cell(c, cells[i]) for c, i in index.items()}
+    except _BadCell as exc:
+        raise InputError(str(exc), source=path, line=line) from None
+    return TrialRow(**values)
+
+
+def read_trials(path: Path | str) -> list[TrialRow]:
+    """Read and validate a whole trials table. Extra columns are ignored."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("trials table not found", source=path)
+    rows: list[TrialRow] = []
+    seen: dict[TrialKey, int] = {}
+    with open(path, "r", encoding="utf-8-sig", newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader, None)
+        if header is None:
+            raise InputError("trials table is empty (no header)", source=path)
+        index = _check_header(header, path)
+        for cells in reader:
+            line = reader.line_num
+            if not cells or all(not c.strip() for c in cells):
+                continue
+            row = _row_from_cells(cells, index, len(header), path, line)
+            if row.key() in seen:
+                raise InputError(f"duplicate trial {row.trial_id()} (first on line "
+                                 f"{seen[row.key()]})", source=path, line=line)
+            seen[row.key()] = line
+            rows.append(row)
+    return rows
+
+
+# ---------------------------------------------------------------------------- writing
+
+
+class DuplicateTrialError(InputError):
+    """A trial with the same key is already in the table."""
+
+
+def write_trials(path: Path | str, rows: Iterable[TrialRow]) -> int:
+    """Write a whole table (replacing the file atomically); returns the row count."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    seen: set[TrialKey] = set()
+    n = 0
+    with open(tmp, "w", encoding="utf-8", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(TRIAL_COLUMNS)
+        for row in rows:
+            if row.key() in seen:
+                tmp.unlink(missing_ok=True)
+                raise DuplicateTrialError(f"duplicate trial {row.trial_id()}", source=path)
+            seen.add(row.key())
+            w.writerow(format_row(row))
+            n += 1
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return n
+
+
+class TrialsWriter:
+    """Append trials to a table, one durable row at a time; resumes an existing table.
+
+    On open: a new (or empty) file gets the header; an existing one has its header checked
+    and the keys of its rows loaded, after cutting off a partial last line (what a crash in
+    the middle of a write leaves). ``write`` refuses a key already present.
+    """
+
+    def __init__(self, path: Path | str, fsync: bool = True) -> None:
+        self.path = Path(path)
+        self.fsync = fsync
+        self._keys: set[TrialKey] = set()
+        self._columns: tuple[str, ...] = TRIAL_COLUMNS
+        self._file: io.TextIOWrapper | None = None
+        self.truncated_bytes = 0  # size of the partial last line cut off on open
+
+    # -- context manager
+    def __enter__(self) -> TrialsWriter:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def open(self) -> None:
+        """Open (create or resume) the table."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        new = True
+        if self.path.exists():
+            self._cut_partial_line()
+            new = self.path.stat().st_size == 0
+            if not new:
+                self._load_existing()
+        self._file = open(self.path, "a", encoding="utf-8", newline="")
+        self._writer = csv.writer(self._file, lineterminator="\n")
+        if new:
+            self._writer.writerow(self._columns)
+            self._sync()
+
+    def close(self) -> None:
+        """Flush and close."""
+        if self._file is not None:
+            self._sync()
+            self._file.close()
+            self._file = None
+
+    def _cut_partial_line(self) -> None:
+        with open(self.path, "rb+") as f:
+            data = f.read()
+            if data and not data.endswith(b"\n"):
+                keep = data.rfind(b"\n") + 1  # 0 when even the header is partial
+                self.truncated_bytes = len(data) - keep
+                f.truncate(keep)
+
+    def _load_existing(self) -> None:
+        with open(self.path, "r", encoding="utf-8", newline="") as f:
+            reader = csv.reader(f)
+            header = [h.strip() for h in next(reader)]
+            index = _check_header(header, self.path)
+            # Keep an existing table's column order (it may carry extra columns).
+            self._columns = tuple(header)
+            key_idx = [index[c] for c in TRIAL_KEY]
+            for cells in reader:
+                if not cells or all(not c.strip() for c in cells):
+                    continue
+                if len(cells) != len(header):
+                    raise InputError(f"expected {len(header)} cells, got {len(cells)}",
+                                     source=self.path, line=reader.line_num)
+                try:
+                    key = tuple(_parse_cell(c, cells[i]) for c, i in zip(TRIAL_KEY, key_idx))
+                except _BadCell as exc:
+                    raise InputError(str(exc), source=self.path, line=reader.line_num) from None
+                self._keys.add(key)  # type: ignore[arg-type]
+
+    def _sync(self) -> None:
+        assert self._file is not None
+        self._file.flush()
+        if self.fsync:
+            os.fsync(self._file.fileno())
+
+    # -- API
+    def has(self, key: TrialKey) -> bool:
+        """True when a trial with this key is already in the table."""
+        return tuple(key) in self._keys
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+    @property
+    def keys(self) -> frozenset[TrialKey]:
+        """Keys of every trial in the table."""
+        return frozenset(self._keys)
+
+    def write(self, row: TrialRow) -> None:
+        """Append one trial and flush it to disk; a duplicate key raises DuplicateTrialError."""
+        if self._file is None:
+            raise RuntimeError("TrialsWriter is not open (use it in a with block)")
+        key = row.key()
+        if key in self._keys:
+            raise DuplicateTrialError(f"trial {row.trial_id()} is already in the table",
+                                      source=self.path)
+        self._writer.writerow(format_row(row, self._columns))
+        self._sync()
+        self._keys.add(key)

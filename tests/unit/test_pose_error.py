@@ -1,0 +1,273 @@
+"""Pose-error metrics: hand-computable cases, properties, and an oracle per-symmetry loop."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from metrics_node import pose_error as pe
+from metrics_node.symmetry import symmetry_transformations
+from pose_estimate_bridge.bop import ModelInfo
+from pose_estimate_bridge.errors import InputError
+
+K = np.array([[1066.8, 0.0, 312.99], [0.0, 1067.5, 241.31], [0.0, 0.0, 1.0]])
+T_GT = np.array([30.0, -20.0, 700.0])
+OFFSET = np.array([5.0, -3.0, 0.0])  # symmetry axes not through the model origin
+
+
+def info(obj_id, disc=None, cont=()) -> ModelInfo:
+    return ModelInfo(obj_id=obj_id, diameter_mm=120.0, min_mm=np.full(3, -60.0),
+                     size_mm=np.full(3, 120.0),
+                     symmetries_discrete=np.zeros((0, 4, 4)) if disc is None else np.asarray(disc),
+                     symmetries_continuous=tuple((np.asarray(a, float), np.asarray(o, float))
+                                                 for a, o in cont))
+
+
+def flip_z_about_offset() -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = np.diag([-1.0, -1.0, 1.0])
+    T[:3, 3] = OFFSET - T[:3, :3] @ OFFSET
+    return T
+
+
+RNG = np.random.default_rng(7)
+# Asymmetric: an irregular blob.
+PTS_ASYM = RNG.normal(size=(300, 3)) * [40.0, 25.0, 15.0] + [3.0, 1.0, -2.0]
+# Discretely symmetric (180 deg about z through OFFSET): points and their flipped copies.
+_half = RNG.uniform(-1, 1, size=(150, 3)) * [50.0, 20.0, 30.0]
+PTS_DISC = np.concatenate([_half, _half @ np.diag([-1.0, -1.0, 1.0]) + (OFFSET - np.diag([-1.0, -1.0, 1.0]) @ OFFSET)])
+# Continuously symmetric about z through OFFSET: rings sampled at exactly the 315 steps, so the
+# point set is mapped onto itself by every discretised symmetry.
+_ang = 2 * np.pi * np.arange(315) / 315
+PTS_CYL = np.concatenate([np.c_[r * np.cos(_ang + p), r * np.sin(_ang + p), np.full(315, z)] + OFFSET
+                          for r, z, p in [(30.0, -40.0, 0.0), (30.0, 40.0, 0.0), (15.0, 0.0, 0.0)]])
+
+ASYM = info(201)
+DISC = info(202, disc=[flip_z_about_offset()])
+CYL = info(203, cont=[((0, 0, 1), OFFSET)])
+
+
+def test_zero_error_is_zero_for_every_metric():
+    for model, pts in ((ASYM, PTS_ASYM), (DISC, PTS_DISC), (CYL, PTS_CYL)):
+        R = Rotation.from_rotvec([0.3, -0.2, 0.1]).as_matrix()
+        errs = pe.pose_errors(R, T_GT, R, T_GT, model, pts, K)
+        assert set(errs) == set(pe.METRIC_KEYS)
+        for key, value in errs.items():
+            # re_deg: the trace form (paper eq. 5) resolves ~2e-6 deg near zero.
+            assert value == pytest.approx(0.0, abs=1e-5 if key == "re_deg" else 1e-9), key
+
+
+def test_pure_10mm_shift():
+    R = Rotation.from_rotvec([0.1, 0.5, -0.3]).as_matrix()
+    shift = np.array([6.0, 0.0, 8.0])
+    errs = pe.pose_errors(R, T_GT + shift, R, T_GT, ASYM, PTS_ASYM, K)
+    assert errs["re_deg"] == pytest.approx(0.0, abs=1e-5)
+    assert errs["te_mm"] == pytest.approx(10.0)
+    assert errs["add_s_mm"] == pytest.approx(10.0)
+    assert errs["mssd_mm"] == pytest.approx(10.0)
+    ray = T_GT / np.linalg.norm(T_GT)
+    assert errs["te_view_mm"] == pytest.approx(abs(shift @ ray))
+
+
+def test_view_error_is_depth_error_on_the_optical_axis():
+    assert pe.translation_error_view_mm([3.0, 4.0, 512.0], [0.0, 0.0, 500.0]) == pytest.approx(12.0)
+    assert pe.translation_error_view_mm([3.0, 4.0, 488.0], [0.0, 0.0, 500.0]) == pytest.approx(12.0)
+    with pytest.raises(InputError, match="viewing ray"):
+        pe.translation_error_view_mm([1.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+
+
+def test_rotation_error_without_symmetry_is_the_geodesic_angle():
+    R_gt = Rotation.from_rotvec([0.2, 0.1, -0.4]).as_matrix()
+    R_est = Rotation.from_rotvec(np.radians(25.0) * np.array([0.0, 0.6, 0.8])).as_matrix() @ R_gt
+    assert pe.rotation_error_deg(R_est, R_gt, ASYM) == pytest.approx(25.0)
+    assert pe.rotation_error_deg(R_est, R_gt) == pytest.approx(25.0)
+    small = Rotation.from_rotvec([1e-5, 0.0, 0.0]).as_matrix()  # trace form resolves ~1e-8 rad
+    assert pe.rotation_error_deg(small, np.eye(3)) == pytest.approx(np.degrees(1e-5), rel=1e-5)
+
+
+def test_discrete_rotation_error_applies_the_symmetry_to_the_estimate():
+    # Paper eq. 5 as written, min_S angle(R_est S R_gt^T). With a flip that is not an exact
+    # involution (as in real models_info files) it differs from comparing R_est with R_gt S.
+    S = Rotation.from_rotvec(np.radians(179.0) * np.array([0.0, 0.0, 1.0])).as_matrix()
+    T = np.eye(4)
+    T[:3, :3] = S
+    model = info(208, disc=[T])
+    R_gt = Rotation.from_rotvec([0.2, 0.1, 0.3]).as_matrix()
+    R_est = R_gt @ S.T  # the estimate is the GT under the inverse symmetry
+    assert pe.rotation_error_deg(R_est, R_gt, model) == pytest.approx(0.0, abs=1e-5)
+    assert pe.rotation_error_deg(R_gt @ S, R_gt, model) == pytest.approx(2.0)
+
+
+def test_180_flip_of_discretely_symmetric_object_costs_nothing():
+    R_gt = Rotation.from_rotvec([0.3, 0.2, -0.1]).as_matrix()
+    S = flip_z_about_offset()
+    R_est, t_est = R_gt @ S[:3, :3], R_gt @ S[:3, 3] + T_GT
+    errs = pe.pose_errors(R_est, t_est, R_gt, T_GT, DISC, PTS_DISC, K)
+    assert errs["re_deg"] == pytest.approx(0.0, abs=1e-5)
+    assert errs["mssd_mm"] == pytest.approx(0.0, abs=1e-6)
+    assert errs["mspd_px"] == pytest.approx(0.0, abs=1e-6)
+    assert errs["add_s_mm"] == pytest.approx(0.0, abs=1e-6)  # ADI: the object has a symmetry
+    # Without the symmetry the same estimate is a 180 deg error.
+    assert pe.rotation_error_deg(R_est, R_gt, ASYM) == pytest.approx(180.0)
+
+
+@pytest.mark.parametrize("angle_deg", [0.5, 37.0, 123.4, 181.7])
+def test_rotation_about_continuous_axis_costs_nothing_within_discretisation(angle_deg):
+    R_gt = Rotation.from_rotvec([0.2, -0.3, 0.1]).as_matrix()
+    Rc = Rotation.from_rotvec(np.radians(angle_deg) * np.array([0.0, 0.0, 1.0])).as_matrix()
+    R_est, t_est = R_gt @ Rc, R_gt @ (OFFSET - Rc @ OFFSET) + T_GT  # spin about the offset axis
+    errs = pe.pose_errors(R_est, t_est, R_gt, T_GT, CYL, PTS_CYL, K)
+    assert errs["re_deg"] == pytest.approx(0.0, abs=1e-6)
+    # The nearest discretised symmetry is at most half a step (pi/315 rad) away; a point at
+    # radius r then moves by at most 2 r sin(pi/630).
+    bound = 2 * 30.0 * np.sin(np.pi / 630)
+    assert errs["mssd_mm"] <= bound + 1e-9
+    assert errs["add_s_mm"] <= bound + 1e-9
+
+
+def test_continuous_rotation_error_is_axis_tilt():
+    tilt = Rotation.from_rotvec(np.radians(12.0) * np.array([1.0, 0.0, 0.0])).as_matrix()
+    spin = Rotation.from_rotvec(np.radians(70.0) * np.array([0.0, 0.0, 1.0])).as_matrix()
+    assert pe.rotation_error_deg(tilt @ spin, np.eye(3), CYL) == pytest.approx(12.0)
+
+
+def test_continuous_with_flip_accepts_the_upside_down_axis():
+    cyl_flip = info(204, disc=[np.diag([1.0, -1.0, -1.0, 1.0])], cont=[((0, 0, 1), (0, 0, 0))])
+    flip = np.diag([1.0, -1.0, -1.0])
+    assert pe.rotation_error_deg(flip, np.eye(3), cyl_flip) == pytest.approx(0.0, abs=1e-9)
+    assert pe.rotation_error_deg(flip, np.eye(3), info(205, cont=[((0, 0, 1), (0, 0, 0))])) \
+        == pytest.approx(180.0)
+
+
+def test_mspd_of_a_pure_image_plane_shift():
+    # Shifting a fronto-parallel planar object sideways by d mm at depth Z moves every pixel
+    # by fx d / Z (with fx = fy here).
+    K_sq = np.array([[1000.0, 0.0, 320.0], [0.0, 1000.0, 240.0], [0.0, 0.0, 1.0]])
+    plane = np.c_[RNG.uniform(-30, 30, size=(50, 2)), np.zeros(50)]
+    t = np.array([0.0, 0.0, 500.0])
+    syms = symmetry_transformations(ASYM)
+    assert pe.mspd(np.eye(3), t + [5.0, 0, 0], np.eye(3), t, plane, syms, K_sq) == pytest.approx(10.0)
+
+
+# --------------------------------------------------------------------------- oracle
+
+def mssd_loop(R_e, t_e, R_g, t_g, pts, syms):
+    best = np.inf
+    for R_s, t_s in zip(*syms):
+        est = pts @ R_e.T + t_e
+        gt = (pts @ R_s.T + t_s) @ R_g.T + t_g
+        best = min(best, np.max(np.linalg.norm(est - gt, axis=1)))
+    return best
+
+
+def mspd_loop(R_e, t_e, R_g, t_g, pts, syms, K):
+    def proj(p):
+        h = p @ K.T
+        return h[:, :2] / h[:, 2:]
+    best = np.inf
+    for R_s, t_s in zip(*syms):
+        d = proj(pts @ R_e.T + t_e) - proj((pts @ R_s.T + t_s) @ R_g.T + t_g)
+        best = min(best, np.max(np.linalg.norm(d, axis=1)))
+    return best
+
+
+def test_vectorised_metrics_match_a_plain_per_symmetry_loop():
+    rng = np.random.default_rng(3)
+    model = info(206, disc=[flip_z_about_offset()], cont=[((0.2, 0.1, 1.0), OFFSET)])
+    syms = symmetry_transformations(model)
+    assert len(syms[0]) == 630
+    pts = rng.normal(size=(700, 3)) * 30  # not symmetric: every symmetry gives a different value
+    # Many points and few symmetries per chunk, so the chunk loop is exercised too.
+    big = rng.normal(size=(40000, 3)) * 30
+    for trial in range(4):
+        R_g = Rotation.random(random_state=trial).as_matrix()
+        R_e = Rotation.from_rotvec(rng.normal(size=3) * 0.2).as_matrix() @ R_g
+        t_e = T_GT + rng.normal(size=3) * 10
+        assert pe.mssd(R_e, t_e, R_g, T_GT, pts, syms) == pytest.approx(
+            mssd_loop(R_e, t_e, R_g, T_GT, pts, syms), rel=1e-12, abs=1e-9)
+        assert pe.mspd(R_e, t_e, R_g, T_GT, pts, syms, K) == pytest.approx(
+            mspd_loop(R_e, t_e, R_g, T_GT, pts, syms, K), rel=1e-9, abs=1e-9)
+    few = (syms[0][:60], syms[1][:60])
+    assert pe.mssd(R_e, t_e, R_g, T_GT, big, few) == pytest.approx(
+        mssd_loop(R_e, t_e, R_g, T_GT, big, few), rel=1e-12)
+    assert pe.mspd(R_e, t_e, R_g, T_GT, big, few, K) == pytest.approx(
+        mspd_loop(R_e, t_e, R_g, T_GT, big, few, K), rel=1e-9)
+
+
+# --------------------------------------------------------------------------- properties
+
+rotvecs = st.lists(st.floats(-2.0, 2.0), min_size=3, max_size=3)
+shifts = st.lists(st.floats(-30.0, 30.0), min_size=3, max_size=3)
+
+
+def _pose(rv, sh, R_g):
+    return Rotation.from_rotvec(rv).as_matrix() @ R_g, T_GT + np.asarray(sh)
+
+
+R_G = Rotation.from_rotvec([0.4, -0.1, 0.7]).as_matrix()
+
+
+@settings(max_examples=40, deadline=None)
+@given(rotvecs, shifts)
+def test_adi_le_add_le_mssd_for_an_asymmetric_object(rv, sh):
+    R_e, t_e = _pose(rv, sh, R_G)
+    a_i = pe.adi(R_e, t_e, R_G, T_GT, PTS_ASYM)
+    a_d = pe.add(R_e, t_e, R_G, T_GT, PTS_ASYM)
+    m = pe.mssd(R_e, t_e, R_G, T_GT, PTS_ASYM, symmetry_transformations(ASYM))
+    assert a_i <= a_d + 1e-9
+    assert a_d <= m + 1e-9
+
+
+@settings(max_examples=40, deadline=None)
+@given(rotvecs, shifts)
+def test_add_s_le_mssd_for_a_symmetric_point_set(rv, sh):
+    # Holds when the points are mapped onto themselves by every symmetry (as built here).
+    for model, pts in ((DISC, PTS_DISC), (CYL, PTS_CYL)):
+        R_e, t_e = _pose(rv, sh, R_G)
+        assert pe.add_s(R_e, t_e, R_G, T_GT, pts, model) <= \
+            pe.mssd(R_e, t_e, R_G, T_GT, pts, symmetry_transformations(model)) + 1e-6
+
+
+@settings(max_examples=25, deadline=None)
+@given(rotvecs, shifts, st.integers(0, 629))
+def test_errors_invariant_under_a_symmetry_applied_to_the_estimate(rv, sh, k):
+    model = info(207, disc=[np.diag([1.0, -1.0, -1.0, 1.0])], cont=[((0, 0, 1), (0, 0, 0))])
+    syms = symmetry_transformations(model)
+    R_s, t_s = syms[0][k], syms[1][k]
+    R_e, t_e = _pose(rv, sh, R_G)
+    base = pe.pose_errors(R_e, t_e, R_G, T_GT, model, PTS_CYL - OFFSET, K, syms)
+    moved = pe.pose_errors(R_e @ R_s, R_e @ t_s + t_e, R_G, T_GT, model, PTS_CYL - OFFSET, K, syms)
+    for key in base:
+        assert moved[key] == pytest.approx(base[key], rel=1e-6, abs=1e-6), key
+
+
+# --------------------------------------------------------------------------- bad input
+
+@pytest.mark.parametrize("args, match", [
+    ((np.eye(2), T_GT, np.eye(3), T_GT), "R_est must have shape 3x3"),
+    ((np.eye(3), [1.0, 2.0], np.eye(3), T_GT), "t_est must have shape 3"),
+    ((np.eye(3), [np.nan, 0.0, 1.0], np.eye(3), T_GT), "t_est contains NaN"),
+    ((np.eye(3), T_GT, np.full((3, 3), np.inf), T_GT), "R_gt contains NaN or infinite"),
+    ((np.eye(3), T_GT, np.eye(3), ["a", "b", "c"]), "t_gt is not numeric"),
+])
+def test_bad_poses_raise_input_error(args, match):
+    with pytest.raises(InputError, match=match):
+        pe.pose_errors(*args, ASYM, PTS_ASYM, K)
+
+
+def test_bad_points_camera_and_symmetries_raise_input_error():
+    R, t = np.eye(3), T_GT
+    syms = symmetry_transformations(ASYM)
+    with pytest.raises(InputError, match="model points"):
+        pe.mssd(R, t, R, t, np.zeros((0, 3)), syms)
+    with pytest.raises(InputError, match="model points must have shape Nx3"):
+        pe.add(R, t, R, t, np.zeros((5, 2)))
+    with pytest.raises(InputError, match="camera matrix"):
+        pe.mspd(R, t, R, t, PTS_ASYM, syms, np.zeros((3, 3)))
+    with pytest.raises(InputError, match="symmetr"):
+        pe.mssd(R, t, R, t, PTS_ASYM, (np.zeros((0, 3, 3)), np.zeros((0, 3))))
+    # BOP layouts are accepted: R as 9 row-major values, t as a 3x1 column.
+    assert pe.translation_error_mm(np.array([[1.0], [2.0], [3.0]]), [1.0, 2.0, 3.0]) == 0.0
+    assert pe.rotation_error_deg(np.eye(3).ravel(), np.eye(3)) == 0.0

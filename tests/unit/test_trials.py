@@ -1,0 +1,158 @@
+"""The per-trial table: round trip, validation, resumable appends."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from pose_estimate_bridge.errors import InputError
+from pose_estimate_bridge.trials import (TRIAL_COLUMNS, TRIAL_KEY, DuplicateTrialError,
+                                         TrialRow, TrialsWriter, read_trials, write_trials)
+
+
+def make_row(im_id: int = 1, gripper: str = "parallel", **kw) -> TrialRow:
+    rng = np.random.default_rng(im_id)
+    base = dict(estimator="zebrapose", dataset="ycbv", scene_id=48, im_id=im_id, obj_id=5,
+                gt_id=0, gripper=gripper, score=0.75, visib_fract=0.93,
+                gt_R=Rotation.random(random_state=im_id).as_matrix(),
+                gt_t=rng.normal(size=3) * 100 + [0, 0, 800],
+                est_R=Rotation.random(random_state=im_id + 100).as_matrix(),
+                est_t=rng.normal(size=3) * 100 + [0, 0, 800])
+    base.update(kw)
+    return TrialRow(**base)
+
+
+def test_columns_and_key():
+    assert TRIAL_COLUMNS[:7] == TRIAL_KEY
+    assert [f.name for f in dataclasses.fields(TrialRow)] == list(TRIAL_COLUMNS)
+    r = make_row()
+    assert r.key() == ("zebrapose", "ycbv", 48, 1, 5, 0, "parallel")
+    assert r.trial_id() == "zebrapose/ycbv/48/1/5/0/parallel"
+    assert r.T_gt_mm.shape == (4, 4) and r.T_gt_mm[3, 3] == 1.0
+
+
+def test_round_trip_is_exact(tmp_path):
+    rows = [make_row(1), make_row(2, success=True, fail_stage=None, re_deg=3.25, te_mm=12.5),
+            make_row(3, gripper="underactuated", success=False, fail_stage="lift",
+                     final_dev_mm=81.0, add_s_mm=5.5, mssd_mm=9.0, mspd_px=4.0,
+                     te_view_mm=11.0, score=None, visib_fract=None)]
+    p = tmp_path / "t.csv"
+    assert write_trials(p, rows) == 3
+    back = read_trials(p)
+    assert back == rows
+    assert back[0].success is None and back[1].success is True and back[2].success is False
+    assert back[2].fail_stage == "lift" and back[2].score is None
+    assert p.read_text().splitlines()[0] == ",".join(TRIAL_COLUMNS)
+
+
+def test_missing_column_is_an_error(tmp_path):
+    p = tmp_path / "t.csv"
+    write_trials(p, [make_row()])
+    lines = p.read_text().splitlines()
+    cols = lines[0].split(",")
+    i = cols.index("est_t")
+    p.write_text("\n".join(",".join(c for j, c in enumerate(ln.split(",")) if j != i)
+                           for ln in lines) + "\n")
+    with pytest.raises(InputError, match="lacks column.*est_t"):
+        read_trials(p)
+
+
+def test_extra_columns_are_ignored(tmp_path):
+    p = tmp_path / "t.csv"
+    write_trials(p, [make_row()])
+    lines = p.read_text().splitlines()
+    p.write_text("note," + lines[0] + "\nhello," + lines[1] + "\n")
+    assert read_trials(p) == [make_row()]
+    # The writer keeps such a table's column layout when appending.
+    with TrialsWriter(p) as w:
+        w.write(make_row(2))
+    assert read_trials(p) == [make_row(), make_row(2)]
+    assert p.read_text().splitlines()[2].startswith(",zebrapose,")
+
+
+@pytest.mark.parametrize("column,value,match", [
+    ("scene_id", "x", "column scene_id: expected an integer"),
+    ("success", "yes", "column success: expected 1, 0 or empty"),
+    ("gt_R", "1 0 0", "column gt_R: expected 9"),
+    ("est_R", "2 0 0 0 2 0 0 0 2", "column est_R: not a rotation"),
+    ("est_t", "1 nan 3", "column est_t: contains NaN"),
+    ("re_deg", "abc", "column re_deg: expected a number"),
+    ("estimator", "", "column estimator: must not be empty"),
+])
+def test_bad_cells_name_line_and_column(tmp_path, column, value, match):
+    p = tmp_path / "t.csv"
+    write_trials(p, [make_row(1), make_row(2)])
+    lines = p.read_text().splitlines()
+    cells = lines[2].split(",")
+    cells[TRIAL_COLUMNS.index(column)] = value
+    lines[2] = ",".join(cells)
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError, match=match) as exc:
+        read_trials(p)
+    assert exc.value.line == 3
+
+
+def test_duplicates_in_file_are_an_error(tmp_path):
+    p = tmp_path / "t.csv"
+    write_trials(p, [make_row(1)])
+    p.write_text(p.read_text() + p.read_text().splitlines()[1] + "\n")
+    with pytest.raises(InputError, match="duplicate trial"):
+        read_trials(p)
+    with pytest.raises(DuplicateTrialError):
+        write_trials(tmp_path / "u.csv", [make_row(1), make_row(1)])
+
+
+def test_writer_appends_and_refuses_duplicates(tmp_path):
+    p = tmp_path / "sub" / "t.csv"
+    with TrialsWriter(p) as w:
+        w.write(make_row(1))
+        w.write(make_row(1, gripper="underactuated"))
+        with pytest.raises(DuplicateTrialError, match="already in the table"):
+            w.write(make_row(1, success=True))
+        assert w.has(make_row(1).key()) and len(w) == 2
+    with TrialsWriter(p) as w:
+        assert len(w) == 2 and w.has(("zebrapose", "ycbv", 48, 1, 5, 0, "underactuated"))
+        assert not w.has(make_row(2).key())
+        w.write(make_row(2))
+        with pytest.raises(DuplicateTrialError):
+            w.write(make_row(1))
+    assert [r.key() for r in read_trials(p)] == [make_row(i, g).key() for i, g in
+                                                 [(1, "parallel"), (1, "underactuated"),
+                                                  (2, "parallel")]]
+    assert p.read_text().count("estimator,") == 1  # header written once
+
+
+def test_writer_resumes_after_truncated_last_line(tmp_path):
+    p = tmp_path / "t.csv"
+    with TrialsWriter(p) as w:
+        w.write(make_row(1))
+        w.write(make_row(2))
+    text = p.read_text()
+    cut = text[: text.rstrip("\n").rfind("\n") + 1 + 40]  # row 2 half written (crash)
+    p.write_text(cut)
+    with pytest.raises(InputError):
+        read_trials(p)  # the partial line is a bad row for a reader
+    with TrialsWriter(p) as w:
+        assert w.truncated_bytes == 40
+        assert len(w) == 1 and not w.has(make_row(2).key())
+        w.write(make_row(2))
+    assert read_trials(p) == [make_row(1), make_row(2)]
+
+
+def test_writer_with_partial_header(tmp_path):
+    p = tmp_path / "t.csv"
+    p.write_text("estimator,dataset,sce")
+    with TrialsWriter(p) as w:
+        w.write(make_row(1))
+    assert read_trials(p) == [make_row(1)]
+
+
+def test_row_validation_on_write(tmp_path):
+    with TrialsWriter(tmp_path / "t.csv") as w:
+        with pytest.raises(ValueError, match="estimator"):
+            w.write(make_row(estimator="a,b"))
+        with pytest.raises(ValueError, match="re_deg"):
+            w.write(make_row(re_deg=float("nan")))
+        assert len(w) == 0
