@@ -175,9 +175,15 @@ def _parse_model_info(key: str, entry: Any, path: Path) -> ModelInfo:
                      symmetries_continuous=tuple(sym_c))
 
 
-def load_models_info(path: Path) -> dict[int, ModelInfo]:
-    """Parse a ``models_info.json`` file into ModelInfo records keyed by obj_id."""
+def load_models_info(path: Path | str) -> dict[int, ModelInfo]:
+    """Parse a ``models_info.json`` file into ModelInfo records keyed by obj_id.
+
+    Keys starting with an underscore (comments such as ``_provenance``) are ignored.
+    """
+    path = Path(path)
     data = load_json(path, "models_info.json")
+    if isinstance(data, dict):
+        data = {k: v for k, v in data.items() if not str(k).startswith("_")}
     if not isinstance(data, dict) or not data:
         raise InputError("models_info.json must be a non-empty object keyed by obj_id",
                          source=path)

@@ -61,17 +61,20 @@ class BridgeNode(Node):
         self.dispatcher = Dispatcher(self.window, self.worker_timeout)
         self.messages: dict[str, PoseEstimate] = {}
         self.state = RunStatus.STATE_STARTING
-        self.done_at: float | None = None
-        self._load()
+        self.done = self._done_trials()
+        self.input_done = False  # no more pose pairs will come (dataset read / live input ended)
+        self.rejected = 0        # live mode: estimates not evaluated
+        self.load_pairs()
         self._publish_status("loaded")
         self.create_timer(0.05, self._tick)
         self.create_timer(1.0, lambda: self._publish_status())
 
-    # -- setup -----------------------------------------------------------------------------
-    def _load(self) -> None:
-        dataset = BopDataset(Path(self.dataset_dir))
+    # -- pose pairs ------------------------------------------------------------------------
+    def load_pairs(self) -> None:
+        """Dataset mode: every matched GT instance of every results file, in order."""
+        self.dataset = BopDataset(Path(self.dataset_dir))
         pairs, sources = pose_pairs_from_results(
-            dataset, [Path(r) for r in self.results if r], min_visib=self.min_visib,
+            self.dataset, [Path(r) for r in self.results if r], min_visib=self.min_visib,
             on_bad_row=self.on_bad_row, estimators=self.estimators or None)
         for s in sources:
             self.get_logger().info(f"{s.path.name}: estimator {s.estimator!r}: {s.read.summary()}; "
@@ -80,16 +83,27 @@ class BridgeNode(Node):
                 self.get_logger().warning(f"{s.path}:{line}: skipped: {problem}")
         if self.limit > 0:
             pairs = pairs[: self.limit]
-        done = self._done_trials()
-        for seq, row in enumerate(pairs):
-            pid = pose_pair_id(row)
-            msg = pose_estimate_msg(row, camera_k(dataset, row), run_id=self.run_id, seq=seq,
-                                    grippers=self.grippers)
-            self.messages[pid] = msg
-            self.dispatcher.add(pid, seq, set(self.grippers), already_done=done.get(pid))
+        for row in pairs:
+            self.add_pair(row, camera_k(self.dataset, row))
         resumed = sum(1 for s in self.dispatcher.pairs.values() if s.complete)
         self.get_logger().info(f"{len(pairs)} pose pairs x {len(self.grippers)} grippers"
                                + (f"; {resumed} pose pairs already done (resumed)" if resumed else ""))
+        self.input_done = True
+
+    def add_pair(self, row: TrialRow, K, stamp=None) -> str:
+        """Queue one pose pair for the simulator workers; returns its id.
+
+        `stamp` (builtin_interfaces/Time): the image's stamp in live mode; in dataset mode the
+        messages are stamped when dispatched.
+        """
+        pid = pose_pair_id(row)
+        msg = pose_estimate_msg(row, K, run_id=self.run_id, seq=len(self.messages),
+                                grippers=self.grippers)
+        if stamp is not None:
+            msg.header.stamp = stamp
+        self.messages[pid] = msg
+        self.dispatcher.add(pid, msg.seq, set(self.grippers), already_done=self.done.get(pid))
+        return pid
 
     def _done_trials(self) -> dict[str, set[str]]:
         done: dict[str, set[str]] = {}
@@ -127,15 +141,15 @@ class BridgeNode(Node):
             msg = self.messages[a.pair_id]
             first = a.attempt == 0 and msg.assigned_worker == ""
             msg.assigned_worker, msg.attempt, msg.grippers = a.worker, a.attempt, list(a.grippers)
-            msg.header.stamp = self.get_clock().now().to_msg()
+            if first and msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0:
+                msg.header.stamp = self.get_clock().now().to_msg()
             if first:
                 # The two plain poses, once per pose pair, for tools that speak only PoseStamped.
                 self.pub_est_pose.publish(pose_stamped(msg, "estimate"))
                 self.pub_gt_pose.publish(pose_stamped(msg, "ground_truth"))
             self.pub_estimates.publish(msg)
-        if self.dispatcher.finished:
+        if self.input_done and self.dispatcher.finished:
             self.state = RunStatus.STATE_DONE
-            self.done_at = now
             self._publish_status("every pose pair has its results")
 
     def _publish_status(self, message: str = "") -> None:
@@ -145,14 +159,15 @@ class BridgeNode(Node):
         msg.run_id, msg.state = self.run_id, self.state
         msg.pose_pairs_total, msg.pose_pairs_dispatched, msg.pose_pairs_done = (
             d.total, d.dispatched, d.completed)
+        msg.estimates_rejected = self.rejected
         msg.message = message or f"{d.in_flight} in flight, {d.redispatched} re-dispatched, {d.duplicates} duplicate results"
         self.pub_status.publish(msg)
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, node_class: type[BridgeNode] = BridgeNode) -> int:
     rclpy.init(args=argv)
     try:
-        node = BridgeNode()
+        node = node_class()
     except InputError as exc:
         print(f"grasp_eval_bridge: error: {exc}", file=sys.stderr)
         rclpy.shutdown()
