@@ -1,14 +1,72 @@
-"""``grasp-eval demo``: the main job (placeholder until the node graph lands: runs doctor)."""
+"""``grasp-eval demo`` (what ``make demo`` runs): the whole method on the embedded data.
+
+1. makes the embedded demo dataset once (BOP format, the seven YCB-V study objects as
+   proxy solids) and re-uses it afterwards;
+2. writes three synthetic estimators' BOP results files (pose_estimate_bridge.synthetic:
+   paper-like errors, mostly along the viewing ray, a tail of gross errors);
+3. runs the full node graph on them with both grippers, records the bag, writes the report;
+4. prints where everything is and how to open the bag in Foxglove.
+"""
 from __future__ import annotations
 
 import argparse
+import shutil
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
 
-from grasp_eval import doctor
+from .run_graph import REPO_ROOT, add_graph_arguments, parse_grippers, run_dir_for, run_graph
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    doctor.add_arguments(parser)
+    parser.add_argument("--out", type=Path, default=REPO_ROOT / "out" / "demo",
+                        help="where the demo dataset, results files and report go (default out/demo)")
+    parser.add_argument("--scenes", type=int, default=3, help="demo dataset scenes (default 3)")
+    parser.add_argument("--min-visib", type=float, default=0.5,
+                        help="skip GT instances less visible than this (default 0.5, as the paper)")
+    parser.add_argument("--live", action="store_true",
+                        help="feed the graph live: the bridge plays the frames and the synthetic "
+                             "estimator runs as a separate process publishing PoseStamped")
+    parser.add_argument("--fps", type=float, default=4.0, help="frames per second in --live mode")
+    add_graph_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
-    return doctor.run(args)
+    from pose_estimate_bridge.bop import BopDataset
+    from pose_estimate_bridge.demo_dataset import make_demo_dataset
+    from pose_estimate_bridge.synthetic import DEMO_PROFILES, write_synthetic_results
+
+    grippers = parse_grippers(args.gripper)
+    out: Path = args.out.resolve()
+    dataset_dir = out / "dataset" / "ycbv"
+    stamp = out / "dataset" / f".made-seed{args.seed}-scenes{args.scenes}"
+    if not stamp.exists():
+        if dataset_dir.exists():
+            shutil.rmtree(dataset_dir)
+        print(f"demo: making the demo dataset in {dataset_dir}", file=sys.stderr)
+        make_demo_dataset(out / "dataset", seed=args.seed, n_scenes=args.scenes)
+        stamp.touch()
+    dataset = BopDataset(dataset_dir)
+    results = write_synthetic_results(dataset, out / "results", seed=args.seed)
+    print("demo: synthetic estimators " + ", ".join(p.name for p in DEMO_PROFILES)
+          + f" -> {out / 'results'}", file=sys.stderr)
+    if not args.bag:
+        args.bag = datetime.now(timezone.utc).strftime("demo-%Y%m%d-%H%M%S")
+    run_id, run_dir = run_dir_for(args)
+    bridge = {"dataset": str(dataset_dir), "results": [str(r) for r in results],
+              "min_visib": args.min_visib, "on_bad_row": "error", "limit": 0}
+    code = run_graph(args, run_id, run_dir, grippers, bridge_params=bridge, dataset=dataset_dir,
+                     extra_info={"demo": {"profiles": [p.__dict__ for p in DEMO_PROFILES]}})
+    if (run_dir / "report").exists():
+        shutil.copytree(run_dir / "report", out / "report", dirs_exist_ok=True)
+    print(f"""
+demo: done. What is where:
+  dataset (BOP format)     {dataset_dir}
+  estimator results (BOP)  {out / 'results'}
+  bag (rosbag2 + MCAP)     {run_dir}
+  trials table             {run_dir / 'trials.csv'}
+  report                   {out / 'report'}  (tables.md, summary.csv, *.png)
+Open the bag in Foxglove: File > Open local file(s) > {run_dir}/bag/bag.mcap, then
+Layout > Import from file > {REPO_ROOT / 'src/grasp_eval/grasp_eval/foxglove/grasp_eval_layout.json'}""",
+          file=sys.stderr)
+    return code
