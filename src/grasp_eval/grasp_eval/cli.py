@@ -18,7 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("grasp_eval.run_graph", "evaluate results CSVs (or a live estimator) through the node graph"),
     "replay": ("grasp_eval.replay", "re-run the estimates recorded in a bag through a fresh graph"),
     "metrics": ("metrics_node.commands.metrics", "pose errors of a BOP results CSV against a BOP dataset"),
-    "report": ("metrics_node.commands.report", "tables, AUCs and plots from a trials CSV or a bag"),
+    "report": ("grasp_eval.report", "tables, AUCs and plots from a trials CSV or a bag"),
     "import-published": ("pose_estimate_bridge.commands.import_published",
                          "read the paper authors' published data into a trials CSV"),
     "make-demo-dataset": ("pose_estimate_bridge.commands.make_demo_dataset",

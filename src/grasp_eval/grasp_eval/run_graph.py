@@ -122,12 +122,13 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
                                "--metadata-json", str(run_dir / "run.json")], ros_args=False))
     graph.add(Proc("grasp_eval_metrics", "metrics_node.node",
                    {"run_id": run_id, "dataset": str(dataset), "trials_csv": str(trials_csv),
-                    "report_dir": str(report_dir)}, restart=True))
+                    "report_dir": str(report_dir), "min_output_subscribers": 1}, restart=True))
     workers = [f"grasp_eval_sim_worker_{i}" for i in range(max(1, args.workers))]
     for w in workers:
         graph.add(Proc(w, "mujoco_grasp_sim.node",
                        {"worker_name": w, "run_id": run_id, "dataset": str(dataset),
-                        "grippers": grippers, "capacity": 1, "motion_hz": float(args.motion)},
+                        "grippers": grippers, "capacity": 1, "motion_hz": float(args.motion),
+                        "min_result_subscribers": 3},
                        restart=True))
     if args.foxglove:
         graph.add(Proc("grasp_eval_foxglove", "grasp_eval.foxglove_server", {},
@@ -136,6 +137,7 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
     graph.add(Proc("grasp_eval_bridge", bridge_module,
                    {"run_id": run_id, "grippers": grippers, "window": window,
                     "resume_from": str(trials_csv), "min_subscribers": 2 + len(workers),
+                    "min_pose_subscribers": 1,
                     **bridge_params}))
     graph.write_params()
 

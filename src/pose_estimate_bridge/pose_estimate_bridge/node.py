@@ -19,6 +19,10 @@ import rclpy.executors
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 
+from geometry_msgs.msg import TransformStamped
+from tf2_msgs.msg import TFMessage
+from visualization_msgs.msg import MarkerArray
+
 from grasp_eval_msgs.msg import GraspTrialResult, PoseEstimate, RunStatus, WorkerStatus
 
 from .bop import BopDataset
@@ -26,9 +30,10 @@ from .dispatch import Dispatcher
 from .errors import InputError
 from .messages import pose_estimate_msg, pose_stamped
 from .pose_pairs import camera_k, pose_pair_id, pose_pairs_from_results
-from .ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_POSE_ESTIMATED,
-                         TOPIC_POSE_GROUND_TRUTH, TOPIC_RUN_STATUS, TOPIC_TRIAL_RESULTS,
-                         TOPIC_WORKERS)
+from .markers import ESTIMATE_COLOR, GT_COLOR, camera_marker, display_triangles, mesh_marker
+from .ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_MARKERS,
+                         TOPIC_POSE_ESTIMATED, TOPIC_POSE_GROUND_TRUTH, TOPIC_RUN_STATUS,
+                         TOPIC_TF, TOPIC_TRIAL_RESULTS, TOPIC_WORKERS, pose_to_T)
 from .trials import TrialRow, read_trials
 
 
@@ -48,13 +53,20 @@ class BridgeNode(Node):
         self.window = int(p("window", 8).value)
         self.worker_timeout = float(p("worker_timeout", 10.0).value)
         self.resume_from = p("resume_from", "").value          # trials CSV of this run
-        self.min_subscribers = int(p("min_subscribers", 1).value)
+        self.min_subscribers = int(p("min_subscribers", 1).value)      # on /grasp_eval/estimates
+        self.min_pose_subscribers = int(p("min_pose_subscribers", 0).value)  # e.g. the recorder
         self.limit = int(p("limit", 0).value)                   # 0 = all pose pairs
+        self.visualize = bool(p("visualize", True).value)       # camera + meshes for Foxglove
 
         self.pub_estimates = self.create_publisher(PoseEstimate, TOPIC_ESTIMATES, QOS_RELIABLE)
         self.pub_est_pose = self.create_publisher(PoseStamped, TOPIC_POSE_ESTIMATED, QOS_RELIABLE)
         self.pub_gt_pose = self.create_publisher(PoseStamped, TOPIC_POSE_GROUND_TRUTH, QOS_RELIABLE)
         self.pub_status = self.create_publisher(RunStatus, TOPIC_RUN_STATUS, QOS_LATCHED)
+        self.pub_markers = self.create_publisher(MarkerArray, TOPIC_MARKERS, QOS_RELIABLE)
+        self.pub_tf = self.create_publisher(TFMessage, TOPIC_TF, QOS_RELIABLE)
+        self._shown_obj: int | None = None
+        self._triangles: dict[int, object] = {}
+        self.dataset = None
         self.create_subscription(WorkerStatus, TOPIC_WORKERS, self._on_worker, QOS_RELIABLE)
         self.create_subscription(GraspTrialResult, TOPIC_TRIAL_RESULTS, self._on_result, QOS_RELIABLE)
 
@@ -96,11 +108,17 @@ class BridgeNode(Node):
         `stamp` (builtin_interfaces/Time): the image's stamp in live mode; in dataset mode the
         messages are stamped when dispatched.
         """
-        pid = pose_pair_id(row)
         msg = pose_estimate_msg(row, K, run_id=self.run_id, seq=len(self.messages),
                                 grippers=self.grippers)
         if stamp is not None:
             msg.header.stamp = stamp
+        return self.add_message(msg)
+
+    def add_message(self, msg: PoseEstimate) -> str:
+        """Queue a ready PoseEstimate (e.g. a recorded one: its poses are kept bit for bit)."""
+        pid = msg.trial_id
+        msg.run_id, msg.seq, msg.grippers = self.run_id, len(self.messages), list(self.grippers)
+        msg.assigned_worker, msg.attempt = "", 0
         self.messages[pid] = msg
         self.dispatcher.add(pid, msg.seq, set(self.grippers), already_done=self.done.get(pid))
         return pid
@@ -128,7 +146,10 @@ class BridgeNode(Node):
     def _tick(self) -> None:
         now = time.monotonic()
         if self.state == RunStatus.STATE_STARTING:
-            if self.pub_estimates.get_subscription_count() < self.min_subscribers:
+            if (self.pub_estimates.get_subscription_count() < self.min_subscribers
+                    or self.pub_est_pose.get_subscription_count() < self.min_pose_subscribers
+                    or self.pub_gt_pose.get_subscription_count() < self.min_pose_subscribers
+                    or self.pub_status.get_subscription_count() < self.min_pose_subscribers):
                 return
             self.state = RunStatus.STATE_RUNNING
             self._publish_status("running")
@@ -147,10 +168,43 @@ class BridgeNode(Node):
                 # The two plain poses, once per pose pair, for tools that speak only PoseStamped.
                 self.pub_est_pose.publish(pose_stamped(msg, "estimate"))
                 self.pub_gt_pose.publish(pose_stamped(msg, "ground_truth"))
+                if self.visualize:
+                    self._show(msg)
             self.pub_estimates.publish(msg)
         if self.input_done and self.dispatcher.finished:
             self.state = RunStatus.STATE_DONE
             self._publish_status("every pose pair has its results")
+
+    def _show(self, msg: PoseEstimate) -> None:
+        """Foxglove: frames `ground_truth` and `estimate` under the camera on /tf, and the
+        object's mesh attached to both (sent again only when the object changes)."""
+        tf = TFMessage()
+        for child, pose in (("ground_truth", msg.ground_truth), ("estimate", msg.estimate)):
+            t = TransformStamped()
+            t.header = msg.header
+            t.child_frame_id = child
+            t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = (
+                pose.position.x, pose.position.y, pose.position.z)
+            t.transform.rotation = pose.orientation
+            tf.transforms.append(t)
+        self.pub_tf.publish(tf)
+        if self._shown_obj == msg.obj_id or self.dataset is None:
+            return
+        self._shown_obj = msg.obj_id
+        if msg.obj_id not in self._triangles:
+            mesh = self.dataset.model_mesh(msg.obj_id)
+            self._triangles[msg.obj_id] = display_triangles(mesh.vertices * 1e-3, mesh.faces)
+        tri = self._triangles[msg.obj_id]
+        markers = MarkerArray()
+        markers.markers = [
+            camera_marker(msg.camera_k, frame_id=msg.header.frame_id),
+            mesh_marker(tri, frame_id="ground_truth", ns="pose_pair/ground_truth", marker_id=0,
+                        rgba=GT_COLOR, frame_locked=True),
+            mesh_marker(tri, frame_id="estimate", ns="pose_pair/estimate", marker_id=0,
+                        rgba=ESTIMATE_COLOR, frame_locked=True)]
+        for m in markers.markers:
+            m.header.stamp = msg.header.stamp
+        self.pub_markers.publish(markers)
 
     def _publish_status(self, message: str = "") -> None:
         d = self.dispatcher

@@ -29,6 +29,7 @@ TOPIC_IMAGE = "/grasp_eval/camera/image_raw"
 TOPIC_MARKERS = "/grasp_eval/markers"
 TOPIC_TF = "/tf"
 TOPIC_TF_STATIC = "/tf_static"
+TOPIC_RUN_INFO = "/grasp_eval/run_info"
 
 # Trial traffic: reliable and never silently overwritten. Flow control (a bounded window of
 # trials in flight) keeps the queues far below Fast DDS's resource limits.

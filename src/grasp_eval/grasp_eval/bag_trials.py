@@ -1,0 +1,73 @@
+"""The trials table of a recorded run, rebuilt from its bag alone (no trials.csv needed).
+
+A run directory ``bags/<run>/`` holds one bag segment per (re)start: ``bag/``, ``bag_1/``...
+Pose pairs come from /grasp_eval/estimates (first dispatch of each), outcomes from
+/grasp_eval/trial_results and pose errors from /grasp_eval/trial_metrics; each trial is
+counted once, whatever re-dispatches or duplicates the bag holds.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Iterator
+
+from pose_estimate_bridge.errors import InputError
+from pose_estimate_bridge.ros_common import TOPIC_ESTIMATES, TOPIC_TRIAL_METRICS, TOPIC_TRIAL_RESULTS
+from pose_estimate_bridge.trials import TrialRow
+
+from .bag import read_ros_messages
+
+MM, DEG = 1e-3, math.pi / 180.0
+
+
+def bag_segments(run_dir: Path) -> list[Path]:
+    """The bag directories of a run (or the bag itself when given a bag directory)."""
+    run_dir = Path(run_dir)
+    if (run_dir / "metadata.yaml").exists() or list(run_dir.glob("*.mcap")):
+        return [run_dir]
+    segments = sorted((p for p in run_dir.glob("bag*") if p.is_dir()),
+                      key=lambda p: int(p.name.partition("_")[2] or 0))
+    if not segments:
+        raise InputError("no bag here (expected bags/<run>/bag/ or a bag directory)", source=run_dir)
+    return segments
+
+
+def recorded_messages(run_dir: Path, topics: list[str]) -> Iterator[tuple[str, int, Any]]:
+    """(topic, log_time_ns, rclpy message) of every segment, segment by segment."""
+    for segment in bag_segments(run_dir):
+        for topic, _, log_time, msg in read_ros_messages(segment, topics):
+            yield topic, log_time, msg
+
+
+def trials_from_bag(run_dir: Path) -> list[TrialRow]:
+    """One TrialRow per trial (pose pair x gripper) with a result in the bag."""
+    from pose_estimate_bridge.messages import pose_pair_from_msg
+
+    pairs: dict[str, TrialRow] = {}
+    seq: dict[str, int] = {}
+    metrics: dict[str, dict[str, float]] = {}
+    results: dict[str, Any] = {}
+    for topic, _, msg in recorded_messages(run_dir, [TOPIC_ESTIMATES, TOPIC_TRIAL_RESULTS,
+                                                     TOPIC_TRIAL_METRICS]):
+        if topic == TOPIC_ESTIMATES:
+            if msg.trial_id not in pairs:
+                pairs[msg.trial_id], seq[msg.trial_id] = pose_pair_from_msg(msg), int(msg.seq)
+        elif topic == TOPIC_TRIAL_METRICS:
+            metrics.setdefault(msg.trial_id, {
+                "re_deg": msg.rotation_error / DEG, "te_mm": msg.translation_error / MM,
+                "te_view_mm": msg.translation_error_view / MM, "add_s_mm": msg.add_s / MM,
+                "mssd_mm": msg.mssd / MM, "mspd_px": float(msg.mspd)})
+        elif msg.status == msg.STATUS_OK:
+            results.setdefault(msg.trial_id, msg)
+    rows, order = [], []
+    for trial_id, res in results.items():
+        pair = pairs.get(res.pose_pair_id)
+        if pair is None:
+            continue  # its estimate is not in the bag (cut off): nothing to report it with
+        rows.append(pair.with_outcome(gripper=res.gripper, success=bool(res.success),
+                                      fail_stage=res.fail_stage or None,
+                                      final_dev_mm=res.final_deviation / MM,
+                                      **metrics.get(res.pose_pair_id, {})))
+        order.append((seq[res.pose_pair_id], res.gripper))
+    # The run's own order: pose pairs by sequence number, then grippers.
+    return [row for _, row in sorted(zip(order, rows), key=lambda x: x[0])]

@@ -1,0 +1,192 @@
+"""An example live estimator: how to plug a pose estimator into grasp_eval's live mode.
+
+A live estimator is any ROS 2 node that, for each camera frame the bridge plays, publishes a
+``geometry_msgs/PoseStamped`` of one object on its own topic, the way DOPE does:
+
+* header.stamp    = the stamp of the frame it looked at (copy it from the CameraInfo/Image),
+* header.frame_id = the camera frame (copy it from the CameraInfo/Image),
+* pose            = camera-from-model, metres, ROS quaternion order.
+
+The bridge is told which topic carries which object: ``estimate_topics:="['/dope/pose_soup=4']"``
+(``./grasp-eval run --live --estimate-topic /dope/pose_soup=4``).
+
+This example cheats: instead of looking at the image it reads the dataset's ground truth
+and adds noise. To know which dataset image a CameraInfo belongs to (CameraInfo stays
+standard: it carries no scene/image ids), it rebuilds the bridge's frame schedule:
+the same frame list (``--frames``, ``--max-frames``, as given to the bridge) and ``--fps``;
+the first CameraInfo it sees is taken as frame 0 (its stamp fixes the schedule's start),
+frame k is then the one stamped ``start + k / fps``. So start it before the bridge begins
+playing (the bridge's ``min_camera_subscribers`` parameter makes the bridge wait for it).
+A frame whose intrinsics differ from the dataset's for that image means the schedule was
+joined late: it is reported and skipped, never answered with a wrong GT.
+
+Run:
+  python -m pose_estimate_bridge.example_estimator --dataset DIR --topic /dope/pose_soup \
+      --obj-id 4 [--noise-mm 5] [--noise-deg 2] [--drop 0.1] [--seed 0] [--fps 2]
+
+``--inject-bad N`` also publishes, on each of the first N frames that show the object, three
+estimates the bridge must reject: one with a stamp no frame has, one with a NaN position,
+and one duplicate of the good estimate (for tests of the rejection counters).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+import rclpy.executors
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import CameraInfo
+
+from .bop import BopDataset
+from .errors import InputError
+from .live import NS, FramePlayer, frame_list, stamp_ns, stamp_parts
+from .ros_common import TOPIC_CAMERA_INFO
+from .se3 import make_T, pos_quat_xyzw
+
+MM = 1e-3
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="python -m pose_estimate_bridge.example_estimator",
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("--dataset", type=Path, required=True, help="BOP dataset the bridge plays")
+    ap.add_argument("--topic", required=True, help="PoseStamped topic to publish, e.g. /dope/pose_soup")
+    ap.add_argument("--obj-id", type=int, required=True, help="BOP object id this topic estimates")
+    ap.add_argument("--fps", type=float, default=2.0, help="the bridge's fps (default 2)")
+    ap.add_argument("--frames", choices=("all", "targets"), default="all",
+                    help="the bridge's frame list (default all)")
+    ap.add_argument("--max-frames", type=int, default=0, help="the bridge's max_frames (default 0: all)")
+    ap.add_argument("--noise-mm", type=float, default=5.0, help="translation noise, std per axis (mm)")
+    ap.add_argument("--noise-deg", type=float, default=0.0, help="rotation noise, std of the angle (deg)")
+    ap.add_argument("--drop", type=float, default=0.0, help="probability of publishing nothing for a frame")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--inject-bad", type=int, default=0, metavar="N",
+                    help="on the first N frames with the object, also publish a wrong stamp, a NaN "
+                         "pose and a duplicate")
+    ap.add_argument("--idle-exit-s", type=float, default=30.0,
+                    help="exit when no CameraInfo came for this long after the first one (default 30)")
+    return ap.parse_args(argv)
+
+
+class ExampleEstimator(Node):
+    """Answers each CameraInfo with the noisy GT pose of one object."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        super().__init__("example_estimator")
+        self.args = args
+        self.dataset = BopDataset(args.dataset)
+        if args.obj_id not in self.dataset.models_info:
+            raise InputError(f"object {args.obj_id} is not in the dataset", source=args.dataset)
+        self.player = FramePlayer(frame_list(self.dataset, args.frames, args.max_frames), args.fps)
+        self.rng = np.random.default_rng(args.seed)
+        self.pub = self.create_publisher(
+            PoseStamped, args.topic,
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST))
+        self.create_subscription(
+            CameraInfo, TOPIC_CAMERA_INFO, self._on_camera_info,
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST))
+        self.injected = 0
+        self.published = 0
+        self.last_frame_seen = -1
+        self.last_info_at: float | None = None
+
+    @property
+    def finished(self) -> bool:
+        """The schedule's last frame was answered, or the camera went quiet."""
+        if self.last_frame_seen == len(self.player) - 1:
+            return True
+        return (self.last_info_at is not None
+                and time.monotonic() - self.last_info_at > self.args.idle_exit_s)
+
+    def _on_camera_info(self, info: CameraInfo) -> None:
+        self.last_info_at = time.monotonic()
+        stamp = stamp_ns(info.header.stamp.sec, info.header.stamp.nanosec)
+        if self.player.start_ns is None:
+            self.player.start(stamp)   # the first frame seen is frame 0 (see module doc)
+        frame = self.player.lookup(stamp)
+        if frame is None:
+            self.get_logger().warning(f"CameraInfo stamp {stamp} is not on the schedule "
+                                      f"(--fps/--frames differ from the bridge's?)")
+            return
+        self.last_frame_seen = frame.index
+        K = self.dataset.camera(frame.scene_id, frame.im_id).K
+        if not np.allclose(np.asarray(info.k).reshape(3, 3), K):
+            self.get_logger().error(f"frame {frame.index}: intrinsics differ from scene "
+                                    f"{frame.scene_id} image {frame.im_id}: schedule joined late; skipped")
+            return
+        insts = [g for g in self.dataset.gt(frame.scene_id, frame.im_id) if g.obj_id == self.args.obj_id]
+        if not insts or self.rng.random() < self.args.drop:
+            return  # object not in view (a detector finds nothing) or dropped on purpose
+        msgs = [self._pose_msg(info, self._noisy(gt.R, gt.t_mm * MM)) for gt in insts]
+        for msg in msgs:
+            self.pub.publish(msg)
+        self.published += len(msgs)
+        if self.injected < self.args.inject_bad:
+            self._inject_bad(msgs[0])
+            self.injected += 1
+
+    def _noisy(self, R: np.ndarray, t_m: np.ndarray) -> np.ndarray:
+        t = t_m + self.rng.normal(0.0, self.args.noise_mm * MM, 3)
+        if self.args.noise_deg > 0:
+            axis = self.rng.normal(size=3)
+            angle = math.radians(self.rng.normal(0.0, self.args.noise_deg))
+            R = Rotation.from_rotvec(axis / np.linalg.norm(axis) * angle).as_matrix() @ R
+        return make_T(R, t)
+
+    def _pose_msg(self, info: CameraInfo, T: np.ndarray) -> PoseStamped:
+        msg = PoseStamped()
+        msg.header = info.header          # the frame's stamp and camera frame: how to pair it
+        pos, q = pos_quat_xyzw(T)
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in pos)
+        (msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z,
+         msg.pose.orientation.w) = (float(v) for v in q)
+        return msg
+
+    def _inject_bad(self, good: PoseStamped) -> None:
+        wrong_stamp = PoseStamped()
+        wrong_stamp.header.frame_id, wrong_stamp.pose = good.header.frame_id, good.pose
+        half_way = round(NS / (2 * self.player.fps))   # between two frames: no frame has it
+        wrong_stamp.header.stamp.sec, wrong_stamp.header.stamp.nanosec = stamp_parts(
+            stamp_ns(good.header.stamp.sec, good.header.stamp.nanosec) + half_way)
+        nan_pose = PoseStamped()
+        nan_pose.header = good.header
+        nan_pose.pose.position.x, nan_pose.pose.orientation.w = math.nan, 1.0
+        for msg in (wrong_stamp, nan_pose, good):   # `good` again: a duplicate
+            self.pub.publish(msg)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    rclpy.init(args=[])
+    try:
+        node = ExampleEstimator(args)
+    except InputError as exc:
+        print(f"example_estimator: error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = rclpy.executors.SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok() and not node.finished:
+            executor.spin_once(timeout_sec=0.1)
+        node.pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
+        node.get_logger().info(f"published {node.published} estimates ({node.injected} frames with "
+                               "injected bad ones)")
+        return 0
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        return 130
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,194 @@
+"""The whole node graph on a tiny dataset, as real processes: ./grasp-eval run, replay, report.
+
+Every estimate must yield exactly one result per gripper (also with two workers, also when
+a worker is killed mid-run); the bag, read back with rosbags' AnyReader and with mcap's own
+reader, holds every topic with the expected counts; replaying it gives identical outcomes;
+SIGINT mid-run leaves a readable bag and a run that resumes without redoing anything.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from conftest import REPO_ROOT
+from pose_estimate_bridge.bop import BopDataset
+from pose_estimate_bridge.demo_dataset import make_demo_dataset
+from pose_estimate_bridge.trials import read_trials
+
+pytestmark = pytest.mark.ros
+GRASP_EVAL = str(REPO_ROOT / "grasp-eval")
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """A one-scene demo dataset and a results file of one noisy estimator on it."""
+    root = tmp_path_factory.mktemp("tiny")
+    ds_dir = make_demo_dataset(root / "data", seed=3, n_scenes=1, images_per_scene=2)
+    ds = BopDataset(ds_dir)
+    rng = np.random.default_rng(1)
+    lines = ["scene_id,im_id,obj_id,score,R,t,time"]
+    pairs = 0
+    for scene in ds.scene_ids():
+        for im in ds.image_ids(scene):
+            for gt in ds.gt(scene, im):
+                if gt.visib_fract is not None and gt.visib_fract < 0.5:
+                    continue
+                R = Rotation.from_rotvec(rng.normal(0, 0.04, 3)).as_matrix() @ gt.R
+                t = gt.t_mm + rng.normal(0, [3, 3, 15])
+                lines.append(f"{scene},{im},{gt.obj_id},0.9,{' '.join(f'{v:.9f}' for v in R.ravel())},"
+                             f"{' '.join(f'{v:.4f}' for v in t)},-1")
+                pairs += 1
+    results = root / "noisy_ycbv-test.csv"
+    results.write_text("\n".join(lines) + "\n")
+    return {"dataset": ds_dir, "results": results, "pairs": pairs, "bags": root / "bags"}
+
+
+def _run_cmd(tiny: dict, bag: str, *extra: str) -> list[str]:
+    return [GRASP_EVAL, "run", "--dataset", str(tiny["dataset"]), "--results", str(tiny["results"]),
+            "--bag", bag, "--bags-dir", str(tiny["bags"]), "--quiet", *extra]
+
+
+def _exactly_once(rows: list, pairs: int, grippers: tuple[str, ...]) -> None:
+    keys = [r.key() for r in rows]
+    assert len(keys) == len(set(keys)), "a trial was written twice"
+    assert len(rows) == pairs * len(grippers)
+    for g in grippers:
+        assert sum(r.gripper == g for r in rows) == pairs
+    assert all(r.success is not None and r.te_mm is not None for r in rows)
+
+
+def _node_pids(run_dir: Path, node: str) -> list[int]:
+    out = subprocess.run(["pgrep", "-f", f"{run_dir}/params.yaml -r __node:={node}"],
+                         capture_output=True, text=True)
+    return [int(p) for p in out.stdout.split()]
+
+
+def _wait_rows(csv: Path, n: int, proc: subprocess.Popen, timeout: float = 120) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, "the run ended too early"
+        if csv.exists() and len(csv.read_text().splitlines()) - 1 >= n:
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"{csv} never reached {n} rows")
+
+
+def test_run_two_workers_every_estimate_once_per_gripper_and_bag_decodes(tiny: dict) -> None:
+    out = subprocess.run(_run_cmd(tiny, "two"), capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    run_dir = tiny["bags"] / "two"
+    rows = read_trials(run_dir / "trials.csv")
+    _exactly_once(rows, tiny["pairs"], ("parallel", "underactuated"))
+    assert {r.estimator for r in rows} == {"noisy"}
+    assert "Success Rate (Parallel)" in out.stdout  # the summary table is printed
+    assert (run_dir / "report" / "summary.csv").exists()
+
+    # Both workers took part.
+    from collections import Counter
+
+    from grasp_eval.bag_trials import bag_segments, recorded_messages
+
+    (segment,) = bag_segments(run_dir)
+    assert (segment / "metadata.yaml").exists()
+    workers = Counter(m.worker for _, _, m in recorded_messages(run_dir, ["/grasp_eval/trial_results"]))
+    assert set(workers) == {"grasp_eval_sim_worker_0", "grasp_eval_sim_worker_1"}
+
+    # Independent reader 1: rosbags AnyReader over the rosbag2 directory.
+    from rosbags.highlevel import AnyReader
+
+    from grasp_eval.bag import open_typestore
+
+    store = open_typestore()
+    counts: Counter = Counter()
+    with AnyReader([segment], default_typestore=store) as reader:
+        for conn, _, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            counts[conn.topic] += 1
+            if conn.topic == "/grasp_eval/trial_results":
+                assert msg.status == 0 and msg.gripper in ("parallel", "underactuated")
+    n = tiny["pairs"]
+    assert counts["/grasp_eval/estimates"] == n
+    assert counts["/grasp_eval/pose/estimated"] == n == counts["/grasp_eval/pose/ground_truth"]
+    assert counts["/grasp_eval/trial_results"] == 2 * n
+    assert counts["/grasp_eval/trial_metrics"] == n
+    assert counts["/grasp_eval/summary"] >= 1 and counts["/grasp_eval/run_status"] >= 1
+
+    # Independent reader 2: the mcap library with its ROS 2 decoder, straight off the file.
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    (mcap_file,) = segment.glob("*.mcap")
+    with open(mcap_file, "rb") as f:
+        decoded = Counter(ch.topic for _, ch, _, _ in
+                          make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
+    assert decoded["/grasp_eval/trial_results"] == 2 * n
+
+    # The tables recomputed from the bag alone equal those of the run.
+    rep = subprocess.run([GRASP_EVAL, "report", str(run_dir), "--out", str(run_dir / "from_bag"),
+                          "--no-plots"], capture_output=True, text=True, timeout=120)
+    assert rep.returncode == 0, rep.stderr
+    ours = (run_dir / "report" / "summary.csv").read_text().splitlines()
+    again = (run_dir / "from_bag" / "summary.csv").read_text().splitlines()
+    assert [line.split(",")[:5] + line.split(",")[11:12] for line in ours] == \
+           [line.split(",")[:5] + line.split(",")[11:12] for line in again]
+
+    # Replaying the bag gives identical outcomes, trial by trial.
+    rp = subprocess.run([GRASP_EVAL, "replay", str(run_dir), "--bag", "two-replay",
+                         "--bags-dir", str(tiny["bags"]), "--quiet", "--workers", "1"],
+                        capture_output=True, text=True, timeout=300)
+    assert rp.returncode == 0, rp.stderr[-3000:]
+    first = {r.key(): r for r in rows}
+    replayed = {r.key(): r for r in read_trials(tiny["bags"] / "two-replay" / "trials.csv")}
+    assert replayed.keys() == first.keys()
+    for key, r in first.items():
+        assert (replayed[key].success, replayed[key].fail_stage, replayed[key].final_dev_mm) == \
+               (r.success, r.fail_stage, r.final_dev_mm), key
+
+
+def test_worker_killed_mid_run_loses_and_duplicates_nothing(tiny: dict) -> None:
+    run_dir = tiny["bags"] / "killed"
+    proc = subprocess.Popen(_run_cmd(tiny, "killed", "--gripper", "parallel"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_rows(run_dir / "trials.csv", 2, proc)
+    pids = _node_pids(run_dir, "grasp_eval_sim_worker_0")
+    assert pids, "worker 0 not found"
+    for pid in pids:
+        os.kill(pid, signal.SIGKILL)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr[-3000:]
+    assert "grasp_eval_sim_worker_0 exited with -9; restarted" in stderr
+    _exactly_once(read_trials(run_dir / "trials.csv"), tiny["pairs"], ("parallel",))
+
+
+def test_sigint_leaves_a_readable_bag_and_the_same_command_resumes(tiny: dict) -> None:
+    run_dir = tiny["bags"] / "interrupted"
+    cmd = _run_cmd(tiny, "interrupted", "--gripper", "parallel", "--workers", "1")
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_rows(run_dir / "trials.csv", 2, proc)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr[-2000:]
+    done_before = {r.key() for r in read_trials(run_dir / "trials.csv")}
+    assert 2 <= len(done_before) < tiny["pairs"]
+
+    from grasp_eval.bag import topic_counts
+
+    counts = topic_counts(run_dir / "bag")
+    assert counts["/grasp_eval/trial_results"] >= 2  # closed cleanly: metadata.yaml has counts
+
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr[-3000:]
+    rows = read_trials(run_dir / "trials.csv")
+    _exactly_once(rows, tiny["pairs"], ("parallel",))
+    # Nothing finished before the interruption was run again.
+    from grasp_eval.bag_trials import recorded_messages
+
+    rerun = {m.pose_pair_id for _, _, m in recorded_messages(run_dir / "bag_1", ["/grasp_eval/trial_results"])}
+    assert not rerun & {"/".join(map(str, k[:-1])) for k in done_before}
