@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -83,6 +84,12 @@ class MetricsNode(Node):
 
         self.pub_metrics = self.create_publisher(TrialMetrics, TOPIC_TRIAL_METRICS, QOS_RELIABLE)
         self.pub_summary = self.create_publisher(EvalSummary, TOPIC_SUMMARY, QOS_LATCHED)
+        # Inputs only once the outputs reach the recorder: the bridge waits for this node's
+        # subscription, so nothing flows before every output is matched.
+        min_out = int(self.declare_parameter("min_output_subscribers", 0).value)
+        deadline = time.monotonic() + 30.0
+        while (self.pub_metrics.get_subscription_count() < min_out and time.monotonic() < deadline):
+            time.sleep(0.02)
         self.create_subscription(PoseEstimate, TOPIC_ESTIMATES, self._on_estimate, QOS_RELIABLE)
         self.create_subscription(GraspTrialResult, TOPIC_TRIAL_RESULTS, self._on_result, QOS_RELIABLE)
         self.create_subscription(RunStatus, TOPIC_RUN_STATUS, self._on_status, QOS_LATCHED)
