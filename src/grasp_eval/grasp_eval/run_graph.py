@@ -53,12 +53,30 @@ def add_graph_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dataset", type=Path, required=True, help="BOP dataset directory")
-    parser.add_argument("--results", type=Path, nargs="+", required=True,
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--results", type=Path, nargs="+",
                         help="BOP19 results CSV(s), one per estimator")
+    source.add_argument("--live", action="store_true",
+                        help="live mode: play the dataset's frames and evaluate the PoseStamped "
+                             "that running estimators publish on --estimate-topic")
     parser.add_argument("--min-visib", type=float, default=0.5,
                         help="skip GT instances less visible than this (default 0.5, as the paper)")
     parser.add_argument("--on-bad-row", choices=("error", "skip"), default="error")
     parser.add_argument("--limit", type=int, default=0, help="evaluate only the first N pose pairs")
+    live = parser.add_argument_group("live mode")
+    live.add_argument("--estimate-topic", action="append", default=[], metavar="TOPIC=OBJ_ID",
+                      help="a geometry_msgs/PoseStamped topic of an estimator and the BOP obj_id "
+                           "it estimates (repeatable), e.g. /dope/pose_soup=4")
+    live.add_argument("--fps", type=float, default=2.0, help="frames per second played (default 2)")
+    live.add_argument("--estimator", default="live", help="estimator name in the tables (default live)")
+    live.add_argument("--frames", choices=("all", "targets"), default="all",
+                      help="play every image, or only the targets file's (default all)")
+    live.add_argument("--max-frames", type=int, default=0, help="play at most N frames (0: all)")
+    live.add_argument("--late-after", type=float, default=5.0,
+                      help="reject estimates that come more than S seconds after their frame")
+    live.add_argument("--grace", type=float, default=3.0,
+                      help="seconds to wait for estimates after the last frame (default 3)")
+    live.add_argument("--camera-frame", default="camera", help="frame_id of the camera (default camera)")
     add_graph_arguments(parser)
 
 
@@ -82,10 +100,12 @@ def run(args: argparse.Namespace) -> int:
     grippers = parse_grippers(args.gripper)
     if not args.dataset.is_dir():
         raise InputError("dataset directory not found", source=args.dataset)
-    for r in args.results:
+    for r in args.results or []:
         if not r.is_file():
             raise InputError("results file not found", source=r)
     run_id, run_dir = run_dir_for(args)
+    if args.live:
+        return run_live(args, run_id, run_dir, grippers)
     bridge = {"dataset": str(args.dataset.resolve()),
               "results": [str(r.resolve()) for r in args.results],
               "min_visib": args.min_visib, "on_bad_row": args.on_bad_row, "limit": args.limit}
@@ -93,10 +113,29 @@ def run(args: argparse.Namespace) -> int:
                      dataset=args.dataset.resolve())
 
 
+def run_live(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: list[str]) -> int:
+    """Live mode: the live bridge plays frames and pairs estimates from running estimators."""
+    from pose_estimate_bridge.bop import BopDataset
+    from pose_estimate_bridge.live import parse_estimate_topics
+
+    if not args.estimate_topic:
+        raise InputError("give at least one --estimate-topic TOPIC=OBJ_ID", source="--live")
+    parse_estimate_topics(args.estimate_topic, BopDataset(args.dataset))  # clear errors up front
+    bridge = {"dataset": str(args.dataset.resolve()), "estimate_topics": list(args.estimate_topic),
+              "fps": float(args.fps), "estimator": args.estimator, "min_visib": float(args.min_visib),
+              "frames": args.frames, "max_frames": int(args.max_frames),
+              "late_after_s": float(args.late_after), "grace_s": float(args.grace),
+              "camera_frame": args.camera_frame, "stats_file": str(run_dir / "live_stats.json")}
+    topics = [spec.rpartition("=")[0] for spec in args.estimate_topic]
+    return run_graph(args, run_id, run_dir, grippers, bridge_params=bridge,
+                     dataset=args.dataset.resolve(), bridge_module="pose_estimate_bridge.live",
+                     record_topics=topics)
+
+
 # -- the graph --------------------------------------------------------------------------------
 def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: list[str], *,
               bridge_params: dict[str, Any], dataset: Path, bridge_module: str = "pose_estimate_bridge.node",
-              extra_info: dict[str, Any] | None = None) -> int:
+              extra_info: dict[str, Any] | None = None, record_topics: list[str] | None = None) -> int:
     """Start the graph for one run, wait for its end, report. Shared by run, demo, replay."""
     resumed = (run_dir / "run.json").exists()
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -119,7 +158,9 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
     segment = _next_bag_segment(run_dir)
     graph.add(Proc("grasp_eval_recorder", "grasp_eval.recorder", {},
                    extra_args=["--bag", str(run_dir / segment), "--all-grasp-eval",
-                               "--metadata-json", str(run_dir / "run.json")], ros_args=False))
+                               "--metadata-json", str(run_dir / "run.json"),
+                               *(["--topics", *record_topics] if record_topics else [])],
+                   ros_args=False))
     graph.add(Proc("grasp_eval_metrics", "metrics_node.node",
                    {"run_id": run_id, "dataset": str(dataset), "trials_csv": str(trials_csv),
                     "report_dir": str(report_dir), "min_output_subscribers": 1}, restart=True))
@@ -290,8 +331,11 @@ class Monitor:
         if self.first_done and done > self.first_done[1]:
             rate = (done - self.first_done[1]) / (now - self.first_done[0])
             eta = (total - done) / rate if rate > 0 else math.nan
-        line = (f"pose pairs {done}/{total}  trials {trials}  "
-                f"{rate:5.2f} pairs/s  ETA {_fmt_eta(eta)}  elapsed {now - self.t0:5.0f} s ")
+        if self.status.message.startswith("live:"):  # live mode: the total grows as frames play
+            line = f"{self.status.message}  trials {trials}  elapsed {now - self.t0:5.0f} s "
+        else:
+            line = (f"pose pairs {done}/{total}  trials {trials}  "
+                    f"{rate:5.2f} pairs/s  ETA {_fmt_eta(eta)}  elapsed {now - self.t0:5.0f} s ")
         sys.stderr.write(f"\r{line}" if tty else f"{line}\n")
         sys.stderr.flush()
 

@@ -27,6 +27,7 @@ string fail_stage               # "" on success, else approach_collision | nothi
 float64 final_deviation         # m, | distance_final - distance_reference |
 float64 distance_reference      # m, hand base to object centroid in the reference grasp
 float64 distance_final          # m, hand base to object centroid after the hold
+PoseEstimate pose_pair          # the pose pair this trial ran (so a result stands on its own)
 geometry_msgs/Pose planned_hand_pose  # grasp hand pose of the perturbed plan (paper eq. 4), sim_world, m
 geometry_msgs/Pose final_object_pose  # object pose after the hold, sim_world, m
 float64 sim_time                # s, simulated time of the trial

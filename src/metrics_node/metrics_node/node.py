@@ -75,7 +75,6 @@ class MetricsNode(Node):
         self.writer = TrialsWriter(self.trials_csv)
         self.writer.open()
         self.pairs: dict[str, tuple[TrialRow, dict[str, float]]] = {}
-        self.pending: dict[str, list[GraspTrialResult]] = {}  # results that came before their pair
         self.expected: set[tuple] = set(self.rows)   # trial keys this run must produce
         self.errored: set[tuple] = set()
         self.run_done = False
@@ -113,15 +112,13 @@ class MetricsNode(Node):
         self.pairs[msg.trial_id] = (pair, errors)
         if errors:
             self.pub_metrics.publish(self._metrics_msg(msg, errors))
-        for result in self.pending.pop(msg.trial_id, []):
-            self._on_result(result)
 
     def _on_result(self, msg: GraspTrialResult) -> None:
         if msg.run_id != self.run_id:
             return
         if msg.pose_pair_id not in self.pairs:
-            self.pending.setdefault(msg.pose_pair_id, []).append(msg)
-            return
+            # Its estimate was missed (e.g. this node restarted): the result carries the pair.
+            self._on_estimate(msg.pose_pair)
         pair, errors = self.pairs[msg.pose_pair_id]
         if msg.status != GraspTrialResult.STATUS_OK:
             self.errored.add(pair.with_outcome(gripper=msg.gripper).key())
@@ -155,7 +152,9 @@ class MetricsNode(Node):
             return
         self.finished = True
         self.writer.close()
-        if self.report_dir:
+        if self.report_dir and not self.rows:
+            self.get_logger().warning("the run produced no trials: no report written")
+        elif self.report_dir:
             from .commands.report import write_report
 
             paths = write_report(list(self.rows.values()), Path(self.report_dir))

@@ -41,7 +41,7 @@ import json
 import math
 import sys
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -545,6 +545,10 @@ def _define_node_class() -> type:
                 f"live: input closed: {s['frames_published']} frames played, "
                 f"{s['estimates_received']} estimates, {s['paired']} paired, "
                 f"{s['rejected_total']} rejected {_nonzero(s['rejected'])}")
+            if s["paired"] == 0:
+                self.get_logger().warning(
+                    "live: no estimate was paired: is the estimator publishing PoseStamped on "
+                    f"{', '.join(t for t, _ in self.topics)}, stamped with the frames' stamps?")
             self._write_stats()
 
         # -- estimates -------------------------------------------------------------------
@@ -587,6 +591,15 @@ def _define_node_class() -> type:
                 self.get_logger().warning(f"live: {line}")
 
         # -- the end ---------------------------------------------------------------------
+        def _publish_status(self, message: str = "") -> None:
+            # Live progress in RunStatus.message: the total of pose pairs is not known ahead.
+            if not message and hasattr(self, "pairing"):
+                s = self.pairing.stats()
+                message = (f"live: frame {s['frames_published']}/{s['frames_total']}, "
+                           f"{s['paired']} paired, {s['rejected_total']} rejected, "
+                           f"{self.dispatcher.in_flight} in flight")
+            super()._publish_status(message)
+
         def _write_stats(self) -> None:
             if not self.stats_file:
                 return
