@@ -96,7 +96,7 @@ def test_run_two_workers_every_estimate_once_per_gripper_and_bag_decodes(tiny: d
     from grasp_eval.bag_trials import bag_segments, recorded_messages
 
     (segment,) = bag_segments(run_dir)
-    assert (segment / "metadata.yaml").exists()
+    assert segment == run_dir and (run_dir / "metadata.yaml").exists()  # the run dir is the bag
     workers = Counter(m.worker for _, _, m in recorded_messages(run_dir, ["/grasp_eval/trial_results"]))
     assert set(workers) == {"grasp_eval_sim_worker_0", "grasp_eval_sim_worker_1"}
 
@@ -124,7 +124,7 @@ def test_run_two_workers_every_estimate_once_per_gripper_and_bag_decodes(tiny: d
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    (mcap_file,) = segment.glob("*.mcap")
+    (mcap_file,) = run_dir.glob("two_*.mcap")
     with open(mcap_file, "rb") as f:
         decoded = Counter(ch.topic for _, ch, _, _ in
                           make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
@@ -180,15 +180,19 @@ def test_sigint_leaves_a_readable_bag_and_the_same_command_resumes(tiny: dict) -
 
     from grasp_eval.bag import topic_counts
 
-    counts = topic_counts(run_dir / "bag")
+    counts = topic_counts(run_dir)
     assert counts["/grasp_eval/trial_results"] >= 2  # closed cleanly: metadata.yaml has counts
 
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr[-3000:]
     rows = read_trials(run_dir / "trials.csv")
     _exactly_once(rows, tiny["pairs"], ("parallel",))
-    # Nothing finished before the interruption was run again.
+    # Nothing finished before the interruption was run again: the bag (both segments) holds
+    # each trial's result once.
+    from collections import Counter
+
     from grasp_eval.bag_trials import recorded_messages
 
-    rerun = {m.pose_pair_id for _, _, m in recorded_messages(run_dir / "bag_1", ["/grasp_eval/trial_results"])}
-    assert not rerun & {"/".join(map(str, k[:-1])) for k in done_before}
+    assert len(list(run_dir.glob("interrupted_*.mcap"))) == 2
+    results = Counter(m.trial_id for _, _, m in recorded_messages(run_dir, ["/grasp_eval/trial_results"]))
+    assert set(results.values()) == {1} and len(results) == tiny["pairs"]

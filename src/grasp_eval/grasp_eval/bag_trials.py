@@ -1,7 +1,7 @@
 """The trials table of a recorded run, rebuilt from its bag alone (no trials.csv needed).
 
-A run directory ``bags/<run>/`` holds one bag segment per (re)start: ``bag/``, ``bag_1/``...
-Pose pairs come from /grasp_eval/estimates (first dispatch of each), outcomes from
+A run directory ``bags/<run>/`` is itself the bag (run_bag.py); a recorder still running or
+cut off leaves a ``.segment_<k>/`` beside it, read as well when it has its metadata. Pose pairs come from /grasp_eval/estimates (first dispatch of each), outcomes from
 /grasp_eval/trial_results and pose errors from /grasp_eval/trial_metrics; each trial is
 counted once, whatever re-dispatches or duplicates the bag holds.
 """
@@ -23,12 +23,13 @@ MM, DEG = 1e-3, math.pi / 180.0
 def bag_segments(run_dir: Path) -> list[Path]:
     """The bag directories of a run (or the bag itself when given a bag directory)."""
     run_dir = Path(run_dir)
-    if (run_dir / "metadata.yaml").exists() or list(run_dir.glob("*.mcap")):
-        return [run_dir]
-    segments = sorted((p for p in run_dir.glob("bag*") if p.is_dir()),
-                      key=lambda p: int(p.name.partition("_")[2] or 0))
+    segments = [run_dir] if (run_dir / "metadata.yaml").exists() else []
+    segments += sorted((p for p in run_dir.glob(".segment_*") if (p / "metadata.yaml").exists()),
+                       key=lambda p: int(p.name.rpartition("_")[2]))
     if not segments:
-        raise InputError("no bag here (expected bags/<run>/bag/ or a bag directory)", source=run_dir)
+        raise InputError("no bag here (expected bags/<run>/metadata.yaml; a bag cut off by a "
+                         "crash is repaired by re-running the run or `python -m grasp_eval.bag repair`)",
+                         source=run_dir)
     return segments
 
 

@@ -66,7 +66,7 @@ demo: done. What is where:
   bag (rosbag2 + MCAP)     {run_dir}
   trials table             {run_dir / 'trials.csv'}
   report                   {out / 'report'}  (tables.md, summary.csv, *.png)
-Open the bag in Foxglove: File > Open local file(s) > {run_dir}/bag/bag.mcap, then
+Open the bag in Foxglove: File > Open local file(s) > {run_dir}/{run_dir.name}_0.mcap, then
 Layout > Import from file > {REPO_ROOT / 'src/grasp_eval/grasp_eval/foxglove/grasp_eval_layout.json'}""",
           file=sys.stderr)
     return code

@@ -23,6 +23,7 @@ from typing import Any
 from pose_estimate_bridge.errors import InputError
 
 from .graph import Graph, Proc
+from .run_bag import merge_segments, next_segment
 
 GRIPPERS = ("parallel", "underactuated")
 REPO_ROOT = Path(__file__).resolve().parents[3]
@@ -155,9 +156,11 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
 
     window = args.window or 2 * max(1, args.workers)
     graph = Graph(run_dir)
-    segment = _next_bag_segment(run_dir)
+    for event in merge_segments(run_dir):  # a recorder of an earlier attempt was cut off
+        print(f"grasp-eval: bag: {event}", file=sys.stderr)
+    segment = next_segment(run_dir)
     graph.add(Proc("grasp_eval_recorder", "grasp_eval.recorder", {},
-                   extra_args=["--bag", str(run_dir / segment), "--all-grasp-eval",
+                   extra_args=["--bag", str(segment), "--all-grasp-eval",
                                "--metadata-json", str(run_dir / "run.json"),
                                *(["--topics", *record_topics] if record_topics else [])],
                    ros_args=False))
@@ -207,20 +210,12 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
         graph.stop(workers + ["grasp_eval_foxglove"])
         graph.stop(["grasp_eval_metrics"], timeout_s=60)
         graph.stop(["grasp_eval_recorder"], timeout_s=60)
+        merge_segments(run_dir)
         monitor.close()
         for s, h in old.items():
             signal.signal(s, h)
     elapsed = time.monotonic() - t0
     return _finish(code, run_dir, report_dir, trials_csv, graph, elapsed, resumed)
-
-
-def _next_bag_segment(run_dir: Path) -> str:
-    """The bag of a resumed run is continued in a new segment (bag, bag_1, ...)."""
-    name, i = "bag", 0
-    while (run_dir / name).exists():
-        i += 1
-        name = f"bag_{i}"
-    return name
 
 
 def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: list[int]) -> int:
@@ -262,7 +257,8 @@ def _finish(code: int, run_dir: Path, report_dir: Path, trials_csv: Path, graph:
         print((report_dir / "tables.md").read_text())
     errors = _errored_trials(graph)
     print(f"run directory: {run_dir}", file=sys.stderr)
-    print(f"  bag:    {run_dir}/bag*/ (rosbag2 + MCAP; open in Foxglove)", file=sys.stderr)
+    print(f"  bag:    {run_dir}/ (rosbag2: metadata.yaml + {run_dir.name}_*.mcap; open in Foxglove)",
+          file=sys.stderr)
     print(f"  trials: {trials_csv}", file=sys.stderr)
     if report_dir.exists():
         print(f"  report: {report_dir}/ (summary.csv, tables.md, tables.tex, *.png)", file=sys.stderr)
