@@ -1,0 +1,130 @@
+"""Simulator benchmark: trial overhead, trials per second, and timestep independence.
+
+    python -m mujoco_grasp_sim.bench [--quick] [--dataset DIR] [--out FILE.json]
+
+1. Overhead: a trial's wall time against the time spent in its own ``mj_step`` calls (the
+   same model, steps and contacts; goal: < 10%); bare stepping of the same step count from
+   the rest state (no contacts) is shown for scale.
+2. Throughput: trials per second on one core, per gripper.
+3. Timestep: outcomes of randomly perturbed trials (fixed seed) at dt and at dt/2 must agree
+   (>= 200 trials by default, 40 with --quick).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from pose_estimate_bridge.se3 import make_T
+
+from . import config as cfg
+
+OBJECTS = (2, 3, 4, 5, 8, 9, 12)
+
+
+def perturbations(n: int, seed: int, t_sigma: float = 0.012,
+                  r_sigma_deg: float = 6.0) -> list[tuple[int, np.ndarray]]:
+    """(obj_id, object-frame error transform) pairs: Gaussian translation and rotation."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        R = Rotation.from_rotvec(np.radians(r_sigma_deg) * rng.normal(size=3)).as_matrix()
+        out.append((OBJECTS[k % len(OBJECTS)], make_T(R, t_sigma * rng.normal(size=3))))
+    return out
+
+
+def bare_step_time(runner: Any, obj_id: int, n_steps: int) -> float:
+    """Wall time of n_steps plain mj_step calls on the trial's model from the rest state."""
+    scene, _ = runner.scene(obj_id)
+    data = mujoco.MjData(scene.model)
+    runner._reset(scene, data, _plan(runner, obj_id))
+    t0 = time.perf_counter()
+    mujoco.mj_step(scene.model, data, nstep=n_steps)
+    return time.perf_counter() - t0
+
+
+def _plan(runner: Any, obj_id: int) -> Any:
+    from .plan import make_plan
+
+    scene, _ = runner.scene(obj_id)
+    return make_plan(runner.reference_grasp(obj_id), scene.obj.canonical_pose, np.eye(4),
+                     np.eye(4), float(runner.sim["trial"]["stage0_clearance_m"]))
+
+
+def overhead(runner: Any, obj_id: int, repeats: int) -> dict[str, float]:
+    """Trial wall time vs the time of its own mj_step calls (same model, same steps, same
+    contacts), plus bare stepping of the same step count from rest for scale."""
+    trial_s, step_s, bare_s = [], [], []
+    steps = 0
+    for _ in range(repeats):
+        out = runner.run(obj_id, np.eye(4), np.eye(4))
+        steps = int(round(out.sim_time_s / runner.scene(obj_id)[0].model.opt.timestep))
+        trial_s.append(out.wall_time_s)
+        step_s.append(out.step_wall_s)
+        bare_s.append(bare_step_time(runner, obj_id, steps))
+    t, s, b = float(np.median(trial_s)), float(np.median(step_s)), float(np.median(bare_s))
+    return {"obj_id": obj_id, "steps": steps, "trial_wall_s": t, "mj_step_wall_s": s,
+            "overhead": t / s - 1.0, "bare_step_from_rest_wall_s": b}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m mujoco_grasp_sim.bench", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="fewer trials (40 for the dt check)")
+    ap.add_argument("--dataset", type=Path, help="BOP dataset (default: the demo dataset)")
+    ap.add_argument("--trials", type=int, help="perturbed trials for the dt check")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, help="write the numbers as JSON")
+    args = ap.parse_args(argv)
+    from pose_estimate_bridge.bop import BopDataset
+
+    from .calibration import demo_dataset_dir
+    from .trial import TrialRunner
+
+    dataset = BopDataset(args.dataset or demo_dataset_dir())
+    n_dt = args.trials or (40 if args.quick else 200)
+    dt = float(cfg.sim_config()["physics"]["timestep"])
+    report: dict[str, Any] = {"timestep_s": dt, "grippers": {}}
+    for gripper in cfg.GRIPPERS:
+        runner = TrialRunner(dataset, gripper)
+        fine = TrialRunner(dataset, gripper, config={"sim": {"physics": {"timestep": dt / 2}}})
+        for o in OBJECTS:
+            runner.scene(o)
+            fine.scene(o)
+        ov = overhead(runner, 5, 2 if args.quick else 5)
+        cases = perturbations(n_dt // len(cfg.GRIPPERS), args.seed)
+        t0 = time.perf_counter()
+        coarse_out = [runner.run(o, np.eye(4), E) for o, E in cases]
+        t_coarse = time.perf_counter() - t0
+        fine_out = [fine.run(o, np.eye(4), E) for o, E in cases]
+        agree = [a.success == b.success for a, b in zip(coarse_out, fine_out)]
+        report["grippers"][gripper] = {
+            "overhead": ov,
+            "trials_per_s_per_core": len(cases) / t_coarse,
+            "mean_trial_wall_s": t_coarse / len(cases),
+            "dt_check": {"n": len(cases), "agreement": float(np.mean(agree)),
+                         "success_rate_dt": float(np.mean([a.success for a in coarse_out])),
+                         "success_rate_dt_half": float(np.mean([b.success for b in fine_out])),
+                         "disagreements": [int(i) for i, a in enumerate(agree) if not a]}}
+        g = report["grippers"][gripper]
+        print(f"{gripper:13s} dt {dt * 1000:.1f} ms: trial {ov['trial_wall_s']:.3f} s vs its "
+              f"mj_step calls {ov['mj_step_wall_s']:.3f} s ({ov['steps']} steps; bare from rest "
+              f"{ov['bare_step_from_rest_wall_s']:.3f} s): overhead "
+              f"{100 * ov['overhead']:.1f}%; {g['trials_per_s_per_core']:.2f} trials/s/core; "
+              f"dt vs dt/2 agreement {g['dt_check']['agreement']:.3f} on {len(cases)} perturbed "
+              f"trials (success {g['dt_check']['success_rate_dt']:.2f} / "
+              f"{g['dt_check']['success_rate_dt_half']:.2f})")
+    if args.out:
+        args.out.write_text(json.dumps(report, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

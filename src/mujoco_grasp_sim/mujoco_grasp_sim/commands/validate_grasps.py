@@ -1,0 +1,98 @@
+"""``./grasp-eval validate-grasps``: every reference grasp must succeed at zero error.
+
+Prints, per (object, gripper), the outcome at zero error and its margins: the largest
+offset of the planned hand along each hand axis (x, y, z; both signs) and turn about each
+axis (through the grasp centre) that still succeeds, found by bounded bisection.
+Hand axes: z is the approach direction, y the finger closing axis, x = y cross z.
+Exit 1 if any reference grasp fails at zero error.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pose_estimate_bridge.errors import InputError
+
+GRIPPERS = ("parallel", "underactuated")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--dataset", type=Path, required=True, help="BOP dataset folder (meshes)")
+    parser.add_argument("--gripper", default=",".join(GRIPPERS))
+    parser.add_argument("--no-margins", action="store_true", help="only the zero-error check")
+    parser.add_argument("--max-offset-mm", type=float, default=60.0, help="bisection bound")
+    parser.add_argument("--max-angle-deg", type=float, default=45.0, help="bisection bound")
+    parser.add_argument("--iterations", type=int, default=5, help="bisection steps per margin")
+    parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--json", type=Path, help="also write the results as JSON")
+
+
+def _check(task: tuple[str, str, int, bool, float, float, int]) -> dict[str, Any]:
+    dataset_dir, gripper, obj_id, margins, max_off, max_ang, iters = task
+    from pose_estimate_bridge.bop import BopDataset
+
+    from ..margins import grasp_margins
+    from ..trial import TrialRunner
+
+    runner = TrialRunner(BopDataset(Path(dataset_dir)), gripper)
+    out = runner.run(obj_id, np.eye(4), np.eye(4))
+    result: dict[str, Any] = {"obj_id": obj_id, "gripper": gripper, "success": out.success,
+                              "fail_stage": out.fail_stage, "final_dev_mm": 1000 * out.final_dev_m}
+    if margins and out.success:
+        result["margins"] = grasp_margins(runner, obj_id, max_off, max_ang, iters)
+    return result
+
+
+def run(args: argparse.Namespace) -> int:
+    from pose_estimate_bridge.bop import BopDataset
+
+    from ..config import gripper_params
+    from ..plan import load_reference_grasps
+    from ..trial import param_set_name
+
+    if not args.dataset.is_dir():
+        raise InputError("dataset folder not found", source=args.dataset)
+    grippers = [g.strip() for g in args.gripper.split(",") if g.strip()]
+    for g in grippers:
+        if g not in GRIPPERS:
+            raise InputError(f"--gripper: unknown gripper {g!r} (known: {', '.join(GRIPPERS)})")
+    dataset = BopDataset(args.dataset)
+    refs = load_reference_grasps(param_set_name(dataset.name),
+                                 {g: float(gripper_params(g)["tcp_offset_m"]) for g in grippers})
+    objs = set(dataset.models_info)
+    tasks = [(str(args.dataset), g, o, not args.no_margins, args.max_offset_mm / 1000.0,
+              np.radians(args.max_angle_deg), args.iterations)
+             for (o, g) in sorted(refs, key=lambda k: (k[1], k[0])) if o in objs]
+    if not tasks:
+        raise InputError(f"no reference grasps for the objects of {args.dataset}")
+    if args.jobs > 1:
+        with mp.get_context("spawn").Pool(args.jobs) as pool:
+            results = pool.map(_check, tasks, chunksize=1)
+    else:
+        results = [_check(t) for t in tasks]
+    failed = 0
+    for r in results:
+        status = "ok  " if r["success"] else f"FAIL ({r['fail_stage']})"
+        line = f"{r['gripper']:13s} obj {r['obj_id']:3d}  {status}  dev {r['final_dev_mm']:5.1f} mm"
+        if "margins" in r:
+            m = r["margins"]
+            off = " ".join(f"{a}:-{1000 * m[f'offset_-{a}_m']:.0f}/+{1000 * m[f'offset_+{a}_m']:.0f}"
+                           for a in "xyz")
+            turn = " ".join(f"{a}:-{np.degrees(m[f'turn_-{a}_rad']):.0f}/+{np.degrees(m[f'turn_+{a}_rad']):.0f}"
+                            for a in "xyz")
+            line += f"  offset mm [{off}]  turn deg [{turn}]"
+        print(line)
+        failed += not r["success"]
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+    if failed:
+        print(f"validate-grasps: {failed} reference grasp(s) fail at zero error", file=sys.stderr)
+        return 1
+    print(f"validate-grasps: all {len(results)} reference grasps succeed at zero error", file=sys.stderr)
+    return 0

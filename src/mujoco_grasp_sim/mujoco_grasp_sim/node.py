@@ -1,0 +1,179 @@
+"""A simulator worker: runs the grasp trials of the pose pairs the bridge assigns to it.
+
+It announces itself on /grasp_eval/workers (name, incarnation, capacity, what it holds);
+takes the PoseEstimates on /grasp_eval/estimates whose ``assigned_worker`` is its name;
+runs one trial per requested gripper with the pure core (trial.TrialRunner) in a thread of
+its own, so heartbeats keep flowing during a trial; and publishes a GraspTrialResult per
+trial. Optionally it publishes the trial's motion (/tf in the ``sim_world`` frame, meshes as
+a MarkerArray) for Foxglove.
+
+Run: python -m mujoco_grasp_sim.node --ros-args -p worker_name:=w0 -p dataset:=DIR
+"""
+from __future__ import annotations
+
+import os
+import queue
+import socket
+import sys
+import threading
+import time
+import traceback
+import uuid
+
+import rclpy
+import rclpy.executors
+from rclpy.node import Node
+
+from grasp_eval_msgs.msg import GraspTrialResult, PoseEstimate, WorkerStatus
+from pose_estimate_bridge.bop import BopDataset
+from pose_estimate_bridge.errors import InputError
+from pose_estimate_bridge.ros_common import (QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_TRIAL_RESULTS,
+                                             TOPIC_WORKERS, T_to_pose, pose_to_T)
+
+from .trial import TrialOutcome, TrialRunner
+
+
+class SimWorkerNode(Node):
+    """One simulator worker process (one trial at a time; `capacity` queued)."""
+
+    def __init__(self) -> None:
+        super().__init__("grasp_eval_sim_worker")
+        p = self.declare_parameter
+        self.worker = p("worker_name", f"{socket.gethostname()}-{os.getpid()}").value
+        self.run_id = p("run_id", "").value               # "" = serve any run
+        self.dataset_dir = p("dataset", "").value
+        self.grippers = list(p("grippers", ["parallel", "underactuated"]).value)
+        self.capacity = int(p("capacity", 1).value)
+        self.motion_hz = float(p("motion_hz", 0.0).value)  # 0 = no motion for Foxglove
+        # Results go to the bridge, the metrics node and the recorder: a result published
+        # before they all matched would be lost to one of them.
+        self.min_result_subscribers = int(p("min_result_subscribers", 1).value)
+        self.incarnation = uuid.uuid4().hex[:12]
+        self.dataset = BopDataset(self.dataset_dir) if self.dataset_dir else None
+        self.runners: dict[str, TrialRunner] = {}
+        self.jobs: queue.Queue[PoseEstimate | None] = queue.Queue()
+        self.holding: dict[str, int] = {}  # pose-pair id -> attempt, queued or running
+        self.lock = threading.Lock()
+        self.trials_run = 0
+
+        self.pub_results = self.create_publisher(GraspTrialResult, TOPIC_TRIAL_RESULTS, QOS_RELIABLE)
+        self.pub_status = self.create_publisher(WorkerStatus, TOPIC_WORKERS, QOS_RELIABLE)
+        self.create_subscription(PoseEstimate, TOPIC_ESTIMATES, self._on_estimate, QOS_RELIABLE)
+        self.create_timer(0.5, self._heartbeat)
+        self.motion = None
+        if self.motion_hz > 0:
+            from .motion_publisher import MotionPublisher
+
+            self.motion = MotionPublisher(self, self.worker)
+        self.thread = threading.Thread(target=self._work, name="trials", daemon=True)
+        self.thread.start()
+        self.get_logger().info(f"worker {self.worker} ({self.incarnation}) ready: {self.grippers}")
+
+    def _on_estimate(self, msg: PoseEstimate) -> None:
+        if msg.assigned_worker != self.worker or (self.run_id and msg.run_id != self.run_id):
+            return
+        with self.lock:
+            if self.holding.get(msg.trial_id) == msg.attempt:
+                return  # the same dispatch seen twice
+            self.holding[msg.trial_id] = msg.attempt
+        self.jobs.put(msg)
+
+    def _heartbeat(self) -> None:
+        msg = WorkerStatus()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.worker, msg.incarnation, msg.host = self.worker, self.incarnation, socket.gethostname()
+        msg.grippers, msg.capacity = self.grippers, self.capacity
+        with self.lock:
+            msg.in_flight = sorted(self.holding)
+        self.pub_status.publish(msg)
+
+    def _runner(self, gripper: str) -> TrialRunner:
+        if gripper not in self.runners:
+            self.runners[gripper] = TrialRunner(self.dataset, gripper)
+        return self.runners[gripper]
+
+    def _work(self) -> None:
+        while True:
+            msg = self.jobs.get()
+            if msg is None:
+                return
+            for gripper in msg.grippers:
+                result = self._run_trial(msg, gripper)
+                self._wait_for_subscribers()
+                self.pub_results.publish(result)
+            with self.lock:
+                if self.holding.get(msg.trial_id) == msg.attempt:
+                    del self.holding[msg.trial_id]
+
+    def _wait_for_subscribers(self, timeout_s: float = 30.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        while self.pub_results.get_subscription_count() < self.min_result_subscribers:
+            if time.monotonic() > deadline:
+                self.get_logger().warning("publishing results before every subscriber matched")
+                return
+            time.sleep(0.02)
+
+    def _run_trial(self, msg: PoseEstimate, gripper: str) -> GraspTrialResult:
+        out = GraspTrialResult()
+        out.header.frame_id = "sim_world"
+        out.run_id, out.pose_pair_id, out.seq = msg.run_id, msg.trial_id, msg.seq
+        out.trial_id = f"{msg.trial_id}/{gripper}"
+        out.worker, out.estimator, out.dataset = self.worker, msg.estimator, msg.dataset
+        out.scene_id, out.im_id, out.obj_id, out.gt_id = msg.scene_id, msg.im_id, msg.obj_id, msg.gt_id
+        out.gripper = gripper
+        out.pose_pair = msg
+        try:
+            if gripper not in self.grippers:
+                raise InputError(f"worker {self.worker} does not run gripper {gripper!r}")
+            outcome: TrialOutcome = self._runner(gripper).run(
+                int(msg.obj_id), pose_to_T(msg.ground_truth), pose_to_T(msg.estimate),
+                record_motion_hz=self.motion_hz)
+        except Exception as exc:  # one bad trial must not stop the worker; it is reported
+            out.status, out.error = GraspTrialResult.STATUS_ERROR, f"{type(exc).__name__}: {exc}"
+            self.get_logger().error(f"{out.trial_id}: {out.error}\n{traceback.format_exc()}")
+            out.header.stamp = self.get_clock().now().to_msg()
+            return out
+        out.status = GraspTrialResult.STATUS_OK
+        out.success = bool(outcome.success)
+        out.fail_stage = outcome.fail_stage or ""
+        out.final_deviation = float(outcome.final_dev_m)
+        out.distance_reference = float(outcome.distance_ref_m)
+        out.distance_final = float(outcome.distance_final_m)
+        out.planned_hand_pose = T_to_pose(outcome.T_plan)
+        out.final_object_pose = T_to_pose(outcome.final_object_pose)
+        out.sim_time, out.wall_time = float(outcome.sim_time_s), float(outcome.wall_time_s)
+        out.header.stamp = self.get_clock().now().to_msg()
+        self.trials_run += 1
+        if self.motion is not None:
+            self.motion.publish_trial(out, outcome, self._runner(gripper), int(msg.obj_id))
+        return out
+
+    def stop(self) -> None:
+        self.jobs.put(None)
+        self.thread.join(timeout=30)
+
+
+def main(argv: list[str] | None = None) -> int:
+    rclpy.init(args=argv)
+    try:
+        node = SimWorkerNode()
+    except InputError as exc:
+        print(f"grasp_eval_sim_worker: error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = rclpy.executors.SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        if rclpy.ok():  # after a signal the context is already shut down
+            node.pub_results.wait_for_all_acked(rclpy.duration.Duration(seconds=2))
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,126 @@
+"""Grasp plans: reference grasps and the estimate's deviation applied to them (paper eqs. 1-4).
+
+Frames: {W} the camera (the dataset's shared world of one image), {O} the object model,
+{S} the sim world, {H} the hand (origin at the flange, +z the approach direction, fingers
+closing along y). C = S-from-O is the object's canonical resting pose in the sim.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from pose_estimate_bridge.errors import InputError
+from pose_estimate_bridge.se3 import inv_T, make_T
+
+from . import config
+
+
+@dataclass(frozen=True)
+class ReferenceGrasp:
+    """A hand-crafted grasp of one object by one gripper, at zero pose error."""
+
+    obj_id: int
+    gripper: str
+    T_obj_hand: np.ndarray  # O-from-H: hand base pose in the object's model frame
+    standoff: float  # m, pre-grasp distance back along the approach direction
+    close_ctrl: float | None  # actuator command for Stage II (None: the gripper's default)
+    lift: float  # m, Stage III lift along the sim world's +z
+
+    def hand_in_sim(self, C: np.ndarray) -> np.ndarray:
+        """T_hand_ref = C @ O-from-H: the reference grasp's hand pose in the sim world."""
+        return C @ self.T_obj_hand
+
+
+def hand_frame(approach: Any, closing: Any) -> np.ndarray:
+    """Rotation whose z is the approach direction and y the finger closing axis."""
+    z = np.asarray(approach, dtype=float)
+    z = z / np.linalg.norm(z)
+    y = np.asarray(closing, dtype=float)
+    y = y - z * (y @ z)  # tolerate a slightly non-orthogonal closing axis
+    if np.linalg.norm(y) < 1e-6:
+        raise ValueError("closing axis parallel to the approach direction")
+    y /= np.linalg.norm(y)
+    return np.column_stack([np.cross(y, z), y, z])
+
+
+def load_reference_grasps(dataset: str, tcp_offsets: dict[str, float]) -> dict[tuple[int, str], ReferenceGrasp]:
+    """All reference grasps of a dataset (reference_grasps/<dataset>.yaml).
+
+    Each entry gives the grasp centre (between the fingers, mm, model frame), the approach
+    direction and the closing axis (model frame); the hand base then sits ``tcp_offset``
+    back along the approach from the grasp centre.
+    """
+    path = config.dataset_file("reference_grasps", dataset)
+    data = config.load_yaml(path)
+    out: dict[tuple[int, str], ReferenceGrasp] = {}
+    for key, per_gripper in (data.get("grasps") or {}).items():
+        for gripper, g in (per_gripper or {}).items():
+            if gripper not in config.GRIPPERS:
+                raise InputError(f"object {key}: unknown gripper {gripper!r}", source=path)
+            if gripper not in tcp_offsets:
+                continue
+            try:
+                R = hand_frame(g["approach"], g["closing"])
+                tcp = np.asarray(g["tcp_mm"], dtype=float) / 1000.0
+                offset = float(g.get("tcp_offset_m", tcp_offsets[gripper]))
+                out[(int(key), gripper)] = ReferenceGrasp(
+                    obj_id=int(key), gripper=gripper, T_obj_hand=make_T(R, tcp - offset * R[:, 2]),
+                    standoff=float(g["standoff_mm"]) / 1000.0,
+                    close_ctrl=None if g.get("close") is None else float(g["close"]),
+                    lift=float(g["lift_mm"]) / 1000.0)
+            except (KeyError, TypeError, ValueError) as exc:
+                raise InputError(f"object {key}, gripper {gripper}: bad reference grasp ({exc})",
+                                 source=path) from None
+    return out
+
+
+# --- the paper's equations 1-4 ----------------------------------------------------------
+
+def delta_world(T_gt: np.ndarray, T_est: np.ndarray) -> np.ndarray:
+    """Eq. 1: the estimate's deviation in the camera frame, T_est @ inv(T_gt)."""
+    return np.asarray(T_est, float) @ inv_T(T_gt)
+
+
+def delta_object(T_gt: np.ndarray, T_est: np.ndarray) -> np.ndarray:
+    """Eq. 2: the deviation in the GT object frame, inv(T_gt) @ delta_world @ T_gt."""
+    return inv_T(T_gt) @ delta_world(T_gt, T_est) @ np.asarray(T_gt, float)
+
+
+def delta_sim(delta_obj: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Eq. 3: the deviation moved into the sim world through C = S-from-O."""
+    return np.asarray(C, float) @ delta_obj @ inv_T(C)
+
+
+def planned_hand_pose(T_gt: np.ndarray, T_est: np.ndarray, C: np.ndarray,
+                      T_hand_ref: np.ndarray) -> np.ndarray:
+    """Eq. 4: T_plan = delta_sim @ T_hand_ref."""
+    return delta_sim(delta_object(T_gt, T_est), C) @ np.asarray(T_hand_ref, float)
+
+
+@dataclass(frozen=True)
+class GraspPlan:
+    """The hand-base waypoints of one trial in the sim world (all passed through eq. 4)."""
+
+    start: np.ndarray  # Stage 0: clear of everything, back along the approach
+    pregrasp: np.ndarray  # Stage I, first target
+    grasp: np.ndarray  # Stage I, second target (= T_plan)
+    lift: np.ndarray  # Stage III target
+    reference_grasp: np.ndarray  # T_hand_ref (zero error)
+
+
+def back_off(T_hand: np.ndarray, distance: float) -> np.ndarray:
+    """The hand pose moved ``distance`` back along its own approach axis (-z of {H})."""
+    return T_hand @ make_T(np.eye(3), [0.0, 0.0, -distance])
+
+
+def make_plan(ref: ReferenceGrasp, C: np.ndarray, T_gt: np.ndarray, T_est: np.ndarray,
+              clearance: float) -> GraspPlan:
+    """Reference waypoints, each mapped by the estimate's deviation (eq. 3) as in eq. 4."""
+    d = delta_sim(delta_object(T_gt, T_est), C)
+    hand_ref = ref.hand_in_sim(C)
+    lift_ref = make_T(np.eye(3), [0.0, 0.0, ref.lift]) @ hand_ref
+    return GraspPlan(start=d @ back_off(hand_ref, ref.standoff + clearance),
+                     pregrasp=d @ back_off(hand_ref, ref.standoff), grasp=d @ hand_ref,
+                     lift=d @ lift_ref, reference_grasp=hand_ref)

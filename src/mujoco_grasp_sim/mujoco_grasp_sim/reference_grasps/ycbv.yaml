@@ -1,0 +1,40 @@
+# Reference grasps for the YCB-V study objects, one per (object, gripper), at zero error.
+# All coordinates are in the object's BOP model frame (mm), the object resting at its
+# canonical pose (objects/ycbv.yaml). Per grasp:
+#   tcp_mm:      grasp centre (midway between the fingers' contact areas)
+#   approach:    direction the hand travels on approach (the hand's +z)
+#   closing:     axis along which the fingers close (the hand's y)
+#   standoff_mm: pre-grasp distance back along the approach
+#   close:       Stage II actuator command (omitted: the gripper's full-close command)
+#   lift_mm:     Stage III lift along the sim world's +z
+# The hand base (flange) sits tcp_offset (gripper YAML) back along the approach from tcp.
+# Underactuated hand: the palm stops ~10 mm short of the object (15 mm for the short potted
+# meat can, whose fingertips would otherwise reach the table).
+# Franka Hand: 80 mm stroke, so the box grasps close across the thin side (cracker box:
+# 71.7 mm). The housing is 45 mm behind the pad centres; the reference grasps go deep, the
+# housing stopping a few mm short of the object (cracker box 12 mm, sugar and gelatin box
+# 10 mm, potted meat can 6 mm, soup can, mustard and bleach bottles 4 mm): placement tuned
+# once, for all trials, against the published outcomes (calibration.py, see the report).
+dataset: ycbv
+grasps:
+  2:   # cracker box 71.7 (x) x 164 (y) x 213.5 (z) mm, upright
+    parallel:      {tcp_mm: [0, 0, 82], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
+    underactuated: {tcp_mm: [0, 0, 82], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
+  3:   # sugar box 49.5 x 94 x 176 mm, upright
+    parallel:      {tcp_mm: [0, 0, 53], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
+    underactuated: {tcp_mm: [0, 0, 53], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
+  4:   # tomato soup can d 68 x 102 mm, upright
+    parallel:      {tcp_mm: [0, 0, 10], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
+    underactuated: {tcp_mm: [0, 0, 16], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
+  5:   # mustard bottle 97 x 67 x 191 mm, upright: side grasp across its 67 mm depth
+    parallel:      {tcp_mm: [8, 0, -10], approach: [-1, 0, 0], closing: [0, 1, 0], standoff_mm: 60, lift_mm: 100}
+    underactuated: {tcp_mm: [14, 0, -10], approach: [-1, 0, 0], closing: [0, 1, 0], standoff_mm: 60, lift_mm: 100}
+  8:   # gelatin box 89 x 101 x 30 mm, standing on its 89 x 30 edge (model y up)
+    parallel:      {tcp_mm: [0, 16, 0], approach: [0, -1, 0], closing: [0, 0, 1], standoff_mm: 60, lift_mm: 100}
+    underactuated: {tcp_mm: [0, 16, 0], approach: [0, -1, 0], closing: [0, 0, 1], standoff_mm: 60, lift_mm: 100}
+  9:   # potted meat can 102 x 60 x 84 mm, upright: across its 60 mm depth
+    parallel:      {tcp_mm: [0, 0, 3], approach: [0, 0, -1], closing: [0, 1, 0], standoff_mm: 60, lift_mm: 100}
+    underactuated: {tcp_mm: [0, 0, 17], approach: [0, 0, -1], closing: [0, 1, 0], standoff_mm: 60, lift_mm: 100}
+  12:  # bleach cleanser 102 x 68 x 251 mm, upright: side grasp across its 68 mm depth
+    parallel:      {tcp_mm: [10, 0, -20], approach: [-1, 0, 0], closing: [0, 1, 0], standoff_mm: 60, lift_mm: 100}
+    underactuated: {tcp_mm: [16, 0, -20], approach: [-1, 0, 0], closing: [0, 1, 0], standoff_mm: 60, lift_mm: 100}

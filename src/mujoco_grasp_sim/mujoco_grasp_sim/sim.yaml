@@ -1,0 +1,41 @@
+# Physics options and trial settings shared by every object and gripper.
+# Sources: /work/shared/ENVIRONMENT.md (measured: MuJoCo's default pyramidal cone with
+# impratio 1 lets a held object creep out of the pads in ~11 s; elliptic cones with
+# impratio 10-100 reduce the creep below 1 mm; noslip iterations remove it).
+physics:
+  timestep: 0.002          # s; see bench.py (dt vs dt/2 agreement) and the report
+  integrator: implicitfast # stable with stiff actuator damping; cheap
+  cone: elliptic
+  impratio: 10
+  noslip_iterations: 2
+  iterations: 50
+  ls_iterations: 20
+  gravity: [0.0, 0.0, -9.81]
+table:
+  # The table is the plane z = 0 of the sim world; wood/laminate on cardboard or plastic.
+  friction: [0.5, 0.005, 0.0001]
+hand_base:
+  # The hand base follows a mocap body through a weld equality (open-loop pose control);
+  # every hand body has gravcomp = 1 so gravity does not pull it off the planned path.
+  weld_solref: [0.004, 1.0]
+trial:
+  stage0_clearance_m: 0.10   # Stage 0 pose: pre-grasp moved back this much along the approach
+  stage0_settle_s: 0.3       # object settles on the table, hand open, before Stage I
+  stage1_to_pregrasp_s: 0.8  # Stage I: Stage-0 pose -> pre-grasp (min-jerk)
+  stage1_to_grasp_s: 1.2     # Stage I: pre-grasp -> grasp (min-jerk)
+  stage2_close_s: 1.0        # Stage II: fixed closing time (deterministic)
+  stage3_lift_s: 1.5         # Stage III: lift (min-jerk)
+  hold_s: 15.0               # the paper: success is judged 15 s after Stage III
+  success_tolerance_m: 0.05  # the paper: |d_final - d_ref| <= 5 cm
+  # approach_collision: before Stage II the object moved (or turned) more than this, or the
+  # hand pushed on the object or the table harder than approach_push_force_n. Calibrated
+  # against the published outcomes (calibration.py): the authors' parallel-gripper results
+  # fail sharply once a finger would land on the object, which a hard "collision = failure"
+  # rule reproduces better (per-trial agreement 0.74 -> 0.78 on the parallel subsample)
+  # than letting the fingers shove the object into the grasp.
+  approach_object_shift_m: 0.003
+  approach_object_turn_deg: 3.0
+  approach_push_force_n: 5.0
+  # true: the trial fails and stops at the end of Stage I (a real controller would abort);
+  # false: label only, the trial runs on and the paper's distance test alone decides.
+  approach_collision_is_failure: true

@@ -1,0 +1,437 @@
+"""One grasp trial, the paper's way (Sec. III-B): an open-loop plan from an estimate.
+
+The object rests at its canonical pose C; the estimate's deviation from the ground truth
+is moved into the sim world (eqs. 1-3) and applied to the reference grasp (eq. 4). Then:
+Stage 0 the hand waits clear of everything, back along the planned approach; Stage I it
+moves to the pre-grasp pose and on to the grasp pose (min-jerk, open loop); Stage II the
+single actuator closes for a fixed time; Stage III the hand lifts; then it holds still for
+15 s. Success: after the hold, |dist(hand base, object centroid) - reference distance| is
+within 5 cm and the object is well above the table (centroid above its rest height plus
+half the lift).
+
+Failure stages (the first one that explains the failure):
+- ``approach_collision``: before Stage II the object was pushed (shifted or turned beyond
+  sim.yaml's thresholds) or the hand pressed on it or on the table (> 30 N); the trial still runs to the end
+  (deterministically), only the label is decided here;
+- ``nothing_grasped``: no finger touches the object after Stage II, or the lift left it on
+  the table;
+- ``slipped_on_lift``: held at first but out of tolerance at the end of Stage III;
+- ``dropped_during_hold``: fine after the lift, out of tolerance after the hold.
+A trial that fails is stopped early once the object is back on the table (the hand cannot
+pick it up again open-loop); ``sim_time_s`` says how far it ran.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from pose_estimate_bridge.errors import InputError
+from pose_estimate_bridge.se3 import make_T, rotation_angle
+
+from . import config as cfg
+from .config import GRIPPERS
+from .objects import ObjectModel, build_object_model, object_params
+from .plan import GraspPlan, ReferenceGrasp, load_reference_grasps, make_plan
+from .scene import Scene, build_scene
+
+__all__ = ["GRIPPERS", "TrialOutcome", "TrialRunner", "FAIL_STAGES"]
+
+FAIL_STAGES = ("approach_collision", "nothing_grasped", "slipped_on_lift", "dropped_during_hold")
+MOTION_CHUNK_S = 0.01  # mocap target update interval while the hand moves
+HOLD_CHUNK_S = 0.25  # check interval during the hold
+PUSH_FORCE_N = 30.0  # hand-on-object/table normal force before closing: an approach collision
+
+
+@dataclass
+class TrialOutcome:
+    """Result of one trial. Poses are sim-world-from-body 4x4 matrices in metres."""
+
+    success: bool
+    fail_stage: str | None
+    final_dev_m: float
+    distance_ref_m: float
+    distance_final_m: float
+    T_plan: np.ndarray
+    final_object_pose: np.ndarray
+    sim_time_s: float
+    wall_time_s: float
+    stage_times: dict[str, float]
+    approach_collision: bool = False
+    finger_contact: bool = False
+    object_height_m: float = 0.0  # centroid above its rest height at the end
+    step_wall_s: float = 0.0  # part of wall_time_s spent inside mj_step
+    motion: list[tuple[float, dict[str, np.ndarray]]] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe dict (matrices as nested lists)."""
+        out = asdict(self)
+        out["T_plan"] = np.asarray(self.T_plan).tolist()
+        out["final_object_pose"] = np.asarray(self.final_object_pose).tolist()
+        out["motion"] = [{"t": t, "poses": {k: np.asarray(v).tolist() for k, v in poses.items()}}
+                         for t, poses in self.motion]
+        for key in ("final_dev_m", "distance_ref_m", "distance_final_m", "sim_time_s",
+                    "wall_time_s", "object_height_m", "step_wall_s"):
+            out[key] = float(out[key])
+        out["stage_times"] = {k: float(v) for k, v in self.stage_times.items()}
+        return out
+
+
+def wxyz(R: np.ndarray) -> np.ndarray:
+    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    return np.array([w, x, y, z])
+
+
+def min_jerk(tau: np.ndarray) -> np.ndarray:
+    """Min-jerk profile s(tau), tau in [0, 1]: zero velocity and acceleration at both ends."""
+    tau = np.clip(tau, 0.0, 1.0)
+    return tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau ** 2)
+
+
+def segment(T0: np.ndarray, T1: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """n poses (positions, wxyz quaternions) along a min-jerk path from T0 to T1, ending at T1."""
+    s = min_jerk(np.arange(1, n + 1) / n)
+    pos = T0[:3, 3] + s[:, None] * (T1[:3, 3] - T0[:3, 3])
+    rots = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([T0[:3, :3], T1[:3, :3]])))(s)
+    q = rots.as_quat()  # x y z w
+    return pos, np.column_stack([q[:, 3], q[:, :3]])
+
+
+class _Sim:
+    """Stepping helpers around one MjData for one trial."""
+
+    def __init__(self, scene: Scene, data: mujoco.MjData, record_hz: float) -> None:
+        self.scene, self.model, self.data = scene, scene.model, data
+        self.dt = scene.model.opt.timestep
+        self.record_dt = 1.0 / record_hz if record_hz > 0 else 0.0
+        self.next_frame = 0.0
+        self.step_wall = 0.0  # wall time spent inside mj_step (for the overhead benchmark)
+        self.motion: list[tuple[float, dict[str, np.ndarray]]] = []
+        self.record_bodies = ["object", scene.gripper.base_body, *scene.gripper.finger_bodies]
+        self.record_ids = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, b)
+                           for b in self.record_bodies]
+        if self.record_dt:
+            self.record()
+
+    def steps(self, seconds: float) -> int:
+        return max(1, int(round(seconds / self.dt)))
+
+    def set_target(self, pos: np.ndarray, quat: np.ndarray) -> None:
+        self.data.mocap_pos[self.scene.mocap_id] = pos
+        self.data.mocap_quat[self.scene.mocap_id] = quat
+
+    def step(self, n: int) -> None:
+        t0 = time.perf_counter()
+        mujoco.mj_step(self.model, self.data, nstep=n)
+        self.step_wall += time.perf_counter() - t0
+        if self.record_dt and self.data.time + 1e-9 >= self.next_frame:
+            self.record()
+
+    def record(self) -> None:
+        poses = {name: make_T(self.data.xmat[i].reshape(3, 3), self.data.xpos[i])
+                 for name, i in zip(self.record_bodies, self.record_ids)}
+        self.motion.append((float(self.data.time), poses))
+        self.next_frame = self.data.time + self.record_dt
+
+    def move(self, T0: np.ndarray, T1: np.ndarray, seconds: float,
+             check: Callable[[], None] | None = None) -> None:
+        """Drive the hand target along a min-jerk path in MOTION_CHUNK_S pieces."""
+        chunk = self.steps(min(MOTION_CHUNK_S, self.record_dt or MOTION_CHUNK_S))
+        n_chunks = max(1, int(round(self.steps(seconds) / chunk)))
+        pos, quat = segment(T0, T1, n_chunks)
+        for k in range(n_chunks):
+            self.set_target(pos[k], quat[k])
+            self.step(chunk)
+            if check is not None:
+                check()
+
+    def wait(self, seconds: float, chunk_s: float, stop: Callable[[], bool] | None = None) -> bool:
+        """Step with fixed targets; returns True if ``stop`` ended it early."""
+        chunk = self.steps(min(chunk_s, self.record_dt or chunk_s))
+        total = self.steps(seconds)
+        done = 0
+        while done < total:
+            n = min(chunk, total - done)
+            self.step(n)
+            done += n
+            if stop is not None and stop():
+                return True
+        return False
+
+    # --- observations ---------------------------------------------------------------
+    def object_pose(self) -> np.ndarray:
+        i = self.scene.object_body
+        return make_T(self.data.xmat[i].reshape(3, 3), self.data.xpos[i])
+
+    def object_centroid(self) -> np.ndarray:
+        return self.data.xipos[self.scene.object_body].copy()
+
+    def hand_position(self) -> np.ndarray:
+        return self.data.xpos[self.scene.hand_body].copy()
+
+    def contact_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        n = self.data.ncon
+        c = self.data.contact
+        return np.asarray(c.geom1[:n]), np.asarray(c.geom2[:n])
+
+    def finger_touches_object(self) -> bool:
+        g1, g2 = self.contact_pairs()
+        s = self.scene
+        return bool(np.any((np.isin(g1, s.finger_geoms) & np.isin(g2, s.object_geoms))
+                           | (np.isin(g2, s.finger_geoms) & np.isin(g1, s.object_geoms))))
+
+    def hand_push_force(self) -> float:
+        """Total normal force (N) of the hand on the table and the object right now."""
+        g1, g2 = self.contact_pairs()
+        s = self.scene
+        other = np.append(s.object_geoms, s.table_geom)
+        idx = np.flatnonzero((np.isin(g1, other) & np.isin(g2, s.hand_geoms))
+                             | (np.isin(g2, other) & np.isin(g1, s.hand_geoms)))
+        force = np.zeros(6)
+        total = 0.0
+        for i in idx:
+            mujoco.mj_contactForce(self.model, self.data, int(i), force)
+            total += abs(force[0])
+        return total
+
+
+class TrialRunner:
+    """Runs trials for one gripper; compiled models are cached per object.
+
+    ``dataset`` is a ``pose_estimate_bridge.bop.BopDataset`` (meshes in mm). Without one,
+    ``config["meshes"]`` maps obj_id to a trimesh in mm. Other ``config`` keys (all
+    optional): ``dataset`` (parameter set name, default the dataset's name or "ycbv"),
+    ``sim`` (overrides of sim.yaml), ``gripper`` (overrides of the gripper YAML),
+    ``objects`` ({obj_id: overrides of objects/<dataset>.yaml}), ``cache_dir``,
+    ``reference_grasps`` ({(obj_id, gripper): ReferenceGrasp} replacing the YAML ones).
+    """
+
+    def __init__(self, dataset: Any | None, gripper: str, *, config: dict[str, Any] | None = None) -> None:
+        self.gripper = config_check(gripper)
+        self.dataset = dataset
+        self.config = dict(config or {})
+        self.params_name = param_set_name(self.config.get("dataset") or getattr(dataset, "name", None))
+        self.sim = cfg.sim_config(self.config.get("sim"))
+        gp = cfg.gripper_params(gripper, self.config.get("gripper"))
+        self._refs = load_reference_grasps(self.params_name, {gripper: float(gp["tcp_offset_m"])})
+        self._refs.update(self.config.get("reference_grasps") or {})
+        self._scenes: dict[int, tuple[Scene, mujoco.MjData]] = {}
+
+    # --- models ---------------------------------------------------------------------
+    def reference_grasp(self, obj_id: int) -> ReferenceGrasp:
+        ref = self._refs.get((int(obj_id), self.gripper))
+        if ref is None:
+            known = sorted(k for k, g in self._refs if g == self.gripper)
+            raise InputError(f"object {obj_id} has no reference grasp for the {self.gripper} "
+                             f"gripper in dataset {self.params_name!r} (objects with one: "
+                             f"{', '.join(map(str, known)) or 'none'})")
+        return ref
+
+    def object_model(self, obj_id: int) -> ObjectModel:
+        params = object_params(self.params_name, int(obj_id))
+        params = cfg.deep_update(params, (self.config.get("objects") or {}).get(int(obj_id)))
+        meshes = self.config.get("meshes") or {}
+        if int(obj_id) in meshes:
+            mesh = meshes[int(obj_id)]
+        elif self.dataset is not None:
+            mesh = self.dataset.model_mesh(int(obj_id))
+        else:
+            raise InputError(f"object {obj_id}: no dataset and no mesh given")
+        return build_object_model(mesh, int(obj_id), params, self.config.get("cache_dir"))
+
+    def scene(self, obj_id: int) -> tuple[Scene, mujoco.MjData]:
+        """Compiled model and data for one object (built once, then cached)."""
+        obj_id = int(obj_id)
+        if obj_id not in self._scenes:
+            self.reference_grasp(obj_id)  # fail fast, before the expensive build
+            scene = build_scene(self.object_model(obj_id), self.gripper, self.sim,
+                                self.config.get("gripper"))
+            self._scenes[obj_id] = (scene, mujoco.MjData(scene.model))
+        return self._scenes[obj_id]
+
+    def geometry(self, obj_id: int) -> dict[str, list[dict[str, Any]]]:
+        """Geoms per body (object, hand base, finger links) for visualisation."""
+        from .scene import visual_geometry
+
+        return visual_geometry(self.scene(obj_id)[0])
+
+    # --- a trial --------------------------------------------------------------------
+    def run(self, obj_id: int, T_gt: np.ndarray, T_est: np.ndarray, *,
+            record_motion_hz: float = 0.0,
+            stage_hook: Callable[[str, mujoco.MjModel, mujoco.MjData], None] | None = None) -> TrialOutcome:
+        """One trial for an estimate T_est of an object whose true pose is T_gt (camera frame, m).
+
+        ``stage_hook(stage, model, data)``, if given, is called at the end of every stage
+        (used for rendering); it must not change ``data``.
+        """
+        hook = stage_hook or (lambda *_: None)
+        T_gt, T_est = check_pose(T_gt, "T_gt"), check_pose(T_est, "T_est")
+        wall0 = time.perf_counter()
+        ref = self.reference_grasp(obj_id)
+        scene, data = self.scene(obj_id)
+        tr = self.sim["trial"]
+        C = scene.obj.canonical_pose
+        plan = make_plan(ref, C, T_gt, T_est, float(tr["stage0_clearance_m"]))
+        close_ctrl = scene.gripper.close_ctrl if ref.close_ctrl is None else ref.close_ctrl
+        self._reset(scene, data, plan)
+        sim = _Sim(scene, data, record_motion_hz)
+        rest = scene.obj.rest_height
+        com_ref = (C @ np.append(scene.obj.com, 1.0))[:3]
+        d_ref = float(np.linalg.norm(plan.reference_grasp[:3, 3] - com_ref))
+        stage_times: dict[str, float] = {}
+
+        # Stage 0: hand open and clear; the object settles on the table.
+        sim.wait(float(tr["stage0_settle_s"]), MOTION_CHUNK_S)
+        stage_times["stage0"] = data.time
+        hook("stage0", scene.model, data)
+        T_obj0 = sim.object_pose()
+        shift_max, turn_max = float(tr["approach_object_shift_m"]), np.radians(float(tr["approach_object_turn_deg"]))
+        collided = [False]
+        push_max = float(tr.get("approach_push_force_n", PUSH_FORCE_N))
+
+        def check_approach() -> None:
+            if collided[0]:
+                return
+            T = sim.object_pose()
+            if (np.linalg.norm(T[:3, 3] - T_obj0[:3, 3]) > shift_max
+                    or rotation_angle(T_obj0[:3, :3].T @ T[:3, :3]) > turn_max
+                    or sim.hand_push_force() > push_max):
+                collided[0] = True
+
+        # Stage I: to the pre-grasp pose, then to the grasp pose (T_plan).
+        sim.move(plan.start, plan.pregrasp, float(tr["stage1_to_pregrasp_s"]), check_approach)
+        hook("pregrasp", scene.model, data)
+        sim.move(plan.pregrasp, plan.grasp, float(tr["stage1_to_grasp_s"]), check_approach)
+        stage_times["stage1"] = data.time
+        hook("stage1", scene.model, data)
+        if collided[0] and bool(tr.get("approach_collision_is_failure", False)):
+            # The plan hit the object or the table: a real controller would abort here.
+            d_now = float(np.linalg.norm(sim.hand_position() - sim.object_centroid()))
+            return TrialOutcome(
+                success=False, fail_stage="approach_collision", final_dev_m=abs(d_now - d_ref),
+                distance_ref_m=d_ref, distance_final_m=d_now, T_plan=plan.grasp,
+                final_object_pose=sim.object_pose(), sim_time_s=float(data.time),
+                wall_time_s=time.perf_counter() - wall0, stage_times=stage_times,
+                approach_collision=True, finger_contact=sim.finger_touches_object(),
+                object_height_m=float(sim.object_centroid()[2] - rest),
+                step_wall_s=sim.step_wall, motion=sim.motion)
+
+        # Stage II: ramp the command to "closed" over the first 30%, then let the fingers settle.
+        t_close = float(tr["stage2_close_s"])
+        ramp_steps = sim.steps(0.3 * t_close)
+        open_ctrl = scene.gripper.open_ctrl
+        chunk = max(1, sim.steps(MOTION_CHUNK_S))
+        for k in range(0, ramp_steps, chunk):
+            data.ctrl[scene.actuator] = open_ctrl + (close_ctrl - open_ctrl) * min(1.0, (k + chunk) / ramp_steps)
+            sim.step(chunk)
+        data.ctrl[scene.actuator] = close_ctrl
+        sim.wait(0.7 * t_close, MOTION_CHUNK_S)
+        check_approach_done = collided[0]
+        touching = sim.finger_touches_object()
+        stage_times["stage2"] = data.time
+        hook("stage2", scene.model, data)
+
+        # Stage III: lift.
+        sim.move(plan.grasp, plan.lift, float(tr["stage3_lift_s"]))
+        stage_times["stage3"] = data.time
+        hook("stage3", scene.model, data)
+        lift_ok, lift_height = self._judge(sim, d_ref, rest, ref.lift)
+
+        # Hold 15 s; stop early once the object is back on the table (no way to recover).
+        on_table = lambda: sim.object_centroid()[2] < rest + 0.01  # noqa: E731
+        sim.wait(float(tr["hold_s"]), HOLD_CHUNK_S, on_table)
+        stage_times["hold"] = data.time
+        hook("hold", scene.model, data)
+        success, _ = self._judge(sim, d_ref, rest, ref.lift)
+        d_final = float(np.linalg.norm(sim.hand_position() - sim.object_centroid()))
+
+        fail_stage = None
+        if not success:
+            if check_approach_done:
+                fail_stage = "approach_collision"
+            elif not touching or lift_height < 0.1 * ref.lift:
+                fail_stage = "nothing_grasped"
+            elif not lift_ok:
+                fail_stage = "slipped_on_lift"
+            else:
+                fail_stage = "dropped_during_hold"
+        return TrialOutcome(
+            success=bool(success), fail_stage=fail_stage, final_dev_m=abs(d_final - d_ref),
+            distance_ref_m=d_ref, distance_final_m=d_final, T_plan=plan.grasp,
+            final_object_pose=sim.object_pose(), sim_time_s=float(data.time),
+            wall_time_s=time.perf_counter() - wall0, stage_times=stage_times,
+            approach_collision=check_approach_done, finger_contact=touching,
+            object_height_m=float(sim.object_centroid()[2] - rest), step_wall_s=sim.step_wall,
+            motion=sim.motion)
+
+    def _judge(self, sim: _Sim, d_ref: float, rest: float, lift: float) -> tuple[bool, float]:
+        """The paper's success test at this instant, and the centroid's height above rest."""
+        tol = float(self.sim["trial"]["success_tolerance_m"])
+        com = sim.object_centroid()
+        dev = abs(float(np.linalg.norm(sim.hand_position() - com)) - d_ref)
+        height = float(com[2] - rest)
+        return bool(dev <= tol and height > 0.5 * lift), height
+
+    def _reset(self, scene: Scene, data: mujoco.MjData, plan: GraspPlan) -> None:
+        """Object at C, hand open at the Stage-0 pose, everything at rest."""
+        model = scene.model
+        mujoco.mj_resetData(model, data)
+        C = scene.obj.canonical_pose
+        data.qpos[scene.object_qpos:scene.object_qpos + 3] = C[:3, 3]
+        data.qpos[scene.object_qpos + 3:scene.object_qpos + 7] = wxyz(C[:3, :3])
+        data.qpos[scene.hand_qpos:scene.hand_qpos + 3] = plan.start[:3, 3]
+        data.qpos[scene.hand_qpos + 3:scene.hand_qpos + 7] = wxyz(plan.start[:3, :3])
+        data.mocap_pos[scene.mocap_id] = plan.start[:3, 3]
+        data.mocap_quat[scene.mocap_id] = wxyz(plan.start[:3, :3])
+        g = scene.gripper
+        if g.name == "parallel":  # start with the fingers at the commanded opening
+            for j in g.joints:
+                jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+                data.qpos[model.jnt_qposadr[jid]] = g.open_ctrl / 2.0
+        else:  # fingers at their open stops, where the preloaded springs hold them
+            for j in g.joints:
+                jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+                data.qpos[model.jnt_qposadr[jid]] = model.jnt_range[jid][0]
+        data.ctrl[scene.actuator] = g.open_ctrl
+        mujoco.mj_forward(model, data)
+
+
+def config_check(gripper: str) -> str:
+    return cfg.check_gripper(gripper)
+
+
+def param_set_name(name: str | None) -> str:
+    """Which parameter set (objects/ and reference_grasps/ YAML) a dataset name uses."""
+    if not name:
+        return "ycbv"
+    known = {p.stem for p in (cfg.PACKAGE_DIR / "objects").glob("*.yaml")}
+    if name in known:
+        return name
+    for k in sorted(known):  # e.g. a demo dataset "ycbv_demo" uses the ycbv parameters
+        if k in str(name).lower():
+            return k
+    raise InputError(f"no simulator parameters for dataset {name!r} (known: {', '.join(sorted(known))})")
+
+
+def check_pose(T: Any, what: str) -> np.ndarray:
+    """A finite 4x4 rigid transform (rotation orthonormal within 1e-3), else InputError."""
+    try:
+        T = np.asarray(T, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{what}: not a numeric 4x4 matrix") from None
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise InputError(f"{what}: expected a finite 4x4 matrix, got shape {T.shape}")
+    R = T[:3, :3]
+    if np.abs(R @ R.T - np.eye(3)).max() > 1e-3 or np.linalg.det(R) < 0:
+        raise InputError(f"{what}: the rotation part is not a rotation matrix")
+    return T
+
+
+def load_config_file(path: Path) -> dict[str, Any]:
+    """Optional YAML file of TrialRunner config overrides (sim/gripper/objects)."""
+    return cfg.load_yaml(path)

@@ -1,0 +1,91 @@
+"""Object models: convex decomposition cache, convex shortcut, mass properties, resting pose."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from mujoco_grasp_sim import objects
+from mujoco_grasp_sim.objects import build_object_model, object_params
+from pose_estimate_bridge.errors import InputError
+
+
+def l_shape_mm() -> trimesh.Trimesh:
+    """A non-convex solid: an L-shaped prism (100 x 60 mm outline, 40 mm thick)."""
+    outline = np.array([[0, 0], [100, 0], [100, 20], [20, 20], [20, 60], [0, 60]], float)
+    n = len(outline)
+    verts = np.vstack([np.column_stack([outline, np.zeros(n)]),
+                       np.column_stack([outline, np.full(n, 40.0)])])
+    faces = [[0, k + 1, k] for k in range(1, n - 1)]  # bottom fan (vertex 0 sees all)
+    faces += [[n, n + k, n + k + 1] for k in range(1, n - 1)]  # top fan
+    for k in range(n):  # side quads
+        j = (k + 1) % n
+        faces += [[k, j, n + j], [k, n + j, n + k]]
+    mesh = trimesh.Trimesh(verts, np.array(faces), process=True)
+    mesh.fix_normals()
+    assert mesh.is_watertight and mesh.volume > 0
+    return mesh
+
+
+def test_decomposition_is_cached_and_not_recomputed(tmp_path, monkeypatch) -> None:
+    calls = []
+    real = objects.run_coacd
+
+    def counting(mesh, params):
+        calls.append(1)
+        return real(mesh, params)
+
+    monkeypatch.setattr(objects, "run_coacd", counting)
+    params = {"mass_kg": 0.2, "coacd": {"threshold": 0.1, "max_convex_hull": 4,
+                                         "preprocess_resolution": 20, "resolution": 500, "seed": 0}}
+    first = build_object_model(l_shape_mm(), 1, params, cache=tmp_path)
+    assert calls == [1]
+    assert len(first.hulls) >= 2
+    assert list((tmp_path / "coacd").glob("*.npz"))
+    second = build_object_model(l_shape_mm(), 1, params, cache=tmp_path)
+    assert calls == [1], "second build must use the cache"
+    for (v1, f1), (v2, f2) in zip(first.hulls, second.hulls):
+        np.testing.assert_array_equal(v1, v2)
+        np.testing.assert_array_equal(f1, f2)
+    # other settings: another key, a new decomposition
+    params["coacd"]["threshold"] = 0.2
+    build_object_model(l_shape_mm(), 1, params, cache=tmp_path)
+    assert calls == [1, 1]
+
+
+def test_convex_mesh_skips_decomposition(tmp_path, monkeypatch) -> None:
+    monkeypatch.setattr(objects, "run_coacd", lambda *a: pytest.fail("coacd called for a box"))
+    model = build_object_model(trimesh.creation.box([50, 80, 120]), 3, {"mass_kg": 0.5}, cache=tmp_path)
+    assert len(model.hulls) == 1
+    assert not list(tmp_path.rglob("*.npz"))
+
+
+def test_mass_properties_of_a_box() -> None:
+    model = build_object_model(trimesh.creation.box([100, 60, 200]), 3, {"mass_kg": 0.6})
+    assert model.mass == pytest.approx(0.6)
+    a, b, c = 0.1, 0.06, 0.2  # metres
+    expected = 0.6 / 12 * np.array([b * b + c * c, a * a + c * c, a * a + b * b])
+    np.testing.assert_allclose(np.diag(model.inertia), expected, rtol=1e-6)
+    # density path: 500 kg/m^3 * 1.2e-3 m^3
+    dense = build_object_model(trimesh.creation.box([100, 60, 200]), 3, {"density_kg_m3": 500.0})
+    assert dense.mass == pytest.approx(0.6)
+
+
+def test_canonical_pose_rests_on_table() -> None:
+    box = trimesh.creation.box([89, 101, 30])
+    model = build_object_model(box, 8, {"mass_kg": 0.1, "canonical_rpy_deg": [90, 0, 0]})
+    C = model.canonical_pose
+    verts = model.visual_vertices @ C[:3, :3].T + C[:3, 3]
+    assert verts[:, 2].min() == pytest.approx(0.0, abs=1e-9)
+    assert model.rest_height == pytest.approx(0.101 / 2)
+    np.testing.assert_allclose(C[:3, :3] @ [0, 1, 0], [0, 0, 1], atol=1e-12)  # model y up
+
+
+def test_ycbv_parameters() -> None:
+    p = object_params("ycbv", 2)
+    assert p["mass_kg"] == pytest.approx(0.411)
+    assert p["priority"] >= 1
+    with pytest.raises(InputError, match="object 99"):
+        object_params("ycbv", 99)
+    with pytest.raises(InputError, match="dataset 'nope'"):
+        object_params("nope", 2)

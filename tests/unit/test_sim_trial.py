@@ -1,0 +1,99 @@
+"""Grasp trials on the demo dataset's YCB-V proxies: reference grasps, errors, determinism."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from mujoco_grasp_sim.trial import GRIPPERS, TrialRunner
+from pose_estimate_bridge.bop import BopDataset
+from pose_estimate_bridge.demo_dataset import make_demo_dataset
+from pose_estimate_bridge.errors import InputError
+from pose_estimate_bridge.se3 import make_T
+
+STUDY = (2, 3, 4, 5, 8, 9, 12)
+# A camera-from-object GT pose as a dataset would have it (metres).
+T_GT = make_T(Rotation.from_euler("xyz", [-120, 10, 35], degrees=True).as_matrix(), [0.04, -0.03, 0.85])
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> BopDataset:
+    root = make_demo_dataset(tmp_path_factory.mktemp("demo"), seed=0)
+    return BopDataset(Path(root))
+
+
+@pytest.fixture(scope="module")
+def runners(dataset, tmp_path_factory) -> dict[str, TrialRunner]:
+    cache = tmp_path_factory.mktemp("cache")
+    return {g: TrialRunner(dataset, g, config={"cache_dir": cache}) for g in GRIPPERS}
+
+
+@pytest.mark.parametrize("gripper", GRIPPERS)
+def test_zero_error_trials_succeed(runners, gripper) -> None:
+    for obj_id in STUDY:
+        out = runners[gripper].run(obj_id, T_GT, T_GT)
+        assert out.success, (gripper, obj_id, out.fail_stage, out.final_dev_m)
+        assert out.fail_stage is None
+        assert out.final_dev_m <= 0.05
+        assert out.object_height_m > 0.05
+        assert out.finger_contact and not out.approach_collision
+        assert out.sim_time_s == pytest.approx(19.8, abs=0.05)  # all stages + 15 s hold
+
+
+def test_gross_sideways_error_grasps_nothing(runners) -> None:
+    # 10 cm off along the soup can's y axis, perpendicular to the closing axis: the fingers
+    # close beside the can.
+    T_est = T_GT @ make_T(np.eye(3), [0.0, 0.10, 0.0])
+    for gripper in GRIPPERS:
+        out = runners[gripper].run(4, T_GT, T_est)
+        assert not out.success
+        assert out.fail_stage == "nothing_grasped", (gripper, out.fail_stage)
+        assert not out.finger_contact
+        # the plan moved 10 cm sideways in the sim world
+        ref = runners[gripper].run(4, T_GT, T_GT)
+        assert np.linalg.norm(out.T_plan[:3, 3] - ref.T_plan[:3, 3]) == pytest.approx(0.10)
+
+
+def test_landing_on_top_is_an_approach_collision(runners) -> None:
+    # 4 cm off along the closing axis: one Franka finger lands on the can's lid.
+    T_est = T_GT @ make_T(np.eye(3), [0.04, 0.0, 0.0])
+    out = runners["parallel"].run(4, T_GT, T_est)
+    assert not out.success
+    assert out.fail_stage == "approach_collision"
+
+
+def test_same_input_same_outcome(runners) -> None:
+    T_est = T_GT @ make_T(Rotation.from_euler("xyz", [4, -3, 6], degrees=True).as_matrix(),
+                          [0.006, -0.004, 0.008])
+    a = runners["underactuated"].run(5, T_GT, T_est)
+    b = runners["underactuated"].run(5, T_GT, T_est)
+    fresh = TrialRunner(runners["underactuated"].dataset, "underactuated",
+                        config=runners["underactuated"].config).run(5, T_GT, T_est)
+    for other in (b, fresh):
+        assert other.success == a.success and other.fail_stage == a.fail_stage
+        assert other.final_dev_m == a.final_dev_m
+        np.testing.assert_array_equal(other.final_object_pose, a.final_object_pose)
+
+
+def test_outcome_json_and_motion(runners) -> None:
+    out = runners["parallel"].run(8, T_GT, T_GT, record_motion_hz=10.0)
+    d = json.loads(json.dumps(out.to_dict()))
+    assert d["success"] is True and len(d["T_plan"]) == 4
+    assert len(out.motion) >= 150  # ~20 s at 10 Hz
+    names = set(out.motion[0][1])
+    assert {"object", "hand", "finger_left", "finger_right"} <= names
+    # the hand really lifted the object: last recorded object pose ~10 cm above the first
+    z0 = out.motion[0][1]["object"][2, 3]
+    assert out.motion[-1][1]["object"][2, 3] - z0 == pytest.approx(0.10, abs=0.02)
+
+
+def test_bad_input_raises_input_error(dataset, runners) -> None:
+    with pytest.raises(InputError, match="unknown gripper 'suction'"):
+        TrialRunner(dataset, "suction")
+    with pytest.raises(InputError, match="object 1 has no reference grasp"):
+        runners["parallel"].run(1, T_GT, T_GT)
+    with pytest.raises(InputError, match="T_est"):
+        runners["parallel"].run(2, T_GT, np.ones((4, 4)))
