@@ -12,7 +12,6 @@ live view and a recorded bag look the same. The server listens on 127.0.0.1 unle
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import threading
 import time
@@ -21,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from grasp_eval import bag as bagmod
-from grasp_eval.recorder import GRASP_EVAL_PATTERNS, GraphTap
+from grasp_eval.recorder import GRASP_EVAL_PATTERNS, GraphTap, spin_until_signalled
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
@@ -139,12 +138,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Relay until SIGINT or SIGTERM."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     patterns = list(args.topics) or list(GRASP_EVAL_PATTERNS)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    stop = False
     try:
         try:
             relay = FoxgloveRelay(args.host, args.port, patterns)
@@ -152,21 +149,9 @@ def run(args: argparse.Namespace) -> int:
             print(f"foxglove_server: error: cannot listen on {args.host}:{args.port}: {exc}",
                   file=sys.stderr)
             return 2
-        wake = relay.node.create_guard_condition(lambda: None)
-
-        def on_signal(signum: int, frame: Any) -> None:
-            nonlocal stop
-            stop = True
-            wake.trigger()
-
-        signal.signal(signal.SIGINT, on_signal)
-        signal.signal(signal.SIGTERM, on_signal)
-        executor = SingleThreadedExecutor()
-        executor.add_node(relay.node)
         # The port line is what scripts (and tests) read to find the server.
         print(f"foxglove_server: listening on {relay.url} (layout: {LAYOUT_PATH})", flush=True)
-        while not stop:
-            executor.spin_once(timeout_sec=0.25)
+        executor = spin_until_signalled(relay.node)
         relay.close()
         executor.shutdown()
     finally:

@@ -264,6 +264,31 @@ def drain(executor: Any, bag: BagWriter, quiet_s: float = 0.2, limit_s: float = 
             return
 
 
+def spin_until_signalled(node: Any) -> Any:
+    """Spin `node` until SIGINT or SIGTERM; returns the executor, for a final drain.
+
+    rclpy must have been initialised without its own signal handlers: a tool that writes a
+    file (bag) or holds a server must close it itself, after the last callback.
+    """
+    from rclpy.executors import SingleThreadedExecutor
+
+    stop = False
+    wake = node.create_guard_condition(lambda: None)
+
+    def on_signal(signum: int, frame: Any) -> None:
+        nonlocal stop
+        stop = True
+        wake.trigger()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    while not stop:
+        executor.spin_once(timeout_sec=0.25)
+    return executor
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bag", required=True, type=Path, help="bag directory to create")
     parser.add_argument("--topics", nargs="*", default=[],
@@ -295,7 +320,6 @@ def _load_run_info(path: Path | None) -> dict:
 def run(args: argparse.Namespace) -> int:
     """Record until SIGINT or SIGTERM; prints the per-topic counts."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     patterns = list(args.topics)
@@ -304,23 +328,10 @@ def run(args: argparse.Namespace) -> int:
     run_info = _load_run_info(args.metadata_json)
     # Our own handlers: the bag must be closed on SIGTERM too, and after the last callback.
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    stop = False
     try:
         recorder = Recorder(args.bag, patterns, run_info, flush_period_s=args.flush_period)
-        wake = recorder.node.create_guard_condition(lambda: None)
-
-        def on_signal(signum: int, frame: Any) -> None:
-            nonlocal stop
-            stop = True
-            wake.trigger()
-
-        signal.signal(signal.SIGINT, on_signal)
-        signal.signal(signal.SIGTERM, on_signal)
-        executor = SingleThreadedExecutor()
-        executor.add_node(recorder.node)
         print(f"recorder: writing {args.bag} ({', '.join(patterns)})", flush=True)
-        while not stop:
-            executor.spin_once(timeout_sec=0.25)
+        executor = spin_until_signalled(recorder.node)
         drain(executor, recorder.bag)
         stats = recorder.close()
         executor.shutdown()

@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 import rclpy
-import rclpy.executors
 from rclpy.node import Node
 
 from grasp_eval_msgs.msg import (EvalSummary, EvalSummaryRow, GraspTrialResult, PoseEstimate,
@@ -29,7 +28,7 @@ from pose_estimate_bridge.errors import InputError
 from pose_estimate_bridge.messages import camera_k_from_msg, pose_pair_from_msg
 from pose_estimate_bridge.ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES,
                                              TOPIC_RUN_STATUS, TOPIC_SUMMARY, TOPIC_TRIAL_METRICS,
-                                             TOPIC_TRIAL_RESULTS)
+                                             TOPIC_TRIAL_RESULTS, run_node)
 from pose_estimate_bridge.trials import TrialRow, TrialsWriter, read_trials
 
 from .aggregate import SummaryRow, summarize
@@ -201,26 +200,15 @@ def summary_row_msg(s: SummaryRow) -> EvalSummaryRow:
 
 
 def main(argv: list[str] | None = None) -> int:
-    rclpy.init(args=argv)
-    try:
-        node = MetricsNode()
-    except InputError as exc:
-        print(f"grasp_eval_metrics: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = rclpy.executors.SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while rclpy.ok() and not (node.finished and node.exit_when_done):
-            executor.spin_once(timeout_sec=0.1)
-        node.pub_summary.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
-        return 0
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        return 130
-    finally:
+    def close(node: MetricsNode) -> None:
         node.writer.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
+
+    def finish(node: MetricsNode) -> None:
+        node.pub_summary.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
+        close(node)
+
+    return run_node(MetricsNode, "grasp_eval_metrics", argv, on_done=finish, on_interrupt=close,
+                    done=lambda node: node.finished and node.exit_when_done)
 
 
 if __name__ == "__main__":

@@ -20,15 +20,13 @@ import time
 import traceback
 import uuid
 
-import rclpy
-import rclpy.executors
 from rclpy.node import Node
 
 from grasp_eval_msgs.msg import GraspTrialResult, PoseEstimate, WorkerStatus
 from pose_estimate_bridge.bop import BopDataset
 from pose_estimate_bridge.errors import InputError
 from pose_estimate_bridge.ros_common import (QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_TRIAL_RESULTS,
-                                             TOPIC_WORKERS, T_to_pose, pose_to_T)
+                                             TOPIC_WORKERS, T_to_pose, pose_to_T, run_node)
 
 from .trial import TrialOutcome, TrialRunner
 
@@ -154,25 +152,8 @@ class SimWorkerNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    rclpy.init(args=argv)
-    try:
-        node = SimWorkerNode()
-    except InputError as exc:
-        print(f"grasp_eval_sim_worker: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = rclpy.executors.SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        if rclpy.ok():  # after a signal the context is already shut down
-            node.pub_results.wait_for_all_acked(rclpy.duration.Duration(seconds=2))
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    # Runs until stopped (SIGINT from the run script); the trial thread is a daemon.
+    return run_node(SimWorkerNode, "grasp_eval_sim_worker", argv)
 
 
 if __name__ == "__main__":

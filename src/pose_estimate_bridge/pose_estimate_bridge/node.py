@@ -15,7 +15,6 @@ import time
 from pathlib import Path
 
 import rclpy
-import rclpy.executors
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 
@@ -33,7 +32,7 @@ from .pose_pairs import camera_k, pose_pair_id, pose_pairs_from_results
 from .markers import ESTIMATE_COLOR, GT_COLOR, camera_marker, display_triangles, mesh_marker
 from .ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_MARKERS,
                          TOPIC_POSE_ESTIMATED, TOPIC_POSE_GROUND_TRUTH, TOPIC_RUN_STATUS,
-                         TOPIC_TF, TOPIC_TRIAL_RESULTS, TOPIC_WORKERS, pose_to_T)
+                         TOPIC_TF, TOPIC_TRIAL_RESULTS, TOPIC_WORKERS, run_node)
 from .trials import TrialRow, read_trials
 
 
@@ -219,30 +218,16 @@ class BridgeNode(Node):
 
 
 def main(argv: list[str] | None = None, node_class: type[BridgeNode] = BridgeNode) -> int:
-    rclpy.init(args=argv)
-    try:
-        node = node_class()
-    except InputError as exc:
-        print(f"grasp_eval_bridge: error: {exc}", file=sys.stderr)
-        rclpy.shutdown()
-        return 2
-    executor = rclpy.executors.SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while rclpy.ok() and node.state != RunStatus.STATE_DONE:
-            executor.spin_once(timeout_sec=0.1)
-        # Let the last messages be acknowledged before leaving (an exiting publisher loses
-        # unacknowledged data).
+    def acked(node: BridgeNode) -> None:
+        # An exiting publisher loses what was not acknowledged yet.
         for pub in (node.pub_estimates, node.pub_status):
             pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
-        return 0
-    except KeyboardInterrupt:
+
+    def aborted(node: BridgeNode) -> None:
         node.state = RunStatus.STATE_ABORTED
-        node._publish_status("interrupted")
-        return 130
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+
+    return run_node(node_class, "grasp_eval_bridge", argv, on_done=acked, on_interrupt=aborted,
+                    done=lambda node: node.state == RunStatus.STATE_DONE)
 
 
 if __name__ == "__main__":

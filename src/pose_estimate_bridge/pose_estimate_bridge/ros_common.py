@@ -89,3 +89,44 @@ def msg_to_dict(msg: object) -> object:
     if isinstance(msg, (bytes, bytearray)):
         return list(msg)
     return msg
+
+
+def run_node(make_node: Callable[[], object], name: str, argv: list[str] | None = None, *,
+             done: Callable[[object], bool] = lambda node: False,
+             on_done: Callable[[object], None] | None = None,
+             on_interrupt: Callable[[object], None] | None = None) -> int:
+    """The main loop shared by the graph's nodes (the demo_nodes_py shape, once).
+
+    Bad input while the node sets up is one line on stderr and exit 2; the node spins until
+    `done(node)` (exit 0, after `on_done`, e.g. waiting for acknowledgements) or until
+    SIGINT/shutdown (exit 130, after `on_interrupt`).
+    """
+    import sys
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from .errors import InputError
+
+    rclpy.init(args=argv)
+    try:
+        node = make_node()
+    except InputError as exc:
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok() and not done(node):
+            executor.spin_once(timeout_sec=0.1)
+        if rclpy.ok() and on_done is not None:
+            on_done(node)
+        return 0 if rclpy.ok() else 130
+    except (KeyboardInterrupt, ExternalShutdownException):
+        if on_interrupt is not None:
+            on_interrupt(node)
+        return 130
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
