@@ -28,8 +28,6 @@ import numpy as np
 
 from . import config as cfg
 
-DATASET_DIRS = {"ycbv": "YCBV"}
-GRIPPER_DIRS = {"parallel": "Parallel-Gripper", "underactuated": "Underactuated-Gripper"}
 STUDY_OBJECTS = (2, 3, 4, 5, 8, 9, 12)
 
 
@@ -44,37 +42,27 @@ class PublishedTrial:
     success: int
 
 
-def _find(root: Path, pattern: str) -> Path | None:
-    hits = sorted(root.rglob(pattern))
-    return hits[0] if hits else None
-
-
 def read_published(root: Path, dataset: str = "ycbv",
                    grippers: tuple[str, ...] = cfg.GRIPPERS) -> list[PublishedTrial]:
-    """Every published (pose pair, gripper, outcome) of a dataset."""
+    """Every published (pose pair, gripper, outcome) of a dataset's study objects.
+
+    The authors' layout is read by pose_estimate_bridge.published (one reader for it);
+    ``index`` is the pose pair's row within its (estimator, object) file.
+    """
+    from pose_estimate_bridge.published import read_published as read_rows
+
     trials: list[PublishedTrial] = []
-    est_root = root / "Pose-Estimates"
-    for est_dir in sorted(p for p in est_root.iterdir() if p.is_dir()):
-        est = est_dir.name.lower()
-        for obj_id in STUDY_OBJECTS:
-            npz = _find(est_dir / DATASET_DIRS[dataset], f"pose_data_{dataset}-{obj_id}-{est}.npz")
-            if npz is None:
-                continue
-            with np.load(npz, allow_pickle=False) as data:
-                T_gt, T_est = np.asarray(data["T_gt"], float), np.asarray(data["T_est"], float)
-            for gripper in grippers:
-                res = _find(root / GRIPPER_DIRS[gripper] / est_dir.name / DATASET_DIRS[dataset],
-                            f"{dataset}-{obj_id}-{est}-{gripper}-results.txt")
-                if res is None:
-                    continue
-                for line in res.read_text().splitlines():
-                    parts = line.split()
-                    if len(parts) < 2 or line.startswith("#"):
-                        continue
-                    k = int(parts[0]) - 1  # trial k (1-based) is npz row k-1
-                    if 0 <= k < len(T_gt):
-                        trials.append(PublishedTrial(est, obj_id, gripper, k, T_gt[k], T_est[k],
-                                                     int(float(parts[1]))))
+    seen: dict[tuple[str, int, str], int] = defaultdict(int)
+    for row in read_rows(root):
+        if row.dataset != dataset or row.obj_id not in STUDY_OBJECTS or row.gripper not in grippers:
+            continue
+        k = seen[(row.estimator, row.obj_id, row.gripper)]
+        seen[(row.estimator, row.obj_id, row.gripper)] += 1
+        T_gt, T_est = row.T_gt_mm, row.T_est_mm
+        T_gt[:3, 3] *= 1e-3
+        T_est[:3, 3] *= 1e-3
+        trials.append(PublishedTrial(row.estimator, row.obj_id, row.gripper, k, T_gt, T_est,
+                                     int(bool(row.success))))
     return trials
 
 
