@@ -271,3 +271,167 @@ def test_bad_points_camera_and_symmetries_raise_input_error():
     # BOP layouts are accepted: R as 9 row-major values, t as a 3x1 column.
     assert pe.translation_error_mm(np.array([[1.0], [2.0], [3.0]]), [1.0, 2.0, 3.0]) == 0.0
     assert pe.rotation_error_deg(np.eye(3).ravel(), np.eye(3)) == 0.0
+
+
+# --------------------------------------------------------------------------- branch and bound
+# MSSD/MSPD evaluate only the symmetries that can still win on all vertices. The oracles: the
+# plain loop above (1e-9) and, bit for bit, the all-pairs implementation the module had before.
+
+def previous_mssd(R_e, t_e, R_g, t_g, x, syms):
+    """The previous all-(vertex, symmetry)-pairs MSSD, kept verbatim in substance as an oracle."""
+    Rs, ts = syms
+    P = x @ (R_g.T @ R_e).T + R_g.T @ (t_e - t_g)
+    base = np.sum(P * P, axis=1) + np.sum(x * x, axis=1)
+    F = np.concatenate([x, (P[:, :, None] * x[:, None, :]).reshape(-1, 9), P], axis=1)
+    out, step = np.empty(len(Rs)), max(1, (1 << 20) // len(x))
+    for a in range(0, len(Rs), step):
+        R, t = Rs[a:a + step], ts[a:a + step]
+        W = np.concatenate([2.0 * np.einsum("sji,sj->si", R, t), -2.0 * R.reshape(-1, 9),
+                            -2.0 * t], axis=1)
+        d2 = F @ W.T
+        d2 += base[:, None]
+        d2 += np.sum(t * t, axis=1)[None, :]
+        out[a:a + step] = d2.max(axis=0)
+    b = int(np.argmin(out))
+    return float(np.max(np.linalg.norm(P - (x @ Rs[b].T + ts[b]), axis=1)))
+
+
+def previous_mspd(R_e, t_e, R_g, t_g, x, syms, K):
+    """The previous all-pairs MSPD (oracle)."""
+    Rs, ts = syms
+    h = (x @ R_e.T + t_e) @ K.T
+    uv = h[:, :2] / h[:, 2:3]
+    M = K @ np.concatenate([R_g @ Rs, (ts @ R_g.T + t_g)[:, :, None]], axis=2)
+    xh = np.concatenate([x, np.ones((len(x), 1))], axis=1)
+    Au = np.concatenate([xh, -uv[:, :1] * xh], axis=1)
+    Av = np.concatenate([xh, -uv[:, 1:] * xh], axis=1)
+    out, step = np.empty(len(M)), max(1, (1 << 20) // len(x))
+    for a in range(0, len(M), step):
+        m = M[a:a + step]
+        num_u = Au @ np.concatenate([m[:, 0], m[:, 2]], axis=1).T
+        num_v = Av @ np.concatenate([m[:, 1], m[:, 2]], axis=1).T
+        depth = xh @ m[:, 2].T
+        num_u *= num_u
+        num_v *= num_v
+        num_u += num_v
+        num_u /= depth * depth
+        out[a:a + step] = num_u.max(axis=0)
+    return float(np.sqrt(np.min(out)))
+
+
+_B = np.random.default_rng(11)
+_N = 1500  # > 4x the probe vertices, so pruning is on; equal sizes share no probe (content key)
+_u, _v = _B.uniform(0, 2 * np.pi, (2, _N))
+MESHES = {
+    # Non-convex: a torus (most vertices inside the hull) with an off-centre bump.
+    "torus": np.c_[(40 + 12 * np.cos(_v)) * np.cos(_u), (40 + 12 * np.cos(_v)) * np.sin(_u),
+                   12 * np.sin(_v) + 8 * (np.cos(_u) > 0.9)],
+    "blob": _B.normal(size=(_N, 3)) * [40.0, 25.0, 15.0] + [3.0, 1.0, -2.0],
+    "flat": np.c_[_B.uniform(-40, 40, (_N, 2)), np.zeros(_N)],  # a plane: no 3-D hull
+    "line": np.c_[np.linspace(-50, 50, _N), np.zeros((_N, 2))],  # all vertices on one axis
+}
+CYL_FLIP = info(209, disc=[flip_z_about_offset()], cont=[((0.2, 0.1, 1.0), OFFSET)])  # 630
+SYM_MODELS = {"cont+disc": CYL_FLIP, "cont": CYL, "disc": DISC, "none": ASYM}
+
+
+def _check_exact(R_e, t_e, R_g, t_g, pts, syms, loop=True):
+    """New == previous bit for bit, and (loop) == the plain per-symmetry loop to 1e-9."""
+    m, p = pe.mssd(R_e, t_e, R_g, t_g, pts, syms), pe.mspd(R_e, t_e, R_g, t_g, pts, syms, K)
+    assert m == previous_mssd(R_e, t_e, R_g, t_g, pts, syms)
+    assert p == previous_mspd(R_e, t_e, R_g, t_g, pts, syms, K)
+    if not loop:
+        return
+    assert m == pytest.approx(mssd_loop(R_e, t_e, R_g, t_g, pts, syms), rel=1e-9, abs=1e-9)
+    assert p == pytest.approx(mspd_loop(R_e, t_e, R_g, t_g, pts, syms, K), rel=1e-9, abs=1e-9)
+
+
+@pytest.mark.parametrize("mesh", sorted(MESHES))
+@pytest.mark.parametrize("model", sorted(SYM_MODELS))
+def test_pruned_metrics_equal_previous_implementation_bit_for_bit(mesh, model):
+    rng = np.random.default_rng(len(mesh) * 31 + len(model))
+    syms = symmetry_transformations(SYM_MODELS[model])
+    R_g = Rotation.random(random_state=rng).as_matrix()
+    # Near GT under a random symmetry (much pruning), a fair error, and far off (little);
+    # the slow loop oracle on the far-off pose only.
+    for spread in (0.005, 0.2, 3.0):
+        k = int(rng.integers(len(syms[0])))
+        R_e = Rotation.from_rotvec(rng.normal(size=3) * spread).as_matrix() @ R_g @ syms[0][k]
+        t_e = R_g @ syms[1][k] + T_GT + rng.normal(size=3) * 30 * spread
+        _check_exact(R_e, t_e, R_g, T_GT, MESHES[mesh], syms, loop=spread > 1)
+
+
+def test_exact_when_the_winner_sits_alone_in_its_chunk():
+    # 630 symmetries, 28 100 vertices: chunks of 37, so symmetry 629 is a chunk of width 1,
+    # which BLAS multiplies by another kernel; the pruned path must reproduce those bits.
+    pts = np.random.default_rng(5).normal(size=(28100, 3)) * 30
+    syms = symmetry_transformations(CYL_FLIP)
+    assert len(syms[0]) % ((1 << 20) // len(pts)) == 1
+    R_g = Rotation.from_rotvec([0.1, 0.7, -0.3]).as_matrix()
+    R_e = Rotation.from_rotvec([0.01, 0.0, 0.02]).as_matrix() @ R_g @ syms[0][629]
+    t_e = R_g @ syms[1][629] + T_GT + [1.0, -0.5, 2.0]
+    assert pe.mssd(R_e, t_e, R_g, T_GT, pts, syms) == previous_mssd(R_e, t_e, R_g, T_GT, pts, syms)
+    assert pe.mspd(R_e, t_e, R_g, T_GT, pts, syms, K) == previous_mspd(R_e, t_e, R_g, T_GT, pts,
+                                                                      syms, K)
+
+
+def _evaluated_symmetries(monkeypatch, n_pts: int) -> list[int]:
+    """Record how many symmetries the branch and bound evaluates on all vertices (not counted:
+    the final recomputation of the winner within its chunk, for bit-identical rounding)."""
+    seen: list[int] = []
+    for name in ("_max_sq_dist", "_max_sq_proj_dist"):
+        def counting(*args, _kernel=getattr(pe, name)):
+            rows, symmetries, only = args[0], args[-2], args[-1]  # called as (*rows, syms, only)
+            if len(rows) == n_pts and only is None:
+                seen.append(len(symmetries))
+            return _kernel(*args)
+        monkeypatch.setattr(pe, name, counting)
+    return seen
+
+
+@pytest.mark.parametrize("spread, most", [(0.02, 4), (1.0, 64)])
+def test_pruning_evaluates_few_symmetries_on_all_vertices(monkeypatch, spread, most):
+    syms = symmetry_transformations(CYL_FLIP)
+    rng = np.random.default_rng(2)
+    R_g = Rotation.from_rotvec([0.3, -0.5, 0.2]).as_matrix()
+    R_e = Rotation.from_rotvec(rng.normal(size=3) * spread).as_matrix() @ R_g
+    t_e = T_GT + rng.normal(size=3) * 20 * spread
+    for metric in (lambda: pe.mssd(R_e, t_e, R_g, T_GT, MESHES["blob"], syms),
+                   lambda: pe.mspd(R_e, t_e, R_g, T_GT, MESHES["blob"], syms, K)):
+        seen = _evaluated_symmetries(monkeypatch, _N)
+        metric()
+        assert 1 <= sum(seen) <= most, seen  # of 630
+
+
+def test_probe_vertices_are_hull_vertices_and_cached():
+    from scipy.spatial import ConvexHull
+    pts = MESHES["torus"]
+    probe = pe._probe_vertices(pts)
+    assert 20 < len(probe) <= 256
+    assert set(probe.tolist()) <= set(ConvexHull(pts).vertices.tolist())
+    assert pe._probe_vertices(pts.copy()) is probe  # keyed by content, not identity
+    assert len(pe._probe_vertices(MESHES["flat"])) > 0  # no hull needed for a flat model
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3),
+       st.lists(st.floats(-150.0, 150.0), min_size=3, max_size=3), st.integers(0, 629),
+       st.sampled_from(sorted(MESHES)))
+def test_pruned_metrics_are_exact_for_any_pose(rv, sh, k, mesh):
+    # Bit for bit against the previous implementation (itself checked against the loop).
+    syms = symmetry_transformations(CYL_FLIP)
+    R_e = Rotation.from_rotvec(rv).as_matrix() @ R_G @ syms[0][k]
+    _check_exact(R_e, R_G @ syms[1][k] + T_GT + np.asarray(sh), R_G, T_GT, MESHES[mesh], syms,
+                 loop=False)
+
+
+@pytest.mark.parametrize("mesh", ["torus", "blob"])
+def test_exact_with_a_poor_probe(monkeypatch, mesh):
+    # A few arbitrary probe vertices: loose bounds whose order differs from the true one, so
+    # many symmetries are evaluated and an unsound pruning rule would show.
+    monkeypatch.setattr(pe, "_probe_vertices", lambda x: np.arange(0, len(x), 151))
+    syms = symmetry_transformations(CYL_FLIP)
+    rng = np.random.default_rng(17)
+    for spread in (0.05, 0.5, 2.0):
+        R_e = Rotation.from_rotvec(rng.normal(size=3) * spread).as_matrix() @ R_G
+        _check_exact(R_e, T_GT + rng.normal(size=3) * 20 * spread, R_G, T_GT, MESHES[mesh], syms,
+                     loop=False)

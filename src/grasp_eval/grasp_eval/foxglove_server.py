@@ -150,8 +150,8 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
             return 2
         # The port line is what scripts (and tests) read to find the server.
-        print(f"foxglove_server: listening on {relay.url} (layout: {LAYOUT_PATH})", flush=True)
-        executor = spin_until_signalled(relay.node)
+        executor = spin_until_signalled(relay.node, lambda: print(
+            f"foxglove_server: listening on {relay.url} (layout: {LAYOUT_PATH})", flush=True))
         relay.close()
         executor.shutdown()
     finally:

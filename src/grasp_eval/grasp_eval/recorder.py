@@ -264,11 +264,13 @@ def drain(executor: Any, bag: BagWriter, quiet_s: float = 0.2, limit_s: float = 
             return
 
 
-def spin_until_signalled(node: Any) -> Any:
+def spin_until_signalled(node: Any, ready: Callable[[], None] | None = None) -> Any:
     """Spin `node` until SIGINT or SIGTERM; returns the executor, for a final drain.
 
     rclpy must have been initialised without its own signal handlers: a tool that writes a
-    file (bag) or holds a server must close it itself, after the last callback.
+    file (bag) or holds a server must close it itself, after the last callback. `ready` runs
+    once the handlers are in place (e.g. to announce the tool), so a signal sent right after
+    the announcement is never the default one that kills the process.
     """
     from rclpy.executors import SingleThreadedExecutor
 
@@ -284,6 +286,8 @@ def spin_until_signalled(node: Any) -> Any:
     signal.signal(signal.SIGTERM, on_signal)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    if ready is not None:
+        ready()
     while not stop:
         executor.spin_once(timeout_sec=0.25)
     return executor
@@ -330,8 +334,8 @@ def run(args: argparse.Namespace) -> int:
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     try:
         recorder = Recorder(args.bag, patterns, run_info, flush_period_s=args.flush_period)
-        print(f"recorder: writing {args.bag} ({', '.join(patterns)})", flush=True)
-        executor = spin_until_signalled(recorder.node)
+        executor = spin_until_signalled(recorder.node, lambda: print(
+            f"recorder: writing {args.bag} ({', '.join(patterns)})", flush=True))
         drain(executor, recorder.bag)
         stats = recorder.close()
         executor.shutdown()

@@ -2,9 +2,11 @@
 
 MSSD, MSPD and ADD(-S) on a closed cylinder-like mesh of 20 000 vertices with a continuous
 symmetry about its axis and an end-for-end flip, i.e. 315 x 2 = 630 symmetry transforms,
-against plain reference loops (one symmetry at a time for MSSD/MSPD; one vertex at a time,
-brute-force nearest neighbour, for ADD(-S) = ADI here). Both sides get the same poses and
-must agree; the table shows medians over the repeats and the speed-up measured in this run.
+against plain reference loops (one symmetry at a time for MSSD/MSPD, as the BOP toolkit
+does; one vertex at a time, brute-force nearest neighbour, for ADD(-S) = ADI here) and, for
+MSSD/MSPD, against the all-pairs evaluation (every vertex x every symmetry, the previous
+implementation). All sides get the same poses and must agree (all-pairs: bit for bit); the
+table shows medians over the repeats and the speed-ups measured in this run.
 """
 from __future__ import annotations
 
@@ -44,6 +46,22 @@ def mspd_loop(R_e, t_e, R_g, t_g, pts, syms, K) -> float:
                for R_s, t_s in zip(*syms))
 
 
+def mssd_all_pairs(R_e, t_e, R_g, t_g, pts, syms) -> float:
+    """MSSD from every (vertex, symmetry) pair, the module's kernel without pruning."""
+    from metrics_node import pose_error as pe
+    P = pe._model_frame_estimate(R_e, t_e, R_g, t_g, pts)
+    best = int(np.argmin(pe._max_sq_dist(*pe._sq_dist_rows(P, pts), *syms)))
+    return float(np.max(np.linalg.norm(P - (pts @ syms[0][best].T + syms[1][best]), axis=1)))
+
+
+def mspd_all_pairs(R_e, t_e, R_g, t_g, pts, syms, K) -> float:
+    """MSPD from every (vertex, symmetry) pair, the module's kernel without pruning."""
+    from metrics_node import pose_error as pe
+    uv = pe._project(K, pts @ R_e.T + t_e)
+    M = K @ np.concatenate([R_g @ syms[0], (syms[1] @ R_g.T + t_g)[:, :, None]], axis=2)
+    return float(np.sqrt(np.min(pe._max_sq_proj_dist(*pe._proj_rows(uv, pts), M))))
+
+
 def adi_loop(R_e, t_e, R_g, t_g, pts) -> float:
     """Reference ADI: a Python loop over the GT vertices, brute-force nearest estimate vertex."""
     est, gt = pts @ R_e.T + t_e, pts @ R_g.T + t_g
@@ -68,8 +86,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(prog="grasp-eval bench metrics", description=__doc__.split("\n")[0])
     p.add_argument("--vertices", type=int, default=20000)
-    p.add_argument("--repeats", type=int, default=5, help="timed runs of each vectorised metric")
+    p.add_argument("--repeats", type=int, default=21, help="timed runs of each vectorised metric")
     p.add_argument("--loop-repeats", type=int, default=3, help="timed runs of each reference loop")
+    p.add_argument("--all-pairs-repeats", type=int, default=7,
+                   help="timed runs of each all-pairs evaluation")
+    p.add_argument("--spread", type=float, default=1.0,
+                   help="scale of the estimate errors (1: ~6 deg, 8 mm per axis)")
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(list(argv or []))
 
@@ -81,23 +103,27 @@ def main(argv: Sequence[str] | None = None) -> int:
                      symmetries_continuous=((np.array([0.0, 0.0, 1.0]), np.zeros(3)),))
     syms = symmetry_transformations(info)
     R_g, t_g = Rotation.from_rotvec([0.3, -0.5, 0.2]).as_matrix(), np.array([20.0, -15.0, 750.0])
-    poses = [(Rotation.from_rotvec(rng.normal(size=3) * 0.1).as_matrix() @ R_g,
-              t_g + rng.normal(size=3) * 8.0) for _ in range(max(args.repeats, args.loop_repeats))]
+    n_poses = max(args.repeats, args.loop_repeats, args.all_pairs_repeats)
+    poses = [(Rotation.from_rotvec(rng.normal(size=3) * 0.1 * args.spread).as_matrix() @ R_g,
+              t_g + rng.normal(size=3) * 8.0 * args.spread) for _ in range(n_poses)]
 
     cases = {
         "MSSD": (lambda R, t: pe.mssd(R, t, R_g, t_g, pts, syms),
-                 lambda R, t: mssd_loop(R, t, R_g, t_g, pts, syms)),
+                 lambda R, t: mssd_loop(R, t, R_g, t_g, pts, syms),
+                 lambda R, t: mssd_all_pairs(R, t, R_g, t_g, pts, syms)),
         "MSPD": (lambda R, t: pe.mspd(R, t, R_g, t_g, pts, syms, K_YCBV),
-                 lambda R, t: mspd_loop(R, t, R_g, t_g, pts, syms, K_YCBV)),
+                 lambda R, t: mspd_loop(R, t, R_g, t_g, pts, syms, K_YCBV),
+                 lambda R, t: mspd_all_pairs(R, t, R_g, t_g, pts, syms, K_YCBV)),
         "ADD(-S)": (lambda R, t: pe.add_s(R, t, R_g, t_g, pts, info),
-                    lambda R, t: adi_loop(R, t, R_g, t_g, pts)),
+                    lambda R, t: adi_loop(R, t, R_g, t_g, pts), None),
     }
     print(f"metrics benchmark: {len(pts)} vertices, {len(syms[0])} symmetry transforms "
           f"(315 continuous steps x {len(syms[0]) // 315} discrete), medians of "
-          f"{args.repeats} (vectorised) / {args.loop_repeats} (loop) runs, different poses")
-    print(f"{'metric':<9}{'vectorised ms':>15}{'evals/s':>10}{'loop ms':>11}{'evals/s':>10}"
-          f"{'speed-up':>10}")
-    for name, (fast, slow) in cases.items():
+          f"{args.repeats} (pruned) / {args.all_pairs_repeats} (all pairs) / "
+          f"{args.loop_repeats} (loop) runs, different poses")
+    print(f"{'metric':<9}{'pruned ms':>11}{'evals/s':>9}{'all-pairs ms':>14}{'loop ms':>10}"
+          f"{'vs all-pairs':>14}{'vs loop':>10}")
+    for name, (fast, slow, all_pairs) in cases.items():
         # The per-vertex ADI loop takes seconds per call: one run is enough to compare.
         n_loop = 1 if name == "ADD(-S)" else args.loop_repeats
         fast_vals = [fast(*pose) for pose in poses[:n_loop]]
@@ -113,10 +139,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         for pose in poses[:args.repeats]:
             fast_t += _time(lambda: fast(*pose), 1)[1]
         f_med, s_med = statistics.median(fast_t), statistics.median(slow_t)
-        print(f"{name:<9}{1e3 * f_med:>15.1f}{1 / f_med:>10.1f}{1e3 * s_med:>11.1f}{1 / s_med:>10.2f}"
-              f"{s_med / f_med:>9.1f}x")
-    print("vectorised and loop results agree (rtol 1e-9) on every pose; the ADD(-S) loop "
-          "(brute-force nearest neighbour per vertex) is timed once")
+        a_cols = f"{'-':>14}{'':>14}"
+        if all_pairs is not None:
+            a_vals, a_t = [], []
+            for pose in poses[:args.all_pairs_repeats]:
+                v, t = _time(lambda: all_pairs(*pose), 1)
+                a_vals.append(v)
+                a_t += t
+            if a_vals != [fast(*pose) for pose in poses[:args.all_pairs_repeats]]:
+                print(f"{name}: pruned and all-pairs results differ")
+                return 1
+            a_med = statistics.median(a_t)
+            a_cols = f"{1e3 * a_med:>14.1f}{a_med / f_med:>13.1f}x"
+        print(f"{name:<9}{1e3 * f_med:>11.1f}{1 / f_med:>9.1f}{a_cols[:14]}{1e3 * s_med:>10.1f}"
+              f"{a_cols[14:]}{s_med / f_med:>9.1f}x")
+    print("pruned == all-pairs bit for bit, == loop to rtol 1e-9, on every pose; the ADD(-S) "
+          "loop (brute-force nearest neighbour per vertex) is timed once")
     return 0
 
 

@@ -7,13 +7,17 @@ in pixels. ``syms`` is a symmetry set ``(R_s (S,3,3), t_s (S,3) mm)`` from
 :func:`metrics_node.symmetry.symmetry_transformations` (identity first).
 
 MSSD and MSPD minimise over up to ``315 x (1 + K)`` symmetries of a mesh with tens of
-thousands of vertices. Both are evaluated for a chunk of symmetries at a time with matrix
-products whose output is one number per (vertex, symmetry), instead of materialising every
-transformed vertex; the chunk size bounds memory (see ``_chunks``).
+thousands of vertices. A chunk of symmetries is evaluated at a time with matrix products
+whose output is one number per (vertex, symmetry), instead of materialising every
+transformed vertex; the chunk size bounds memory (see ``_chunks``). An exact branch and
+bound (``_min_over_symmetries``) bounds every symmetry from a few hundred extreme vertices
+and evaluates only the few that can still win on all vertices: the same values, bit for
+bit, as evaluating every pair, ~10x faster than that (and >100x than one symmetry at a time)
+on the benchmark's 20 000 vertices x 630 symmetries (``python -m metrics_node.bench``).
 """
 from __future__ import annotations
 
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -201,25 +205,140 @@ def _model_frame_estimate(R_e: Array, t_e: Array, R_g: Array, t_g: Array, p: Arr
     return p @ (R_g.T @ R_e).T + R_g.T @ (t_e - t_g)
 
 
-def _max_sq_dist_per_symmetry(P: Array, x: Array, Rs: Array, ts: Array) -> Array:
-    """``max_x |P_x - (R_s x + t_s)|^2`` for every symmetry s, shape (S,).
+# ----------------------------------------------- min over symmetries of a max over vertices
+#
+# MSSD and MSPD are ``min_s max_x e_s(x)``. Evaluating every (vertex, symmetry) pair costs
+# N x S (20 000 x 630 in the benchmark); branch and bound gets the same minimum from a few
+# hundred probe vertices for every symmetry plus all vertices for a handful of symmetries.
+
+_PROBE_DIRECTIONS = 256
+_PROBE_CACHE: dict[tuple, NDArray[np.intp]] = {}
+_PROBE_CACHE_SIZE = 64
+
+
+def _sphere_directions(n: int) -> Array:
+    """n unit vectors spread evenly over the sphere (Fibonacci lattice), deterministic."""
+    z = 1.0 - (2.0 * np.arange(n) + 1.0) / n
+    a = np.pi * (3.0 - np.sqrt(5.0)) * np.arange(n)
+    r = np.sqrt(1.0 - z * z)
+    return np.c_[r * np.cos(a), r * np.sin(a), z]
+
+
+def _probe_vertices(x: Array) -> NDArray[np.intp]:
+    """Indices of the model's extreme vertices along 256 directions (cached by content).
+
+    Each is a vertex of the convex hull, and together they sample the hull evenly by facet
+    orientation. The max of a convex per-vertex error (MSSD's) lies on a hull vertex, so the
+    max over these is close to the full max (exactness needs only that they are a subset).
+    Unlike a qhull hull this needs no fallback for flat or degenerate models and stays small
+    for models whose hull holds most vertices (a finely sampled cylinder).
+    """
+    # Python's bytes hash is the fastest content key here (0.1 ms for 20 000 vertices). A
+    # collision would only hand over another model's probe indices, which (shape-checked)
+    # still give a valid bound: values stay exact, only the pruning could weaken.
+    key = (x.shape, hash(x.tobytes()))
+    hit = _PROBE_CACHE.get(key)
+    if hit is None:
+        if len(_PROBE_CACHE) >= _PROBE_CACHE_SIZE:
+            _PROBE_CACHE.clear()
+        hit = np.unique(np.argmax(_sphere_directions(_PROBE_DIRECTIONS) @ x.T, axis=1))
+        _PROBE_CACHE[key] = hit
+    return hit
+
+
+# max_sq(rows, s[, only]): per symmetry in s the max over the rows of its squared error.
+MaxSq = Callable[..., Array]
+
+
+# OpenBLAS runs a product of fewer multiply-adds than this on one thread; the search keeps
+# its products below it, since a threaded product stalls while the other core is busy.
+_ONE_THREAD_PRODUCT = 1 << 18
+
+
+def _max_in_row_blocks(max_sq: MaxSq, rows: tuple[Array, ...], s: NDArray[np.intp]) -> Array:
+    """``max_sq(rows, s)`` as the max over blocks of rows, each a small (one-thread) product."""
+    block = max(2, _ONE_THREAD_PRODUCT // (16 * len(s)))  # 16 >= columns of the row terms
+    return np.max([max_sq(tuple(r[i:i + block] for r in rows), s)
+                   for i in range(0, len(rows[0]), block)], axis=0)
+
+
+def _min_over_symmetries(max_sq: MaxSq, rows: tuple[Array, ...], n_sym: int,
+                         probe: NDArray[np.intp], scale: float,
+                         need_value: bool) -> tuple[float, int]:
+    """``(min_s M_s, first argmin)`` with ``M_s = max_sq(rows, [s])``: the max over all vertices.
+
+    ``rows`` are per-vertex arrays; ``max_sq(rows, s)`` gives the max over those rows for each
+    symmetry in s. Exact branch and bound: the max over the probe vertices L_s <= M_s, so a
+    symmetry with L_s > best (the smallest M found so far) cannot be the minimum and is never
+    evaluated on all vertices. Symmetries are tried in increasing L_s, the best first, so
+    usually one or two are. The margin ``1e-9 (best + scale)`` covers round-off between
+    products of other shapes (~1e-14 of the squared operand size ``scale``). The candidates
+    within the margin of the best (usually one) are finally recomputed as in the all-pairs
+    evaluation (``max_sq(rows, all, only)``), so value (if ``need_value``) and index are
+    those of it, bit for bit.
+    """
+    n_pts = len(rows[0])
+    small = n_sym < 4 or 4 * len(probe) >= n_pts  # too small to gain anything
+    lower = None if small else _max_in_row_blocks(max_sq, tuple(r[probe] for r in rows),
+                                                  np.arange(n_sym))
+    if lower is None or np.isnan(lower).any():  # NaN (0/0 at depth 0) has no order: all pairs
+        values = max_sq(rows, np.arange(n_sym))
+        best_s = int(np.argmin(values))
+        return float(values[best_s]), best_s
+    order = np.argsort(lower, kind="stable")
+    max_batch = max(2, _CHUNK_ELEMENTS // n_pts)  # bounds memory like _chunks
+    best, done, tried, size = np.inf, 0, [], 1
+    while done < n_sym and lower[order[done]] <= best + 1e-9 * (best + scale):
+        batch = order[done:done + size]
+        batch = batch[lower[batch] <= best + 1e-9 * (best + scale)]
+        values = _max_in_row_blocks(max_sq, rows, batch)
+        tried += zip(values.tolist(), batch.tolist())
+        best = min(best, float(values.min()))
+        done, size = done + size, min(2 * size, max_batch)
+    ties = [s for v, s in tried if v <= best + 1e-9 * (best + scale)]
+    if not need_value and len(ties) == 1:
+        return best, ties[0]
+    # BLAS rounds a column differently with its place in the product (tail blocks use other
+    # kernels), so the candidates are recomputed within the chunks of the all-pairs pass.
+    only = np.zeros(n_sym, dtype=bool)
+    only[ties] = True
+    values = max_sq(rows, np.arange(n_sym), only)
+    best_s = int(np.argmin(values))
+    return float(values[best_s]), best_s
+
+
+# --------------------------------------------------------------------------- MSSD, MSPD
+
+def _sq_dist_rows(P: Array, x: Array) -> tuple[Array, Array]:
+    """Per-vertex terms of ``_max_sq_dist``: F (N, 15) and |P|^2 + |x|^2 (N,)."""
+    F = np.empty((len(x), 15))
+    F[:, :3], F[:, 12:] = x, P
+    np.einsum("ni,nj->nij", P, x, out=F[:, 3:12].reshape(-1, 3, 3))  # P x^T, into a view of F
+    return F, np.sum(P * P, axis=1) + np.sum(x * x, axis=1)
+
+
+def _max_sq_dist(F: Array, base: Array, Rs: Array, ts: Array,
+                 only: NDArray[np.bool_] | None = None) -> Array:
+    """``max_x |P_x - (R_s x + t_s)|^2`` per symmetry s (S,); with ``only``, those (inf else).
 
     Expands the square so one matrix product per chunk gives all (vertex, symmetry) pairs:
     |P - R_s x - t_s|^2 = |P|^2 + |x|^2 + |t_s|^2 + 2 x.(R_s^T t_s) - 2 vec(P x^T).vec(R_s) - 2 P.t_s
     Round-off of the expansion is ~1e-12 of the squared model size; mssd() re-measures the
-    winning symmetry directly, so the reported value has no such error.
+    winning symmetry directly, so the reported value has no such error. With ``only`` the
+    products still span whole chunks, so the kept columns round exactly as without it.
     """
-    base = np.sum(P * P, axis=1) + np.sum(x * x, axis=1)  # (N,)
-    F = np.concatenate([x, (P[:, :, None] * x[:, None, :]).reshape(-1, 9), P], axis=1)  # (N, 15)
-    out = np.empty(len(Rs))
-    for c in _chunks(len(Rs), len(x)):
+    out = np.full(len(Rs), np.inf)
+    for c in _chunks(len(Rs), len(F)):
+        want = slice(None) if only is None else np.flatnonzero(only[c])
+        if only is not None and len(want) == 0:
+            continue
         R, t = Rs[c], ts[c]
         W = np.concatenate([2.0 * np.einsum("sji,sj->si", R, t), -2.0 * R.reshape(-1, 9),
                             -2.0 * t], axis=1)  # (c, 15)
-        d2 = F @ W.T
+        d2 = (F @ W.T)[:, want]
         d2 += base[:, None]
-        d2 += np.sum(t * t, axis=1)[None, :]
-        out[c] = d2.max(axis=0)
+        d2 += np.sum(t * t, axis=1)[None, want]
+        out[c][want] = d2.max(axis=0)
     return out
 
 
@@ -229,7 +348,11 @@ def mssd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
     x, (Rs, ts) = _points(pts), _syms(syms)
     P = _model_frame_estimate(_rot(R_est, "R_est"), _vec(t_est, "t_est"),
                               _rot(R_gt, "R_gt"), _vec(t_gt, "t_gt"), x)
-    best = int(np.argmin(_max_sq_dist_per_symmetry(P, x, Rs, ts)))
+    scale = (np.abs(P).max() + np.abs(x).max() + np.abs(ts).max()) ** 2
+    def max_sq(rows: tuple[Array, ...], s: NDArray[np.intp], only: Any = None) -> Array:
+        return _max_sq_dist(*rows, Rs[s], ts[s], only)
+    _, best = _min_over_symmetries(max_sq, _sq_dist_rows(P, x), len(Rs), _probe_vertices(x),
+                                   scale, need_value=False)
     return float(np.max(np.linalg.norm(P - _transform(Rs[best], ts[best], x), axis=1)))
 
 
@@ -246,26 +369,35 @@ def _project(K: Array, pts_cam: Array) -> Array:
     return h[:, :2] / h[:, 2:3]
 
 
-def _max_sq_proj_dist_per_symmetry(uv_est: Array, x: Array, M: Array) -> Array:
+def _proj_rows(uv_est: Array, x: Array) -> tuple[Array, Array, Array]:
+    """Per-vertex terms of ``_max_sq_proj_dist``: x~ = (x, 1), (x~, -u_est x~), (x~, -v_est x~)."""
+    xh = np.concatenate([x, np.ones((len(x), 1))], axis=1)  # (N, 4)
+    return (xh, np.concatenate([xh, -uv_est[:, :1] * xh], axis=1),
+            np.concatenate([xh, -uv_est[:, 1:] * xh], axis=1))
+
+
+def _max_sq_proj_dist(xh: Array, Au: Array, Av: Array, M: Array,
+                      only: NDArray[np.bool_] | None = None) -> Array:
     """``max_x |uv_est_x - pi(M_s x)|^2`` for every 3x4 projection M_s = K [R_gt R_s | R_gt t_s + t_gt].
 
     With rows (a, b, c) of M_s and x~ = (x, 1): u_s - u_est = (a.x~ - u_est c.x~) / c.x~, so
     numerators and depths for a chunk of symmetries are three matrix products, no loop.
+    ``only``: as in ``_max_sq_dist``.
     """
-    xh = np.concatenate([x, np.ones((len(x), 1))], axis=1)  # (N, 4)
-    Au = np.concatenate([xh, -uv_est[:, :1] * xh], axis=1)  # (N, 8)
-    Av = np.concatenate([xh, -uv_est[:, 1:] * xh], axis=1)
-    out = np.empty(len(M))
-    for c in _chunks(len(M), len(x)):
+    out = np.full(len(M), np.inf)
+    for c in _chunks(len(M), len(xh)):
+        want = slice(None) if only is None else np.flatnonzero(only[c])
+        if only is not None and len(want) == 0:
+            continue
         m = M[c]
-        num_u = Au @ np.concatenate([m[:, 0], m[:, 2]], axis=1).T  # (N, c)
-        num_v = Av @ np.concatenate([m[:, 1], m[:, 2]], axis=1).T
-        depth = xh @ m[:, 2].T
+        num_u = (Au @ np.concatenate([m[:, 0], m[:, 2]], axis=1).T)[:, want]  # (N, c)
+        num_v = (Av @ np.concatenate([m[:, 1], m[:, 2]], axis=1).T)[:, want]
+        depth = (xh @ m[:, 2].T)[:, want]
         num_u *= num_u
         num_v *= num_v
         num_u += num_v
         num_u /= depth * depth
-        out[c] = num_u.max(axis=0)
+        out[c][want] = num_u.max(axis=0)
     return out
 
 
@@ -278,7 +410,11 @@ def mspd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
     uv_est = _project(K, _transform(R_e, t_e, x))
     # Per symmetry the GT-side projection matrix K [R_g R_s | R_g t_s + t_g], (S, 3, 4).
     M = K @ np.concatenate([R_g @ Rs, (ts @ R_g.T + t_g)[:, :, None]], axis=2)
-    return float(np.sqrt(np.min(_max_sq_proj_dist_per_symmetry(uv_est, x, M))))
+    def max_sq(rows: tuple[Array, ...], s: NDArray[np.intp], only: Any = None) -> Array:
+        return _max_sq_proj_dist(*rows, M[s], only)
+    best, _ = _min_over_symmetries(max_sq, _proj_rows(uv_est, x), len(M), _probe_vertices(x),
+                                   float(np.abs(uv_est).max()) ** 2, need_value=True)
+    return float(np.sqrt(best))
 
 
 # --------------------------------------------------------------------------- all at once
