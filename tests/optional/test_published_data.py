@@ -57,7 +57,13 @@ def test_real_bop_results_files_parse(shared_data):
     assert len(files) == 4
     sizes = {}
     for f in files:
-        ests, rep = read_bop_results(f)
+        # The LM-O ground truth written as results files is orthonormal only to ~1e-2: it
+        # needs the looser tolerance, the estimators' own files pass the default 1e-3.
+        gt_file = not f.name.startswith("cnos")
+        if gt_file:
+            with pytest.raises(InputError, match="not orthonormal"):
+                read_bop_results(f)
+        ests, rep = read_bop_results(f, ortho_tol=2e-2 if gt_file else 1e-3)
         assert rep.skipped == [] and rep.rows == len(ests) > 0
         sizes[f.name.split("_")[0] + "_" + f.name.split("_")[1]] = rep.rows
         for e in ests:

@@ -104,6 +104,17 @@ def test_slightly_off_rotation_is_reorthonormalised(tmp_path):
     np.testing.assert_allclose(ests[0].R, R0, atol=1e-3)
 
 
+def test_orthonormality_tolerance_is_1e3_by_default_and_adjustable(tmp_path):
+    R = R0.copy()
+    R[0] *= 1.0025  # max |R R^T - I| = 5e-3: beyond the default 1e-3
+    path = write(tmp_path, row(R=R))
+    with pytest.raises(InputError, match=r":2: R is not orthonormal .* > 0.001"):
+        read_bop_results(path)
+    ests, rep = read_bop_results(path, ortho_tol=1e-2)
+    assert rep.reorthonormalised == 1
+    np.testing.assert_allclose(ests[0].R @ ests[0].R.T, np.eye(3), atol=1e-12)
+
+
 def test_empty_file(tmp_path):
     p = tmp_path / "e.csv"
     p.write_text("")

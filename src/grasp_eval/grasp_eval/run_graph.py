@@ -62,7 +62,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "that running estimators publish on --estimate-topic")
     parser.add_argument("--min-visib", type=float, default=0.5,
                         help="skip GT instances less visible than this (default 0.5, as the paper)")
-    parser.add_argument("--on-bad-row", choices=("error", "skip"), default="error")
+    parser.add_argument("--on-bad-row", choices=("error", "skip"), default="error",
+                        help="a bad results row stops the run (default) or is reported and skipped")
+    parser.add_argument("--ortho-tol", type=float, default=1e-3,
+                        help="largest max|R R^T - I| accepted (then re-orthonormalised; default 1e-3)")
     parser.add_argument("--limit", type=int, default=0, help="evaluate only the first N pose pairs")
     live = parser.add_argument_group("live mode")
     live.add_argument("--estimate-topic", action="append", default=[], metavar="TOPIC=OBJ_ID",
@@ -109,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
         return run_live(args, run_id, run_dir, grippers)
     bridge = {"dataset": str(args.dataset.resolve()),
               "results": [str(r.resolve()) for r in args.results],
-              "min_visib": args.min_visib, "on_bad_row": args.on_bad_row, "limit": args.limit}
+              "min_visib": args.min_visib, "on_bad_row": args.on_bad_row,
+              "ortho_tol": float(args.ortho_tol), "limit": args.limit}
     return run_graph(args, run_id, run_dir, grippers, bridge_params=bridge,
                      dataset=args.dataset.resolve())
 

@@ -49,6 +49,7 @@ class BridgeNode(Node):
         self.grippers = list(p("grippers", ["parallel", "underactuated"]).value)
         self.min_visib = float(p("min_visib", 0.0).value)
         self.on_bad_row = p("on_bad_row", "error").value
+        self.ortho_tol = float(p("ortho_tol", 1e-3).value)
         self.window = int(p("window", 8).value)
         self.worker_timeout = float(p("worker_timeout", 10.0).value)
         self.resume_from = p("resume_from", "").value          # trials CSV of this run
@@ -86,7 +87,7 @@ class BridgeNode(Node):
         self.dataset = BopDataset(Path(self.dataset_dir))
         pairs, sources = pose_pairs_from_results(
             self.dataset, [Path(r) for r in self.results if r], min_visib=self.min_visib,
-            on_bad_row=self.on_bad_row, estimators=self.estimators or None)
+            on_bad_row=self.on_bad_row, ortho_tol=self.ortho_tol, estimators=self.estimators or None)
         for s in sources:
             self.get_logger().info(f"{s.path.name}: estimator {s.estimator!r}: {s.read.summary()}; "
                                    f"{s.match_summary}")

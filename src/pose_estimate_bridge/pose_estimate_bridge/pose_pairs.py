@@ -12,7 +12,7 @@ import numpy as np
 
 from .bop import BopDataset
 from .matching import match_estimates
-from .results import iter_bop_results, ReadReport, estimator_name_from_path
+from .results import ORTHO_TOL, ReadReport, estimator_name_from_path, iter_bop_results
 from .trials import TrialRow
 from .errors import InputError
 
@@ -34,7 +34,7 @@ class PosePairSource:
 
 
 def pose_pairs_from_results(dataset: BopDataset, results: list[Path], *, min_visib: float = 0.0,
-                            on_bad_row: str = "error",
+                            on_bad_row: str = "error", ortho_tol: float = ORTHO_TOL,
                             estimators: list[str] | None = None,
                             ) -> tuple[list[TrialRow], list[PosePairSource]]:
     """Read and match every results file; one pose pair per matched GT instance.
@@ -53,7 +53,7 @@ def pose_pairs_from_results(dataset: BopDataset, results: list[Path], *, min_vis
                              "give each results file its own METHOD_ prefix", source=path)
         seen[name] = path
         report = ReadReport(path)
-        estimates = list(iter_bop_results(path, dataset, on_bad_row, report))
+        estimates = list(iter_bop_results(path, dataset, on_bad_row, report, ortho_tol))
         matched = match_estimates(dataset, estimates, min_visib=min_visib)
         rows = [TrialRow(estimator=name, dataset=dataset.name, scene_id=m.gt.scene_id,
                          im_id=m.gt.im_id, obj_id=m.gt.obj_id, gt_id=m.gt.gt_id, gripper="",

@@ -7,11 +7,12 @@ recorded in a ReadReport and skipped. The file is read line by line, so memory s
 bounded for any file size.
 
 Rotations: float32 output is orthonormal to about 1e-7, so a deviation
-``max|R R^T - I|`` up to 1e-6 is kept as written. Above that the matrix is projected to the
-nearest rotation (SVD) and counted in ``ReadReport.reorthonormalised``, up to 2e-2: real
-files need that much (the LM-O ground truth written as a results file deviates by up to
-9.6e-3, a quarter of its rows by more than 1e-3). Above 2e-2, or with det(R) < 0 (a
-reflection), the row is bad.
+``max|R R^T - I|`` up to 1e-6 is kept as written. Above that, up to ``ortho_tol`` (default
+1e-3), the matrix is projected to the nearest rotation (SVD) and counted in
+``ReadReport.reorthonormalised``. Above ``ortho_tol``, or with det(R) < 0 (a reflection), the
+row is bad. Some real files need a looser tolerance (the LM-O ground truth written as a
+results file deviates by up to 9.6e-3, a quarter of its rows by more than 1e-3): the
+commands take ``--ortho-tol``.
 """
 from __future__ import annotations
 
@@ -32,7 +33,7 @@ if TYPE_CHECKING:
 
 HEADER = ("scene_id", "im_id", "obj_id", "score", "R", "t", "time")
 ORTHO_KEEP_TOL = 1e-6   # float32 round-off: keep as written
-ORTHO_FIX_TOL = 2e-2    # beyond this the row is rejected (see module doc)
+ORTHO_TOL = 1e-3        # default: beyond this the row is rejected (see module doc)
 UNKNOWN_TIME = -1.0     # BOP's value for "time not reported"
 
 
@@ -117,7 +118,7 @@ def _vector(text: str, n: int, name: str) -> list[float]:
     return vals
 
 
-def _rotation(v: list[float]) -> tuple[np.ndarray, bool]:
+def _rotation(v: list[float], tol: float = ORTHO_TOL) -> tuple[np.ndarray, bool]:
     """Checked rotation matrix and whether it had to be re-orthonormalised.
 
     The checks run on plain floats: for one 3x3 matrix that is several times faster than
@@ -129,8 +130,9 @@ def _rotation(v: list[float]) -> tuple[np.ndarray, bool]:
               abs(r0[0] * r1[0] + r0[1] * r1[1] + r0[2] * r1[2]),
               abs(r0[0] * r2[0] + r0[1] * r2[1] + r0[2] * r2[2]),
               abs(r1[0] * r2[0] + r1[1] * r2[1] + r1[2] * r2[2]))  # max |R R^T - I|
-    if dev > ORTHO_FIX_TOL:
-        raise _BadRow(f"R is not orthonormal (max |R R^T - I| = {dev:.3g} > {ORTHO_FIX_TOL})")
+    if dev > tol:
+        raise _BadRow(f"R is not orthonormal (max |R R^T - I| = {dev:.3g} > {tol:g}; "
+                      "--ortho-tol accepts more)")
     det = (r0[0] * (r1[1] * r2[2] - r1[2] * r2[1]) - r0[1] * (r1[0] * r2[2] - r1[2] * r2[0])
            + r0[2] * (r1[0] * r2[1] - r1[1] * r2[0]))
     if det < 0:
@@ -146,7 +148,7 @@ def _is_header(fields: list[str]) -> bool:
 
 
 def _parse_row(fields: list[str], line: int, dataset: BopDataset | None,
-               scenes: frozenset[int]) -> tuple[Estimate, bool, bool]:
+               scenes: frozenset[int], ortho_tol: float = ORTHO_TOL) -> tuple[Estimate, bool, bool]:
     """Validated estimate, whether R was re-orthonormalised, whether time was empty."""
     if len(fields) != len(HEADER):
         raise _BadRow(f"expected {len(HEADER)} comma-separated fields "
@@ -155,7 +157,7 @@ def _parse_row(fields: list[str], line: int, dataset: BopDataset | None,
     im_id = _int_field(fields[1], "im_id")
     obj_id = _int_field(fields[2], "obj_id")
     score = _float_field(fields[3], "score")
-    R, fixed = _rotation(_vector(fields[4], 9, "R"))
+    R, fixed = _rotation(_vector(fields[4], 9, "R"), ortho_tol)
     t = np.array(_vector(fields[5], 3, "t"), dtype=float)
     missing_time = fields[6] == ""
     time_s = UNKNOWN_TIME if missing_time else _float_field(fields[6], "time")
@@ -172,7 +174,7 @@ def _parse_row(fields: list[str], line: int, dataset: BopDataset | None,
 
 def iter_bop_results(path: Path | str, dataset: BopDataset | None = None,
                      on_bad_row: str = "error", report: ReadReport | None = None,
-                     ) -> Iterator[Estimate]:
+                     ortho_tol: float = ORTHO_TOL) -> Iterator[Estimate]:
     """Yield the estimates of a BOP results file one by one (validated, see module doc).
 
     ``on_bad_row``: "error" raises InputError at the first bad row; "skip" records
@@ -204,7 +206,7 @@ def iter_bop_results(path: Path | str, dataset: BopDataset | None = None,
                                              source=path, line=lineno)
                         continue
                 try:
-                    est, fixed, missing_time = _parse_row(fields, lineno, dataset, scenes)
+                    est, fixed, missing_time = _parse_row(fields, lineno, dataset, scenes, ortho_tol)
                 except _BadRow as exc:
                     if on_bad_row == "error":
                         raise InputError(str(exc), source=path, line=lineno) from None
@@ -222,10 +224,11 @@ def iter_bop_results(path: Path | str, dataset: BopDataset | None = None,
 
 
 def read_bop_results(path: Path | str, dataset: BopDataset | None = None,
-                     on_bad_row: str = "error") -> tuple[list[Estimate], ReadReport]:
+                     on_bad_row: str = "error", ortho_tol: float = ORTHO_TOL,
+                     ) -> tuple[list[Estimate], ReadReport]:
     """Read a whole results file into memory; see iter_bop_results."""
     report = ReadReport(Path(path))
-    estimates = list(iter_bop_results(path, dataset, on_bad_row, report))
+    estimates = list(iter_bop_results(path, dataset, on_bad_row, report, ortho_tol))
     return estimates, report
 
 

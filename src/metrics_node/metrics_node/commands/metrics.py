@@ -25,6 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="ignore GT instances with visib_fract below this (paper: 0.5)")
     parser.add_argument("--on-bad-row", choices=("error", "skip"), default="error",
                         help="a malformed results row stops the run (error) or is skipped")
+    parser.add_argument("--ortho-tol", type=float, default=1e-3,
+                        help="largest max|R R^T - I| accepted (then re-orthonormalised; default 1e-3)")
     parser.add_argument("--out", type=Path, required=True, help="output CSV, one row per match")
 
 
@@ -48,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 <= args.min_visib <= 1.0:
         raise InputError(f"--min-visib must be in [0, 1], got {args.min_visib}")
     dataset = BopDataset(args.dataset, split=args.split)
-    estimates, read = read_bop_results(args.results, dataset, on_bad_row=args.on_bad_row)
+    estimates, read = read_bop_results(args.results, dataset, on_bad_row=args.on_bad_row,
+                                       ortho_tol=args.ortho_tol)
     report = match_estimates(dataset, estimates, min_visib=args.min_visib)
 
     args.out.parent.mkdir(parents=True, exist_ok=True)
