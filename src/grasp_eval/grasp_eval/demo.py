@@ -15,7 +15,9 @@ import sys
 from datetime import datetime, timezone
 from pathlib import Path
 
-from .run_graph import REPO_ROOT, add_graph_arguments, parse_grippers, run_dir_for, run_graph
+from .graph import Proc
+from .run_graph import (REPO_ROOT, add_graph_arguments, parse_grippers, run_dir_for, run_graph,
+                        run_live)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -28,6 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="feed the graph live: the bridge plays the frames and the synthetic "
                              "estimator runs as a separate process publishing PoseStamped")
     parser.add_argument("--fps", type=float, default=4.0, help="frames per second in --live mode")
+    parser.add_argument("--profile", default="densepose",
+                        help="error statistics of the live estimator (default densepose)")
     add_graph_arguments(parser)
 
 
@@ -53,10 +57,14 @@ def run(args: argparse.Namespace) -> int:
     if not args.bag:
         args.bag = datetime.now(timezone.utc).strftime("demo-%Y%m%d-%H%M%S")
     run_id, run_dir = run_dir_for(args)
-    bridge = {"dataset": str(dataset_dir), "results": [str(r) for r in results],
-              "min_visib": args.min_visib, "on_bad_row": "error", "limit": 0}
-    code = run_graph(args, run_id, run_dir, grippers, bridge_params=bridge, dataset=dataset_dir,
-                     extra_info={"demo": {"profiles": [p.__dict__ for p in DEMO_PROFILES]}})
+    info = {"demo": {"profiles": [p.__dict__ for p in DEMO_PROFILES]}}
+    if args.live:
+        code = _run_live_demo(args, run_id, run_dir, grippers, dataset, info)
+    else:
+        bridge = {"dataset": str(dataset_dir), "results": [str(r) for r in results],
+                  "min_visib": args.min_visib, "on_bad_row": "error", "ortho_tol": 1e-3, "limit": 0}
+        code = run_graph(args, run_id, run_dir, grippers, bridge_params=bridge, dataset=dataset_dir,
+                         extra_info=info)
     if (run_dir / "report").exists():
         shutil.copytree(run_dir / "report", out / "report", dirs_exist_ok=True)
     print(f"""
@@ -70,3 +78,19 @@ Open the bag in Foxglove: File > Open local file(s) > {run_dir}/{run_dir.name}_0
 Layout > Import from file > {REPO_ROOT / 'src/grasp_eval/grasp_eval/foxglove/grasp_eval_layout.json'}""",
           file=sys.stderr)
     return code
+
+
+def _run_live_demo(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: list[str],
+                   dataset, info: dict) -> int:
+    """The live graph with the example estimator as a separate process: one PoseStamped topic
+    per object, the way DOPE publishes, with a synthetic estimator's error statistics."""
+    specs = [f"/demo_estimator/pose_obj{o}={o}" for o in dataset.obj_ids()]
+    estimator = Proc("demo_live_estimator", "pose_estimate_bridge.example_estimator", {},
+                     ros_args=False,
+                     extra_args=["--dataset", str(dataset.root), "--fps", str(args.fps),
+                                 "--profile", args.profile, "--seed", str(args.seed),
+                                 *[a for spec in specs for a in ("--object", spec)]])
+    args.dataset, args.estimate_topic, args.estimator = Path(dataset.root), specs, f"live-{args.profile}"
+    args.frames, args.max_frames, args.late_after, args.grace = "all", 0, 5.0, 3.0
+    args.camera_frame = "camera"
+    return run_live(args, run_id, run_dir, grippers, extra_procs=[estimator], extra_info=info)

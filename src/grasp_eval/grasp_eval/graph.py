@@ -84,9 +84,13 @@ class Graph:
             cmd += ["--ros-args", "--params-file", str(self.params_file), "-r", f"__node:={name}"]
         # Each node in its own process group: a Ctrl-C in the terminal reaches the run
         # script only, which then stops the nodes in order.
+        env = os.environ.copy()
+        # The graph's parallelism is its processes: one BLAS thread each, so N nodes on N
+        # cores do not fight over them (measured: MSPD 4.4 ms single-threaded vs 20 ms).
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            env.setdefault(var, "1")
         proc.popen = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
-                                      stdin=subprocess.DEVNULL, start_new_session=True,
-                                      env=os.environ.copy())
+                                      stdin=subprocess.DEVNULL, start_new_session=True, env=env)
         log.close()
         return proc
 

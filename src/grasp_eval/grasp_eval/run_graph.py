@@ -118,7 +118,8 @@ def run(args: argparse.Namespace) -> int:
                      dataset=args.dataset.resolve())
 
 
-def run_live(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: list[str]) -> int:
+def run_live(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: list[str],
+             extra_procs: list[Proc] | None = None, extra_info: dict[str, Any] | None = None) -> int:
     """Live mode: the live bridge plays frames and pairs estimates from running estimators."""
     from pose_estimate_bridge.bop import BopDataset
     from pose_estimate_bridge.live import parse_estimate_topics
@@ -134,13 +135,14 @@ def run_live(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: lis
     topics = [spec.rpartition("=")[0] for spec in args.estimate_topic]
     return run_graph(args, run_id, run_dir, grippers, bridge_params=bridge,
                      dataset=args.dataset.resolve(), bridge_module="pose_estimate_bridge.live",
-                     record_topics=topics)
+                     record_topics=topics, extra_procs=extra_procs, extra_info=extra_info)
 
 
 # -- the graph --------------------------------------------------------------------------------
 def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: list[str], *,
               bridge_params: dict[str, Any], dataset: Path, bridge_module: str = "pose_estimate_bridge.node",
-              extra_info: dict[str, Any] | None = None, record_topics: list[str] | None = None) -> int:
+              extra_info: dict[str, Any] | None = None, record_topics: list[str] | None = None,
+              extra_procs: list[Proc] | None = None) -> int:
     """Start the graph for one run, wait for its end, report. Shared by run, demo, replay."""
     resumed = (run_dir / "run.json").exists()
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -178,6 +180,7 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
                         "grippers": grippers, "capacity": 1, "motion_hz": float(args.motion),
                         "min_result_subscribers": 3},
                        restart=True))
+    extras = [graph.add(p).name for p in (extra_procs or [])]  # e.g. the demo's live estimator
     if args.foxglove:
         graph.add(Proc("grasp_eval_foxglove", "grasp_eval.foxglove_server", {},
                        extra_args=["--host", args.foxglove_host, "--port", str(args.foxglove_port)],
@@ -203,6 +206,8 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
         graph.start("grasp_eval_metrics")
         for w in workers:
             graph.start(w)
+        for name in extras:
+            graph.start(name)
         if args.foxglove:
             graph.start("grasp_eval_foxglove")
             print(f"Foxglove: open ws://{args.foxglove_host}:{args.foxglove_port} "
@@ -211,7 +216,7 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
         code = _wait(graph, monitor, workers, stop_requested)
     finally:
         graph.stop(["grasp_eval_bridge"])
-        graph.stop(workers + ["grasp_eval_foxglove"])
+        graph.stop(workers + extras + ["grasp_eval_foxglove"])
         graph.stop(["grasp_eval_metrics"], timeout_s=60)
         graph.stop(["grasp_eval_recorder"], timeout_s=60)
         merge_segments(run_dir)

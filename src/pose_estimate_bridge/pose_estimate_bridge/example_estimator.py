@@ -38,7 +38,6 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
-import rclpy.executors
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -47,8 +46,8 @@ from sensor_msgs.msg import CameraInfo
 
 from .bop import BopDataset
 from .errors import InputError
-from .live import NS, FramePlayer, frame_list, stamp_ns, stamp_parts
-from .ros_common import TOPIC_CAMERA_INFO
+from .live import NS, FramePlayer, frame_list, parse_estimate_topics, stamp_ns, stamp_parts
+from .ros_common import TOPIC_CAMERA_INFO, run_node
 from .se3 import make_T, pos_quat_xyzw
 
 MM = 1e-3
@@ -58,8 +57,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="python -m pose_estimate_bridge.example_estimator",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--dataset", type=Path, required=True, help="BOP dataset the bridge plays")
-    ap.add_argument("--topic", required=True, help="PoseStamped topic to publish, e.g. /dope/pose_soup")
-    ap.add_argument("--obj-id", type=int, required=True, help="BOP object id this topic estimates")
+    ap.add_argument("--topic", help="PoseStamped topic to publish, e.g. /dope/pose_soup")
+    ap.add_argument("--obj-id", type=int, help="BOP object id this topic estimates")
+    ap.add_argument("--object", action="append", default=[], metavar="TOPIC=OBJ_ID",
+                    help="estimate several objects, one topic each (repeatable)")
+    ap.add_argument("--profile", default=None,
+                    help="error statistics of a synthetic estimator (pose_estimate_bridge.synthetic: "
+                         "refinedpose, densepose, keypointpose) instead of --noise-mm/--noise-deg")
     ap.add_argument("--fps", type=float, default=2.0, help="the bridge's fps (default 2)")
     ap.add_argument("--frames", choices=("all", "targets"), default="all",
                     help="the bridge's frame list (default all)")
@@ -83,13 +87,23 @@ class ExampleEstimator(Node):
         super().__init__("example_estimator")
         self.args = args
         self.dataset = BopDataset(args.dataset)
-        if args.obj_id not in self.dataset.models_info:
-            raise InputError(f"object {args.obj_id} is not in the dataset", source=args.dataset)
+        specs = list(args.object) + ([f"{args.topic}={args.obj_id}"] if args.topic else [])
+        if not specs:
+            raise InputError("give --topic and --obj-id, or --object TOPIC=OBJ_ID")
+        self.topics = parse_estimate_topics(specs, self.dataset)
+        self.profile = None
+        if args.profile:
+            from .synthetic import DEMO_PROFILES
+
+            by_name = {p.name: p for p in DEMO_PROFILES}
+            if args.profile not in by_name:
+                raise InputError(f"unknown --profile {args.profile!r} (known: {', '.join(by_name)})")
+            self.profile = by_name[args.profile]
         self.player = FramePlayer(frame_list(self.dataset, args.frames, args.max_frames), args.fps)
         self.rng = np.random.default_rng(args.seed)
-        self.pub = self.create_publisher(
-            PoseStamped, args.topic,
-            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST))
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+        self.pubs = {obj: self.create_publisher(PoseStamped, topic, qos) for topic, obj in self.topics}
+        self.pub = next(iter(self.pubs.values()))
         self.create_subscription(
             CameraInfo, TOPIC_CAMERA_INFO, self._on_camera_info,
             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST))
@@ -122,19 +136,26 @@ class ExampleEstimator(Node):
             self.get_logger().error(f"frame {frame.index}: intrinsics differ from scene "
                                     f"{frame.scene_id} image {frame.im_id}: schedule joined late; skipped")
             return
-        insts = [g for g in self.dataset.gt(frame.scene_id, frame.im_id) if g.obj_id == self.args.obj_id]
-        if not insts or self.rng.random() < self.args.drop:
-            return  # object not in view (a detector finds nothing) or dropped on purpose
-        msgs = [self._pose_msg(info, self._noisy(gt.R, gt.t_mm * MM)) for gt in insts]
-        for msg in msgs:
-            self.pub.publish(msg)
-        self.published += len(msgs)
-        if self.injected < self.args.inject_bad:
-            self._inject_bad(msgs[0])
-            self.injected += 1
+        for obj_id, pub in self.pubs.items():
+            insts = [g for g in self.dataset.gt(frame.scene_id, frame.im_id) if g.obj_id == obj_id]
+            if not insts or self.rng.random() < self.args.drop:
+                continue  # object not in view (a detector finds nothing) or dropped on purpose
+            msgs = [self._pose_msg(info, self._noisy(gt.R, gt.t_mm)) for gt in insts]
+            for msg in msgs:
+                pub.publish(msg)
+            self.published += len(msgs)
+            if self.injected < self.args.inject_bad:
+                self._inject_bad(pub, msgs[0])
+                self.injected += 1
 
-    def _noisy(self, R: np.ndarray, t_m: np.ndarray) -> np.ndarray:
-        t = t_m + self.rng.normal(0.0, self.args.noise_mm * MM, 3)
+    def _noisy(self, R: np.ndarray, t_mm: np.ndarray) -> np.ndarray:
+        """The GT pose with this estimator's error (metres out)."""
+        if self.profile is not None:
+            from .synthetic import perturb
+
+            R, t = perturb(self.rng, R, t_mm, self.profile)
+            return make_T(R, t * MM)
+        t = (t_mm + self.rng.normal(0.0, self.args.noise_mm, 3)) * MM
         if self.args.noise_deg > 0:
             axis = self.rng.normal(size=3)
             angle = math.radians(self.rng.normal(0.0, self.args.noise_deg))
@@ -150,7 +171,7 @@ class ExampleEstimator(Node):
          msg.pose.orientation.w) = (float(v) for v in q)
         return msg
 
-    def _inject_bad(self, good: PoseStamped) -> None:
+    def _inject_bad(self, pub, good: PoseStamped) -> None:
         wrong_stamp = PoseStamped()
         wrong_stamp.header.frame_id, wrong_stamp.pose = good.header.frame_id, good.pose
         half_way = round(NS / (2 * self.player.fps))   # between two frames: no frame has it
@@ -160,32 +181,20 @@ class ExampleEstimator(Node):
         nan_pose.header = good.header
         nan_pose.pose.position.x, nan_pose.pose.orientation.w = math.nan, 1.0
         for msg in (wrong_stamp, nan_pose, good):   # `good` again: a duplicate
-            self.pub.publish(msg)
+            pub.publish(msg)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    rclpy.init(args=[])
-    try:
-        node = ExampleEstimator(args)
-    except InputError as exc:
-        print(f"example_estimator: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = rclpy.executors.SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while rclpy.ok() and not node.finished:
-            executor.spin_once(timeout_sec=0.1)
-        node.pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
+
+    def finish(node: ExampleEstimator) -> None:
+        for pub in node.pubs.values():
+            pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
         node.get_logger().info(f"published {node.published} estimates ({node.injected} frames with "
                                "injected bad ones)")
-        return 0
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        return 130
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+
+    return run_node(lambda: ExampleEstimator(args), "example_estimator", [],
+                    done=lambda node: node.finished, on_done=finish)
 
 
 if __name__ == "__main__":

@@ -45,8 +45,9 @@ DEMO_PROFILES: tuple[ErrorProfile, ...] = (
 )
 
 
-def _perturb(rng: np.random.Generator, R: np.ndarray, t: np.ndarray,
+def perturb(rng: np.random.Generator, R: np.ndarray, t: np.ndarray,
              p: ErrorProfile) -> tuple[np.ndarray, np.ndarray]:
+    """An estimate of the pose (R, t in mm) with the profile's error."""
     ray = t / np.linalg.norm(t)
     lateral = np.linalg.svd(ray[None, :])[2][1:]           # two unit vectors across the ray
     dt = rng.normal(0.0, p.ray_sigma_mm) * ray + lateral.T @ rng.normal(0.0, p.lateral_sigma_mm, 2)
@@ -71,13 +72,13 @@ def synthesize(dataset: BopDataset, profile: ErrorProfile, seed: int = 0) -> lis
             for gt in gts:
                 if rng.random() < profile.miss_rate:
                     continue
-                R, t = _perturb(rng, gt.R, gt.t_mm, profile)
+                R, t = perturb(rng, gt.R, gt.t_mm, profile)
                 score = float(np.clip(rng.normal(0.8, 0.1), 0.05, 1.0))
                 lines.append(_row(scene_id, im_id, gt.obj_id, score, R, t))
             absent = [o for o in obj_ids if o not in {g.obj_id for g in gts}]
             if absent and gts and rng.random() < profile.fp_rate * len(gts):
                 gt = gts[rng.integers(len(gts))]
-                R, t = _perturb(rng, gt.R, gt.t_mm, profile)
+                R, t = perturb(rng, gt.R, gt.t_mm, profile)
                 lines.append(_row(scene_id, im_id, int(rng.choice(absent)), 0.3, R, t))
     return lines
 
