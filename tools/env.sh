@@ -32,4 +32,6 @@ export PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-egl}"
 export GRASP_EVAL_CACHE="${GRASP_EVAL_CACHE:-$GRASP_EVAL_ROOT/.cache}"
 export ROS_LOG_DIR="${ROS_LOG_DIR:-$GRASP_EVAL_CACHE/ros_log}"
 export MPLCONFIGDIR="${MPLCONFIGDIR:-$GRASP_EVAL_CACHE/matplotlib}"
+# Mesa (software EGL for MuJoCo rendering) caches compiled shaders; keep them in the checkout too.
+export MESA_SHADER_CACHE_DIR="${MESA_SHADER_CACHE_DIR:-$GRASP_EVAL_CACHE/mesa_shader_cache}"
 unset _ge_venv _ge_install _ge_pyver _ge_libs _ge_d
