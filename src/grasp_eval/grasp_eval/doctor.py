@@ -31,6 +31,14 @@ def _version(dist: str) -> str:
         return "not installed"
 
 
+def _mujoco_version() -> str:
+    import mujoco_grasp_sim  # noqa: F401  (chooses a GL backend that exists before mujoco loads)
+    import mujoco
+
+    missing = os.environ.get("GRASP_EVAL_GL_MISSING")
+    return mujoco.__version__ + (f" (offscreen rendering off: {missing})" if missing else " (EGL rendering)")
+
+
 def _msgs_version() -> str:
     from ament_index_python.packages import get_package_share_directory
     import xml.etree.ElementTree as ET
@@ -132,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
             ("RMW", rclpy.utilities.get_rmw_implementation_identifier()),
             ("ROS_DOMAIN_ID", os.environ.get("ROS_DOMAIN_ID", "0 (default)")),
             ("discovery range", os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET (default!)")),
-            ("mujoco", __import__("mujoco").__version__),
+            ("mujoco", _mujoco_version()),
             ("grasp_eval_msgs", _msgs_version()),
         ]
     except Exception as exc:  # the point of doctor: say what is broken, in one line

@@ -19,6 +19,8 @@ class GLUnavailable(RuntimeError):
 def make_renderer(model: Any, width: int = 640, height: int = 480) -> Any:
     """An offscreen mujoco.Renderer; GLUnavailable if EGL (or the chosen MUJOCO_GL) fails."""
     os.environ.setdefault("MUJOCO_GL", "egl")
+    if os.environ.get("GRASP_EVAL_GL_MISSING"):
+        raise GLUnavailable(f"offscreen rendering unavailable: {os.environ['GRASP_EVAL_GL_MISSING']}")
     try:
         import mujoco
 

@@ -1,0 +1,115 @@
+"""Bad input through the real command line: one clear line, exit 2, never a traceback.
+
+``metrics`` and ``trial`` run as plain processes; ``run`` starts the real node graph (ROS 2
+processes, ~30-60 s), whose bridge must stop at the bad row with its one-line error.
+"""
+from __future__ import annotations
+
+import subprocess
+
+import pytest
+
+from conftest import REPO_ROOT
+from pose_estimate_bridge.bop import BopDataset
+from pose_estimate_bridge.demo_dataset import make_demo_dataset
+from pose_estimate_bridge.results import HEADER
+
+pytestmark = pytest.mark.ros
+GRASP_EVAL = str(REPO_ROOT / "grasp-eval")
+HEAD = ",".join(HEADER)
+
+
+def _ge(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
+    return subprocess.run([GRASP_EVAL, *args], capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def case(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """Demo dataset, a results file whose line 3 has a NaN in t, and the GT pose as text."""
+    root = tmp_path_factory.mktemp("badcli")
+    ds_dir = make_demo_dataset(root / "data", seed=0, n_scenes=1, images_per_scene=1)
+    gt = BopDataset(ds_dir).gt(48, 1)[0]
+    R = " ".join(repr(float(v)) for v in gt.R.ravel())
+    t = " ".join(repr(float(v)) for v in gt.t_mm)
+    good = f"48,1,{gt.obj_id},0.9,{R},{t},0.1"
+    bad = root / "bad_ycbv-test.csv"
+    bad.write_text(f"{HEAD}\n{good}\n48,1,{gt.obj_id},0.8,{R},1 nan 3,0.1\n")
+    return {"root": root, "dataset": ds_dir, "bad": bad, "obj": gt.obj_id,
+            "pose": f"{R} {t}"}
+
+
+def _one_error_line(stderr: str) -> str:
+    lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    assert "Traceback" not in stderr, stderr
+    assert len(lines) == 1, stderr
+    return lines[0]
+
+
+def test_metrics_bad_row_exits_2_with_file_and_line(case):
+    out = case["root"] / "m.csv"
+    p = _ge("metrics", "--dataset", str(case["dataset"]), "--results", str(case["bad"]),
+            "--out", str(out))
+    assert p.returncode == 2, p.stderr
+    line = _one_error_line(p.stderr)
+    assert line == f"grasp-eval metrics: error: {case['bad']}:3: t contains NaN or infinity (nan)"
+    assert not out.exists()  # no half-written output
+
+
+def test_metrics_skip_reports_the_skipped_row(case):
+    out = case["root"] / "m_skip.csv"
+    p = _ge("metrics", "--dataset", str(case["dataset"]), "--results", str(case["bad"]),
+            "--out", str(out), "--on-bad-row", "skip")
+    assert p.returncode == 0, p.stderr
+    assert "Traceback" not in p.stderr
+    assert "metrics: 1 rows read, 1 skipped" in p.stderr
+    assert f"skipped {case['bad']}:3: t contains NaN or infinity" in p.stderr
+    assert len(out.read_text().splitlines()) == 2  # header + the one good match
+
+
+def test_metrics_missing_dataset_file(case, tmp_path):
+    p = _ge("metrics", "--dataset", str(tmp_path / "nope"), "--results", str(case["bad"]),
+            "--out", str(tmp_path / "x.csv"))
+    assert p.returncode == 2
+    line = _one_error_line(p.stderr)
+    assert line == f"grasp-eval metrics: error: {tmp_path / 'nope'}: BOP dataset directory not found"
+
+
+def test_trial_unknown_gripper(case):
+    p = _ge("trial", "--dataset", str(case["dataset"]), "--obj-id", str(case["obj"]),
+            "--gripper", "nonsense", "--gt", case["pose"], "--est", case["pose"])
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr
+    assert "--gripper: invalid choice: 'nonsense'" in p.stderr
+    assert "parallel" in p.stderr and "underactuated" in p.stderr
+
+
+def test_trial_unknown_obj_id(case):
+    p = _ge("trial", "--dataset", str(case["dataset"]), "--obj-id", "99",
+            "--gripper", "parallel", "--gt", case["pose"], "--est", case["pose"])
+    assert p.returncode == 2, p.stderr
+    line = _one_error_line(p.stderr)
+    assert line.startswith("grasp-eval trial: error: object 99 has no reference grasp for the "
+                           "parallel gripper")
+    assert p.stdout == ""
+
+
+def test_trial_bad_pose(case):
+    p = _ge("trial", "--dataset", str(case["dataset"]), "--obj-id", str(case["obj"]),
+            "--gripper", "parallel", "--gt", case["pose"], "--est", "1 0 0 0 1 0 0 0 1 0 0")
+    assert p.returncode == 2
+    line = _one_error_line(p.stderr)
+    assert line == ("grasp-eval trial: error: --est: expected 12 numbers (9 rotation, "
+                    "3 translation in mm), got 11")
+
+
+def test_run_bad_results_stops_with_the_bridge_error(case, tmp_path):
+    p = _ge("run", "--dataset", str(case["dataset"]), "--results", str(case["bad"]),
+            "--bag", "b", "--bags-dir", str(tmp_path), "--quiet", "--workers", "1",
+            "--gripper", "parallel", timeout=120)
+    assert p.returncode == 1, p.stderr
+    assert "Traceback" not in p.stderr, p.stderr
+    lines = p.stderr.splitlines()
+    i = lines.index("grasp-eval: the bridge failed (exit 2):")
+    assert lines[i + 1] == (f"grasp_eval_bridge: error: {case['bad']}:3: "
+                            "t contains NaN or infinity (nan)")
+    assert f"run directory: {tmp_path / 'b'}" in p.stderr
