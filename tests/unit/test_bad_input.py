@@ -183,7 +183,7 @@ def test_results_binary_garbage(tmp_path, dataset):
     p = tmp_path / "garbage.csv"
     p.write_bytes(bytes(range(256)) * 8)
     err = _error(p, dataset)
-    _assert_where(err, p, None)
+    _assert_where(err, p, 1)
     assert err.problem.startswith("not a text (UTF-8) file")
 
 
@@ -191,7 +191,7 @@ def test_results_utf16(tmp_path, dataset, gt0):
     p = tmp_path / "utf16.csv"
     p.write_text(HEAD + "\n" + _row(gt0) + "\n", encoding="utf-16")
     err = _error(p, dataset)
-    _assert_where(err, p, None)
+    _assert_where(err, p, 1)
     assert err.problem.startswith("not a text (UTF-8) file")
 
 
@@ -202,8 +202,6 @@ def test_results_utf8_bom_is_accepted(tmp_path, dataset, gt0):
     assert len(ests) == 1 and ests[0].obj_id == gt0.obj_id
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="BUG (minor): a non-UTF-8 byte deep in a results file "
-                   "is reported without its line (the text layer decodes in blocks); decode per line")
 def test_results_bad_byte_names_its_line(tmp_path, dataset, gt0):
     p = tmp_path / "badbyte.csv"
     p.write_bytes(f"{HEAD}\n{_row(gt0)}\n".encode() + _row(gt0).encode() + b"\xff\n")
@@ -221,16 +219,12 @@ def test_results_extremely_long_line_in_body(tmp_path, dataset, gt0):
     assert "expected 7 comma-separated fields" in err.problem
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="BUG: a bad long field is echoed whole with !r: "
-                   "a 1 MB bad cell gives a 1 MB error line (truncate the echo)")
 def test_results_long_bad_field_message_is_bounded(tmp_path, dataset, gt0):
     p = _write(tmp_path, HEAD, _row(gt0, score="x" * 1_000_000))
     err = _error(p, dataset)
     _assert_where(err, p, 2)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="BUG: a first line that is not a header is echoed "
-                   "whole in 'header must be ..., got ...' (a 1 MB line gives a 1 MB message)")
 def test_results_long_bad_header_message_is_bounded(tmp_path, dataset):
     p = _write(tmp_path, "x" * 1_000_000)
     err = _error(p, dataset)
@@ -447,8 +441,6 @@ def test_dataset_pristine_model_loads_without_warning(dataset):
         load_model_mesh(dataset.model_path(4), dataset.models_info[4])
 
 
-@pytest.mark.xfail(strict=True, raises=RecursionError, reason="BUG: deeply nested JSON escapes load_json as "
-                   "RecursionError (catch it with JSONDecodeError in bop.load_json)")
 def test_dataset_deeply_nested_json(broken):
     gt_path = broken / "test" / f"{SCENE:06d}" / "scene_gt.json"
     gt_path.write_text("[" * 100_000 + "]" * 100_000)
@@ -457,8 +449,6 @@ def test_dataset_deeply_nested_json(broken):
     assert exc.value.source == str(gt_path)
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError, reason="BUG: models_info symmetries_discrete that is a number "
-                   "(not a list) escapes as TypeError from enumerate()")
 def test_dataset_symmetries_not_a_list(broken):
     p = broken / "models" / "models_info.json"
     info = json.loads(p.read_text())
@@ -479,8 +469,6 @@ def test_dataset_symmetry_with_15_values(broken):
     assert exc.value.problem == "object 4 symmetries_discrete[0]: expected 16 numbers, got 15"
 
 
-@pytest.mark.xfail(strict=True, raises=pytest.fail.Exception, reason="BUG: visib_fract outside [0, 1] in scene_gt_info.json "
-                   "is accepted silently (it decides which GT instances count)")
 def test_dataset_visib_fract_out_of_range(broken):
     info_path = broken / "test" / f"{SCENE:06d}" / "scene_gt_info.json"
     info = json.loads(info_path.read_text())
@@ -549,8 +537,6 @@ def test_trials_duplicate_key(trials_csv):
                                  "/0/parallel (first on line 2)")
 
 
-@pytest.mark.xfail(strict=True, raises=UnicodeDecodeError, reason="BUG: a trials table that is not UTF-8 (UTF-16, "
-                   "binary) escapes read_trials as UnicodeDecodeError")
 @pytest.mark.parametrize("kind", ["utf-16", "binary"])
 def test_trials_not_utf8(trials_csv, kind):
     text = trials_csv.read_text()
@@ -560,8 +546,6 @@ def test_trials_not_utf8(trials_csv, kind):
     assert exc.value.source == str(trials_csv)
 
 
-@pytest.mark.xfail(strict=True, raises=csv.Error, reason="BUG: a trials cell over csv.field_size_limit (128 KiB) "
-                   "escapes read_trials as _csv.Error; catch csv.Error with reader.line_num")
 def test_trials_huge_cell(trials_csv):
     with open(trials_csv, "a") as f:
         f.write("x" * 200_000 + "\n")

@@ -97,8 +97,10 @@ def load_json(path: Path, what: str) -> Any:
     if not path.is_file():
         raise InputError(f"{what} not found", source=path)
     try:
-        with open(path, "r", encoding="utf-8") as f:
+        with open(path, "r", encoding="utf-8-sig") as f:  # tolerate a BOM, as for results files
             return json.load(f)
+    except RecursionError:
+        raise InputError(f"malformed JSON in {what}: nested too deeply", source=path) from None
     except json.JSONDecodeError as exc:
         raise InputError(f"malformed JSON in {what}: {exc.msg} (column {exc.colno})",
                          source=path, line=exc.lineno) from None
@@ -152,6 +154,9 @@ def _parse_model_info(key: str, entry: Any, path: Path) -> ModelInfo:
         raise InputError(f"{where}: diameter must be positive, got {diameter}", source=path)
     mins = np.array([_number(entry[f"min_{a}"], f"{where} min_{a}", path) for a in "xyz"])
     size = np.array([_number(entry[f"size_{a}"], f"{where} size_{a}", path) for a in "xyz"])
+    for k in ("symmetries_discrete", "symmetries_continuous"):
+        if not isinstance(entry.get(k, []) or [], list):
+            raise InputError(f"{where} {k}: expected a list, got {type(entry[k]).__name__}", source=path)
     sym_d = []
     for i, flat in enumerate(entry.get("symmetries_discrete", []) or []):
         S = _numbers(flat, 16, f"{where} symmetries_discrete[{i}]", path).reshape(4, 4)
@@ -355,6 +360,9 @@ class BopDataset:
                     if not isinstance(info, dict) or "visib_fract" not in info:
                         raise InputError(f"{where}: missing visib_fract", source=info_path)
                     visib = _number(info["visib_fract"], f"{where} visib_fract", info_path)
+                    if not 0.0 <= visib <= 1.0:  # it decides which instances --min-visib keeps
+                        raise InputError(f"{where}: visib_fract must be in [0, 1], got {visib}",
+                                         source=info_path)
                 out.append(GtInstance(scene_id, im_id, gt_id,
                                       _obj_id(inst["obj_id"], where, gt_path), R, t, visib))
             gt[im_id] = out

@@ -81,6 +81,11 @@ class ReadReport:
         return f"{self.path}: " + ", ".join(parts)
 
 
+def _clip(text: str, limit: int = 80) -> str:
+    """A piece of the user's file for an error message: quoted, at most `limit` characters."""
+    return repr(text) if len(text) <= limit else repr(text[:limit]) + f"... ({len(text)} characters)"
+
+
 class _BadRow(Exception):
     pass
 
@@ -89,14 +94,14 @@ def _int_field(text: str, name: str) -> int:
     try:
         return int(text)
     except ValueError:
-        raise _BadRow(f"{name} must be an integer, got {text!r}") from None
+        raise _BadRow(f"{name} must be an integer, got {_clip(text)}") from None
 
 
 def _float_field(text: str, name: str) -> float:
     try:
         v = float(text)
     except ValueError:
-        raise _BadRow(f"{name} must be a number, got {text!r}") from None
+        raise _BadRow(f"{name} must be a number, got {_clip(text)}") from None
     if not math.isfinite(v):
         raise _BadRow(f"{name} is not finite ({text})")
     return v
@@ -111,7 +116,7 @@ def _vector(text: str, n: int, name: str) -> list[float]:
         try:
             v = float(p)
         except ValueError:
-            raise _BadRow(f"{name} has a non-number {p!r}") from None
+            raise _BadRow(f"{name} has a non-number {_clip(p)}") from None
         if not math.isfinite(v):
             raise _BadRow(f"{name} contains NaN or infinity ({p})")
         vals.append(v)
@@ -186,38 +191,43 @@ def iter_bop_results(path: Path | str, dataset: BopDataset | None = None,
     if report is None:
         report = ReadReport(path)
     try:
-        f = open(path, "r", encoding="utf-8-sig", newline="")  # tolerate a BOM
+        f = open(path, "rb")  # decoded line by line, so a bad byte is reported with its line
     except OSError as exc:
         raise InputError(f"cannot open results file: {exc.strerror or exc}", source=path) from None
     seen_content = False
     scenes = frozenset(dataset.scene_ids()) if dataset is not None else frozenset()
     with f:
-        try:
-            for lineno, raw in enumerate(f, start=1):
-                text = raw.strip()
-                if not text:
+        for lineno, raw_bytes in enumerate(f, start=1):
+            if b"\x00" in raw_bytes:  # binary data, or UTF-16 text
+                raise InputError("not a text (UTF-8) file: it contains NUL bytes (binary? UTF-16?)",
+                                 source=path, line=lineno)
+            try:
+                raw = raw_bytes.decode("utf-8-sig" if lineno == 1 else "utf-8")  # a BOM is fine
+            except UnicodeDecodeError as exc:
+                raise InputError(f"not a text (UTF-8) file: {exc.reason} at byte {exc.start}",
+                                 source=path, line=lineno) from None
+            text = raw.strip()
+            if not text:
+                continue
+            fields = [p.strip() for p in text.split(",")]
+            if not seen_content:
+                seen_content = True
+                if _is_header(fields):
+                    if tuple(fields) != HEADER:
+                        raise InputError(f"header must be {','.join(HEADER)}, got {_clip(text)}",
+                                         source=path, line=lineno)
                     continue
-                fields = [p.strip() for p in text.split(",")]
-                if not seen_content:
-                    seen_content = True
-                    if _is_header(fields):
-                        if tuple(fields) != HEADER:
-                            raise InputError(f"header must be {','.join(HEADER)}, got {text!r}",
-                                             source=path, line=lineno)
-                        continue
-                try:
-                    est, fixed, missing_time = _parse_row(fields, lineno, dataset, scenes, ortho_tol)
-                except _BadRow as exc:
-                    if on_bad_row == "error":
-                        raise InputError(str(exc), source=path, line=lineno) from None
-                    report.skipped.append((lineno, str(exc)))
-                    continue
-                report.rows += 1
-                report.reorthonormalised += int(fixed)
-                report.missing_time += int(missing_time)
-                yield est
-        except UnicodeDecodeError as exc:
-            raise InputError(f"not a text (UTF-8) file: {exc.reason}", source=path) from None
+            try:
+                est, fixed, missing_time = _parse_row(fields, lineno, dataset, scenes, ortho_tol)
+            except _BadRow as exc:
+                if on_bad_row == "error":
+                    raise InputError(str(exc), source=path, line=lineno) from None
+                report.skipped.append((lineno, str(exc)))
+                continue
+            report.rows += 1
+            report.reorthonormalised += int(fixed)
+            report.missing_time += int(missing_time)
+            yield est
     if not seen_content:
         raise InputError("results file is empty (expected a header "
                          f"{','.join(HEADER)} and one estimate per line)", source=path)

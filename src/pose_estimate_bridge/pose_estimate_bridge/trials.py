@@ -16,12 +16,13 @@ disk, so an interrupted run keeps every finished trial and resumes where it stop
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import io
 import math
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -254,6 +255,18 @@ def _row_from_cells(cells: list[str], index: dict[str, int], n_header: int,
     return TrialRow(**values)
 
 
+@contextlib.contextmanager
+def _as_input_error(path: Path, reader: Any) -> Iterator[None]:
+    """A table that is not UTF-8 text or not CSV: one InputError naming file and line."""
+    try:
+        yield
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not a text (UTF-8) file: {exc.reason}", source=path,
+                         line=reader.line_num + 1) from None
+    except csv.Error as exc:
+        raise InputError(f"not a valid CSV row: {exc}", source=path, line=reader.line_num) from None
+
+
 def read_trials(path: Path | str) -> list[TrialRow]:
     """Read and validate a whole trials table. Extra columns are ignored."""
     path = Path(path)
@@ -263,20 +276,21 @@ def read_trials(path: Path | str) -> list[TrialRow]:
     seen: dict[TrialKey, int] = {}
     with open(path, "r", encoding="utf-8-sig", newline="") as f:
         reader = csv.reader(f)
-        header = next(reader, None)
-        if header is None:
-            raise InputError("trials table is empty (no header)", source=path)
-        index = _check_header(header, path)
-        for cells in reader:
-            line = reader.line_num
-            if not cells or all(not c.strip() for c in cells):
-                continue
-            row = _row_from_cells(cells, index, len(header), path, line)
-            if row.key() in seen:
-                raise InputError(f"duplicate trial {row.trial_id()} (first on line "
-                                 f"{seen[row.key()]})", source=path, line=line)
-            seen[row.key()] = line
-            rows.append(row)
+        with _as_input_error(path, reader):
+            header = next(reader, None)
+            if header is None:
+                raise InputError("trials table is empty (no header)", source=path)
+            index = _check_header(header, path)
+            for cells in reader:
+                line = reader.line_num
+                if not cells or all(not c.strip() for c in cells):
+                    continue
+                row = _row_from_cells(cells, index, len(header), path, line)
+                if row.key() in seen:
+                    raise InputError(f"duplicate trial {row.trial_id()} (first on line "
+                                     f"{seen[row.key()]})", source=path, line=line)
+                seen[row.key()] = line
+                rows.append(row)
     return rows
 
 
@@ -367,22 +381,26 @@ class TrialsWriter:
     def _load_existing(self) -> None:
         with open(self.path, "r", encoding="utf-8", newline="") as f:
             reader = csv.reader(f)
-            header = [h.strip() for h in next(reader)]
-            index = _check_header(header, self.path)
-            # Keep an existing table's column order (it may carry extra columns).
-            self._columns = tuple(header)
-            key_idx = [index[c] for c in TRIAL_KEY]
-            for cells in reader:
-                if not cells or all(not c.strip() for c in cells):
-                    continue
-                if len(cells) != len(header):
-                    raise InputError(f"expected {len(header)} cells, got {len(cells)}",
-                                     source=self.path, line=reader.line_num)
-                try:
-                    key = tuple(_parse_cell(c, cells[i]) for c, i in zip(TRIAL_KEY, key_idx))
-                except _BadCell as exc:
-                    raise InputError(str(exc), source=self.path, line=reader.line_num) from None
-                self._keys.add(key)  # type: ignore[arg-type]
+            with _as_input_error(self.path, reader):
+                self._load_rows(reader)
+
+    def _load_rows(self, reader: Any) -> None:
+        header = [h.strip() for h in next(reader)]
+        index = _check_header(header, self.path)
+        # Keep an existing table's column order (it may carry extra columns).
+        self._columns = tuple(header)
+        key_idx = [index[c] for c in TRIAL_KEY]
+        for cells in reader:
+            if not cells or all(not c.strip() for c in cells):
+                continue
+            if len(cells) != len(header):
+                raise InputError(f"expected {len(header)} cells, got {len(cells)}",
+                                 source=self.path, line=reader.line_num)
+            try:
+                key = tuple(_parse_cell(c, cells[i]) for c, i in zip(TRIAL_KEY, key_idx))
+            except _BadCell as exc:
+                raise InputError(str(exc), source=self.path, line=reader.line_num) from None
+            self._keys.add(key)  # type: ignore[arg-type]
 
     def _sync(self) -> None:
         assert self._file is not None
