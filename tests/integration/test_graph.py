@@ -196,3 +196,18 @@ def test_sigint_leaves_a_readable_bag_and_the_same_command_resumes(tiny: dict) -
     assert len(list(run_dir.glob("interrupted_*.mcap"))) == 2
     results = Counter(m.trial_id for _, _, m in recorded_messages(run_dir, ["/grasp_eval/trial_results"]))
     assert set(results.values()) == {1} and len(results) == tiny["pairs"]
+
+
+def test_metrics_node_killed_mid_run_every_trial_still_in_the_table_once(tiny: dict) -> None:
+    """Results published while the metrics node is down reach the bridge but not the table:
+    the bridge sees the gap in trials.csv and has exactly those trials run again."""
+    run_dir = tiny["bags"] / "metrics-killed"
+    proc = subprocess.Popen(_run_cmd(tiny, "metrics-killed", "--gripper", "parallel", "--workers", "2"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_rows(run_dir / "trials.csv", 2, proc)
+    for pid in _node_pids(run_dir, "grasp_eval_metrics"):
+        os.kill(pid, signal.SIGKILL)
+    _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr[-3000:]
+    assert "grasp_eval_metrics exited with -9; restarted" in stderr
+    _exactly_once(read_trials(run_dir / "trials.csv"), tiny["pairs"], ("parallel",))

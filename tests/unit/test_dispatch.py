@@ -128,3 +128,18 @@ def test_every_pair_completes_exactly_once_despite_worker_crashes(n: int, window
             break
     assert d.finished
     assert sorted(accepted) == sorted((f"p{i}", g) for i in range(n) for g in BOTH)
+
+
+def test_reopened_trials_are_dispatched_again() -> None:
+    d = Dispatcher(window=2)
+    d.add("p0", 0, BOTH)
+    d.heartbeat("w0", "a", 1, BOTH, now=0.0)
+    d.assign(0.0)
+    d.result("p0", "parallel", "w0")
+    d.result("p0", "underactuated", "w0")
+    assert d.finished
+    d.reopen("p0", {"underactuated"})  # its result never reached the trials table
+    assert not d.finished
+    (a,) = d.assign(0.1)
+    assert a.grippers == ("underactuated",) and a.attempt == 1
+    assert d.result("p0", "underactuated", "w0") and d.finished

@@ -119,6 +119,19 @@ class Dispatcher:
             state.worker = None
         return True
 
+    def reopen(self, pair_id: str, grippers: set[str]) -> None:
+        """Run these grippers of a finished pose pair again (their results never reached the
+        durable table, e.g. the metrics node was down when they came)."""
+        state = self.pairs[pair_id]
+        lost = set(grippers) & state.done
+        if not lost:
+            return
+        state.done -= lost
+        state.attempt += 1
+        if state.worker is None:
+            self._queue.appendleft(pair_id)
+        self.redispatched += 1
+
     # -- decisions -------------------------------------------------------------------------
     def expire(self, now: float) -> list[str]:
         """Forget workers whose heartbeat stopped; returns the pose pairs re-queued."""

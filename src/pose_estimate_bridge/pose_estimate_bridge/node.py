@@ -33,7 +33,7 @@ from .markers import ESTIMATE_COLOR, GT_COLOR, camera_marker, display_triangles,
 from .ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_MARKERS,
                          TOPIC_POSE_ESTIMATED, TOPIC_POSE_GROUND_TRUTH, TOPIC_RUN_STATUS,
                          TOPIC_TF, TOPIC_TRIAL_RESULTS, TOPIC_WORKERS, run_node)
-from .trials import TrialRow, read_trials
+from .trials import TrialRow, read_trials, trial_keys
 
 
 class BridgeNode(Node):
@@ -56,6 +56,9 @@ class BridgeNode(Node):
         self.min_subscribers = int(p("min_subscribers", 1).value)      # on /grasp_eval/estimates
         self.min_pose_subscribers = int(p("min_pose_subscribers", 0).value)  # e.g. the recorder
         self.limit = int(p("limit", 0).value)                   # 0 = all pose pairs
+        # The run is done when every trial is in the durable table (resume_from), not merely
+        # answered: a result the metrics node missed (it was down) is run again after this.
+        self.verify_grace_s = float(p("verify_grace_s", 10.0).value)
         self.visualize = bool(p("visualize", True).value)       # camera + meshes for Foxglove
 
         self.pub_estimates = self.create_publisher(PoseEstimate, TOPIC_ESTIMATES, QOS_RELIABLE)
@@ -76,6 +79,9 @@ class BridgeNode(Node):
         self.done = self._done_trials()
         self.input_done = False  # no more pose pairs will come (dataset read / live input ended)
         self.rejected = 0        # live mode: estimates not evaluated
+        self.errored: set[tuple[str, str]] = set()  # (pose pair, gripper) that could not run
+        self._verify: tuple[float, int] | None = None  # since when, how many trials missing
+        self._last_verify = -1e9
         self.load_pairs()
         self._publish_status("loaded")
         self.create_timer(0.05, self._tick)
@@ -141,6 +147,8 @@ class BridgeNode(Node):
     def _on_result(self, msg: GraspTrialResult) -> None:
         if msg.run_id != self.run_id:
             return
+        if msg.status != GraspTrialResult.STATUS_OK:
+            self.errored.add((msg.pose_pair_id, msg.gripper))  # reported, never in the table
         self.dispatcher.result(msg.pose_pair_id, msg.gripper, msg.worker)
 
     def _tick(self) -> None:
@@ -171,9 +179,36 @@ class BridgeNode(Node):
                 if self.visualize:
                     self._show(msg)
             self.pub_estimates.publish(msg)
-        if self.input_done and self.dispatcher.finished:
+        if self.input_done and self.dispatcher.finished and self._all_recorded(now):
             self.state = RunStatus.STATE_DONE
             self._publish_status("every pose pair has its results")
+
+    def _all_recorded(self, now: float) -> bool:
+        """Every answered trial is in the trials table (checked every second at the end)."""
+        if not self.resume_from:
+            return True
+        if now - self._last_verify < 1.0:
+            return False
+        self._last_verify = now
+        recorded = {"/".join(str(v) for v in k[:-1]) + "|" + k[-1] for k in trial_keys(self.resume_from)}
+        missing: dict[str, set[str]] = {}
+        for pid, state in self.dispatcher.pairs.items():
+            for g in state.grippers:
+                if (pid, g) not in self.errored and f"{pid}|{g}" not in recorded:
+                    missing.setdefault(pid, set()).add(g)
+        n = sum(len(g) for g in missing.values())
+        if n == 0:
+            return True
+        if self._verify is None or self._verify[1] != n:
+            self._verify = (now, n)  # still arriving: give the metrics node time
+            return False
+        if now - self._verify[0] >= self.verify_grace_s:
+            self.get_logger().warning(f"{n} trials were answered but never reached the trials "
+                                      "table (was the metrics node down?): running them again")
+            for pid, grippers in missing.items():
+                self.dispatcher.reopen(pid, grippers)
+            self._verify = None
+        return False
 
     def _show(self, msg: PoseEstimate) -> None:
         """Foxglove: frames `ground_truth` and `estimate` under the camera on /tf, and the

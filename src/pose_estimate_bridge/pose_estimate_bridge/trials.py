@@ -267,6 +267,34 @@ def _as_input_error(path: Path, reader: Any) -> Iterator[None]:
         raise InputError(f"not a valid CSV row: {exc}", source=path, line=reader.line_num) from None
 
 
+def _read_keys(path: Path) -> tuple[tuple[str, ...], set[TrialKey]]:
+    """The header and the trial keys of a table, parsing only the key columns (fast)."""
+    keys: set[TrialKey] = set()
+    with open(path, "r", encoding="utf-8", newline="") as f:
+        reader = csv.reader(f)
+        with _as_input_error(path, reader):
+            header = [h.strip() for h in next(reader, [])]
+            index = _check_header(header, path)
+            key_idx = [index[c] for c in TRIAL_KEY]
+            for cells in reader:
+                if not cells or all(not c.strip() for c in cells):
+                    continue
+                if len(cells) != len(header):
+                    raise InputError(f"expected {len(header)} cells, got {len(cells)}",
+                                     source=path, line=reader.line_num)
+                try:
+                    keys.add(tuple(_parse_cell(c, cells[i]) for c, i in zip(TRIAL_KEY, key_idx)))
+                except _BadCell as exc:
+                    raise InputError(str(exc), source=path, line=reader.line_num) from None
+    return tuple(header), keys
+
+
+def trial_keys(path: Path | str) -> set[TrialKey]:
+    """Keys of the trials already in a table (empty if there is no table yet)."""
+    path = Path(path)
+    return _read_keys(path)[1] if path.is_file() and path.stat().st_size else set()
+
+
 def read_trials(path: Path | str) -> list[TrialRow]:
     """Read and validate a whole trials table. Extra columns are ignored."""
     path = Path(path)
@@ -379,28 +407,8 @@ class TrialsWriter:
                 f.truncate(keep)
 
     def _load_existing(self) -> None:
-        with open(self.path, "r", encoding="utf-8", newline="") as f:
-            reader = csv.reader(f)
-            with _as_input_error(self.path, reader):
-                self._load_rows(reader)
-
-    def _load_rows(self, reader: Any) -> None:
-        header = [h.strip() for h in next(reader)]
-        index = _check_header(header, self.path)
-        # Keep an existing table's column order (it may carry extra columns).
-        self._columns = tuple(header)
-        key_idx = [index[c] for c in TRIAL_KEY]
-        for cells in reader:
-            if not cells or all(not c.strip() for c in cells):
-                continue
-            if len(cells) != len(header):
-                raise InputError(f"expected {len(header)} cells, got {len(cells)}",
-                                 source=self.path, line=reader.line_num)
-            try:
-                key = tuple(_parse_cell(c, cells[i]) for c, i in zip(TRIAL_KEY, key_idx))
-            except _BadCell as exc:
-                raise InputError(str(exc), source=self.path, line=reader.line_num) from None
-            self._keys.add(key)  # type: ignore[arg-type]
+        self._columns, keys = _read_keys(self.path)
+        self._keys.update(keys)
 
     def _sync(self) -> None:
         assert self._file is not None
