@@ -21,7 +21,7 @@ import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 
@@ -177,6 +177,15 @@ def _parse_row(fields: list[str], line: int, dataset: BopDataset | None,
     return Estimate(scene_id, im_id, obj_id, score, R, t, time_s, line), fixed, missing_time
 
 
+def _numbered_lines(f: Any) -> Iterator[tuple[int, bytes]]:
+    """(line number, bytes) of a binary file, lines ended by \\n, \\r\\n or \\r (as text mode)."""
+    lineno = 0
+    for chunk in f:
+        for piece in chunk.splitlines() or [b""]:
+            lineno += 1
+            yield lineno, piece
+
+
 def iter_bop_results(path: Path | str, dataset: BopDataset | None = None,
                      on_bad_row: str = "error", report: ReadReport | None = None,
                      ortho_tol: float = ORTHO_TOL) -> Iterator[Estimate]:
@@ -197,15 +206,21 @@ def iter_bop_results(path: Path | str, dataset: BopDataset | None = None,
     seen_content = False
     scenes = frozenset(dataset.scene_ids()) if dataset is not None else frozenset()
     with f:
-        for lineno, raw_bytes in enumerate(f, start=1):
+        for lineno, raw_bytes in _numbered_lines(f):
+            problem = None
             if b"\x00" in raw_bytes:  # binary data, or UTF-16 text
-                raise InputError("not a text (UTF-8) file: it contains NUL bytes (binary? UTF-16?)",
-                                 source=path, line=lineno)
-            try:
-                raw = raw_bytes.decode("utf-8-sig" if lineno == 1 else "utf-8")  # a BOM is fine
-            except UnicodeDecodeError as exc:
-                raise InputError(f"not a text (UTF-8) file: {exc.reason} at byte {exc.start}",
-                                 source=path, line=lineno) from None
+                problem = "not a text (UTF-8) file: it contains NUL bytes (binary? UTF-16?)"
+            else:
+                try:
+                    raw = raw_bytes.decode("utf-8-sig" if lineno == 1 else "utf-8")  # BOM is fine
+                except UnicodeDecodeError as exc:
+                    problem = f"not a text (UTF-8) file: {exc.reason} at byte {exc.start}"
+            if problem is not None:
+                # On the first line the whole file is unreadable; later, one row is bad.
+                if on_bad_row == "error" or not seen_content:
+                    raise InputError(problem, source=path, line=lineno)
+                report.skipped.append((lineno, problem))
+                continue
             text = raw.strip()
             if not text:
                 continue
