@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
+from .se3 import make_T
 
 _SCENE_DIR = re.compile(r"^\d{6}$")
 _IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".tif")
@@ -73,10 +74,7 @@ class GtInstance:
     @property
     def T_mm(self) -> np.ndarray:
         """4x4 camera-from-model transform, translation in mm."""
-        T = np.eye(4)
-        T[:3, :3] = self.R
-        T[:3, 3] = self.t_mm
-        return T
+        return make_T(self.R, self.t_mm)
 
 
 @dataclass(frozen=True, eq=False)

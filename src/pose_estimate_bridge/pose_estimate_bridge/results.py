@@ -26,7 +26,7 @@ from typing import Any, TYPE_CHECKING
 import numpy as np
 
 from .errors import InputError
-from .se3 import orthonormalize
+from .se3 import make_T, orthonormalize
 
 if TYPE_CHECKING:
     from .bop import BopDataset
@@ -53,10 +53,7 @@ class Estimate:
     @property
     def T_mm(self) -> np.ndarray:
         """4x4 camera-from-model transform, translation in mm."""
-        T = np.eye(4)
-        T[:3, :3] = self.R
-        T[:3, 3] = self.t_mm
-        return T
+        return make_T(self.R, self.t_mm)
 
 
 @dataclass

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
+from .se3 import make_T
 
 TRIAL_COLUMNS: tuple[str, ...] = (
     "estimator", "dataset", "scene_id", "im_id", "obj_id", "gt_id", "gripper", "score",
@@ -98,12 +99,12 @@ class TrialRow:
     @property
     def T_gt_mm(self) -> np.ndarray:
         """4x4 GT camera-from-model transform, translation in mm."""
-        return _T(self.gt_R, self.gt_t)
+        return make_T(self.gt_R, self.gt_t)
 
     @property
     def T_est_mm(self) -> np.ndarray:
         """4x4 estimated camera-from-model transform, translation in mm."""
-        return _T(self.est_R, self.est_t)
+        return make_T(self.est_R, self.est_t)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, TrialRow):
@@ -118,13 +119,6 @@ class TrialRow:
         return True
 
     __hash__ = None  # mutable-looking arrays inside; key() is the hashable identity
-
-
-def _T(R: np.ndarray, t: np.ndarray) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = t
-    return T
 
 
 # ---------------------------------------------------------------------------- formatting
