@@ -211,3 +211,46 @@ def test_metrics_node_killed_mid_run_every_trial_still_in_the_table_once(tiny: d
     assert proc.returncode == 0, stderr[-3000:]
     assert "grasp_eval_metrics exited with -9; restarted" in stderr
     _exactly_once(read_trials(run_dir / "trials.csv"), tiny["pairs"], ("parallel",))
+
+
+def test_foxglove_client_sees_a_running_graph(tiny: dict) -> None:
+    """`run --foxglove`: a WebSocket client (offering both Foxglove subprotocols) connected to
+    127.0.0.1 is advertised the graph's topics while the run goes on."""
+    import json as _json
+    import socket as _socket
+
+    from websockets.sync.client import connect
+
+    with _socket.socket() as s:  # a free port on loopback
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    # Both grippers on one worker: the run lasts long enough for the client to look around.
+    proc = subprocess.Popen(_run_cmd(tiny, "foxglove", "--workers", "1",
+                                     "--foxglove", "--foxglove-port", str(port)),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    topics: set[str] = set()
+    try:
+        deadline = time.monotonic() + 90
+        ws = None
+        while ws is None and time.monotonic() < deadline:
+            try:
+                ws = connect(f"ws://127.0.0.1:{port}", open_timeout=2,
+                             subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"])
+            except OSError:
+                time.sleep(0.3)
+        assert ws is not None, "the Foxglove server never listened"
+        with ws:
+            while time.monotonic() < deadline and not {"/grasp_eval/estimates",
+                                                       "/grasp_eval/trial_results"} <= topics:
+                try:
+                    frame = ws.recv(timeout=0.5)
+                except TimeoutError:
+                    continue
+                if isinstance(frame, str):
+                    msg = _json.loads(frame)
+                    if msg.get("op") == "advertise":
+                        topics |= {ch["topic"] for ch in msg["channels"]}
+    finally:
+        _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr[-2000:]
+    assert {"/grasp_eval/estimates", "/grasp_eval/trial_results"} <= topics, topics
