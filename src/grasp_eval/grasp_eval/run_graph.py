@@ -20,6 +20,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from pose_estimate_bridge.commands import add_results_options
 from pose_estimate_bridge.errors import InputError
 
 from .graph import Graph, Proc
@@ -62,10 +63,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "that running estimators publish on --estimate-topic")
     parser.add_argument("--min-visib", type=float, default=0.5,
                         help="skip GT instances less visible than this (default 0.5, as the paper)")
-    parser.add_argument("--on-bad-row", choices=("error", "skip"), default="error",
-                        help="a bad results row stops the run (default) or is reported and skipped")
-    parser.add_argument("--ortho-tol", type=float, default=1e-3,
-                        help="largest max|R R^T - I| accepted (then re-orthonormalised; default 1e-3)")
+    add_results_options(parser)
     parser.add_argument("--limit", type=int, default=0, help="evaluate only the first N pose pairs")
     live = parser.add_argument_group("live mode")
     live.add_argument("--estimate-topic", action="append", default=[], metavar="TOPIC=OBJ_ID",

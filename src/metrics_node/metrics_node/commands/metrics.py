@@ -17,16 +17,15 @@ OUTPUT_COLUMNS = ("scene_id", "im_id", "obj_id", "gt_id", "score", "re_deg", "te
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from pose_estimate_bridge.commands import add_results_options
+
     parser.add_argument("--dataset", type=Path, required=True,
                         help="BOP dataset directory (models/, test/ ...)")
     parser.add_argument("--split", default=None, help="dataset split (default: the test split)")
     parser.add_argument("--results", type=Path, required=True, help="BOP19 results CSV")
     parser.add_argument("--min-visib", type=float, default=0.0,
                         help="ignore GT instances with visib_fract below this (paper: 0.5)")
-    parser.add_argument("--on-bad-row", choices=("error", "skip"), default="error",
-                        help="a malformed results row stops the run (error) or is skipped")
-    parser.add_argument("--ortho-tol", type=float, default=1e-3,
-                        help="largest max|R R^T - I| accepted (then re-orthonormalised; default 1e-3)")
+    add_results_options(parser)
     parser.add_argument("--out", type=Path, required=True, help="output CSV, one row per match")
 
 
