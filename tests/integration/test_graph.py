@@ -152,18 +152,24 @@ def test_run_two_workers_every_estimate_once_per_gripper_and_bag_decodes(tiny: d
                (r.success, r.fail_stage, r.final_dev_mm), key
 
 
-def test_worker_killed_mid_run_loses_and_duplicates_nothing(tiny: dict) -> None:
-    run_dir = tiny["bags"] / "killed"
-    proc = subprocess.Popen(_run_cmd(tiny, "killed", "--gripper", "parallel"),
+@pytest.mark.parametrize("node", ["grasp_eval_sim_worker_0", "grasp_eval_metrics"])
+def test_node_killed_mid_run_loses_and_duplicates_nothing(tiny: dict, node: str) -> None:
+    """SIGKILL of a worker (its pose pairs are re-dispatched) or of the metrics node (results
+    published while it is down reach the bridge but not the table: the bridge sees the gap
+    in trials.csv and has exactly those trials run again). Either way the node is restarted
+    and every trial ends up in the table once."""
+    bag = f"killed-{node}"
+    run_dir = tiny["bags"] / bag
+    proc = subprocess.Popen(_run_cmd(tiny, bag, "--gripper", "parallel", "--workers", "2"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     _wait_rows(run_dir / "trials.csv", 2, proc)
-    pids = _node_pids(run_dir, "grasp_eval_sim_worker_0")
-    assert pids, "worker 0 not found"
+    pids = _node_pids(run_dir, node)
+    assert pids, f"{node} not found"
     for pid in pids:
         os.kill(pid, signal.SIGKILL)
-    stdout, stderr = proc.communicate(timeout=300)
+    _, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 0, stderr[-3000:]
-    assert "grasp_eval_sim_worker_0 exited with -9; restarted" in stderr
+    assert f"{node} exited with -9; restarted" in stderr
     _exactly_once(read_trials(run_dir / "trials.csv"), tiny["pairs"], ("parallel",))
 
 
@@ -196,21 +202,6 @@ def test_sigint_leaves_a_readable_bag_and_the_same_command_resumes(tiny: dict) -
     assert len(list(run_dir.glob("interrupted_*.mcap"))) == 2
     results = Counter(m.trial_id for _, _, m in recorded_messages(run_dir, ["/grasp_eval/trial_results"]))
     assert set(results.values()) == {1} and len(results) == tiny["pairs"]
-
-
-def test_metrics_node_killed_mid_run_every_trial_still_in_the_table_once(tiny: dict) -> None:
-    """Results published while the metrics node is down reach the bridge but not the table:
-    the bridge sees the gap in trials.csv and has exactly those trials run again."""
-    run_dir = tiny["bags"] / "metrics-killed"
-    proc = subprocess.Popen(_run_cmd(tiny, "metrics-killed", "--gripper", "parallel", "--workers", "2"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _wait_rows(run_dir / "trials.csv", 2, proc)
-    for pid in _node_pids(run_dir, "grasp_eval_metrics"):
-        os.kill(pid, signal.SIGKILL)
-    _, stderr = proc.communicate(timeout=300)
-    assert proc.returncode == 0, stderr[-3000:]
-    assert "grasp_eval_metrics exited with -9; restarted" in stderr
-    _exactly_once(read_trials(run_dir / "trials.csv"), tiny["pairs"], ("parallel",))
 
 
 def test_foxglove_client_sees_a_running_graph(tiny: dict) -> None:
