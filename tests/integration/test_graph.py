@@ -13,79 +13,25 @@ import subprocess
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
-from conftest import REPO_ROOT
-from pose_estimate_bridge.bop import BopDataset
-from pose_estimate_bridge.demo_dataset import make_demo_dataset
+from graph_run import GRASP_EVAL, exactly_once, make_tiny, node_pids, run_cmd, wait_rows
 from pose_estimate_bridge.trials import read_trials
 
 pytestmark = pytest.mark.ros
-GRASP_EVAL = str(REPO_ROOT / "grasp-eval")
 
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    """A one-scene demo dataset and a results file of one noisy estimator on it."""
-    root = tmp_path_factory.mktemp("tiny")
-    ds_dir = make_demo_dataset(root / "data", seed=3, n_scenes=1, images_per_scene=2)
-    ds = BopDataset(ds_dir)
-    rng = np.random.default_rng(1)
-    lines = ["scene_id,im_id,obj_id,score,R,t,time"]
-    pairs = 0
-    for scene in ds.scene_ids():
-        for im in ds.image_ids(scene):
-            for gt in ds.gt(scene, im):
-                if gt.visib_fract is not None and gt.visib_fract < 0.5:
-                    continue
-                R = Rotation.from_rotvec(rng.normal(0, 0.04, 3)).as_matrix() @ gt.R
-                t = gt.t_mm + rng.normal(0, [3, 3, 15])
-                lines.append(f"{scene},{im},{gt.obj_id},0.9,{' '.join(f'{v:.9f}' for v in R.ravel())},"
-                             f"{' '.join(f'{v:.4f}' for v in t)},-1")
-                pairs += 1
-    results = root / "noisy_ycbv-test.csv"
-    results.write_text("\n".join(lines) + "\n")
-    return {"dataset": ds_dir, "results": results, "pairs": pairs, "bags": root / "bags"}
-
-
-def _run_cmd(tiny: dict, bag: str, *extra: str) -> list[str]:
-    return [GRASP_EVAL, "run", "--dataset", str(tiny["dataset"]), "--results", str(tiny["results"]),
-            "--bag", bag, "--bags-dir", str(tiny["bags"]), "--quiet", *extra]
-
-
-def _exactly_once(rows: list, pairs: int, grippers: tuple[str, ...]) -> None:
-    keys = [r.key() for r in rows]
-    assert len(keys) == len(set(keys)), "a trial was written twice"
-    assert len(rows) == pairs * len(grippers)
-    for g in grippers:
-        assert sum(r.gripper == g for r in rows) == pairs
-    assert all(r.success is not None and r.te_mm is not None for r in rows)
-
-
-def _node_pids(run_dir: Path, node: str) -> list[int]:
-    out = subprocess.run(["pgrep", "-f", f"{run_dir}/params.yaml -r __node:={node}"],
-                         capture_output=True, text=True)
-    return [int(p) for p in out.stdout.split()]
-
-
-def _wait_rows(csv: Path, n: int, proc: subprocess.Popen, timeout: float = 120) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        assert proc.poll() is None, "the run ended too early"
-        if csv.exists() and len(csv.read_text().splitlines()) - 1 >= n:
-            return
-        time.sleep(0.2)
-    raise AssertionError(f"{csv} never reached {n} rows")
+    return make_tiny(tmp_path_factory.mktemp("tiny"))
 
 
 def test_run_two_workers_every_estimate_once_per_gripper_and_bag_decodes(tiny: dict) -> None:
-    out = subprocess.run(_run_cmd(tiny, "two"), capture_output=True, text=True, timeout=300)
+    out = subprocess.run(run_cmd(tiny, "two"), capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     run_dir = tiny["bags"] / "two"
     rows = read_trials(run_dir / "trials.csv")
-    _exactly_once(rows, tiny["pairs"], ("parallel", "underactuated"))
+    exactly_once(rows, tiny["pairs"], ("parallel", "underactuated"))
     assert {r.estimator for r in rows} == {"noisy"}
     assert "Success Rate (Parallel)" in out.stdout  # the summary table is printed
     assert (run_dir / "report" / "summary.csv").exists()
@@ -160,24 +106,24 @@ def test_node_killed_mid_run_loses_and_duplicates_nothing(tiny: dict, node: str)
     and every trial ends up in the table once."""
     bag = f"killed-{node}"
     run_dir = tiny["bags"] / bag
-    proc = subprocess.Popen(_run_cmd(tiny, bag, "--gripper", "parallel", "--workers", "2"),
+    proc = subprocess.Popen(run_cmd(tiny, bag, "--gripper", "parallel", "--workers", "2"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _wait_rows(run_dir / "trials.csv", 2, proc)
-    pids = _node_pids(run_dir, node)
+    wait_rows(run_dir / "trials.csv", 2, proc)
+    pids = node_pids(run_dir, node)
     assert pids, f"{node} not found"
     for pid in pids:
         os.kill(pid, signal.SIGKILL)
     _, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 0, stderr[-3000:]
     assert f"{node} exited with -9; restarted" in stderr
-    _exactly_once(read_trials(run_dir / "trials.csv"), tiny["pairs"], ("parallel",))
+    exactly_once(read_trials(run_dir / "trials.csv"), tiny["pairs"], ("parallel",))
 
 
 def test_sigint_leaves_a_readable_bag_and_the_same_command_resumes(tiny: dict) -> None:
     run_dir = tiny["bags"] / "interrupted"
-    cmd = _run_cmd(tiny, "interrupted", "--gripper", "parallel", "--workers", "1")
+    cmd = run_cmd(tiny, "interrupted", "--gripper", "parallel", "--workers", "1")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _wait_rows(run_dir / "trials.csv", 2, proc)
+    wait_rows(run_dir / "trials.csv", 2, proc)
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr[-2000:]
@@ -192,7 +138,7 @@ def test_sigint_leaves_a_readable_bag_and_the_same_command_resumes(tiny: dict) -
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr[-3000:]
     rows = read_trials(run_dir / "trials.csv")
-    _exactly_once(rows, tiny["pairs"], ("parallel",))
+    exactly_once(rows, tiny["pairs"], ("parallel",))
     # Nothing finished before the interruption was run again: the bag (both segments) holds
     # each trial's result once.
     from collections import Counter
@@ -216,7 +162,7 @@ def test_foxglove_client_sees_a_running_graph(tiny: dict) -> None:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     # Both grippers on one worker: the run lasts long enough for the client to look around.
-    proc = subprocess.Popen(_run_cmd(tiny, "foxglove", "--workers", "1",
+    proc = subprocess.Popen(run_cmd(tiny, "foxglove", "--workers", "1",
                                      "--foxglove", "--foxglove-port", str(port)),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     topics: set[str] = set()

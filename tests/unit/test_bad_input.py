@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -28,7 +29,8 @@ from pose_estimate_bridge.trials import TRIAL_COLUMNS, TrialRow, read_trials, wr
 HEAD = ",".join(HEADER)
 SCENE, IM = 48, 1  # the demo dataset's first scene and image
 MAX_MESSAGE = 500  # a user-facing error must fit on a screen line or two
-SIZE_MB = 150  # the streamed big file (200 MB took ~10 s here: 150 keeps the file under ~15 s)
+# The streamed big file: 1 GB as the issue asks (~60 s here); GRASP_EVAL_BIG_RESULTS_MB sets another size.
+SIZE_MB = float(os.environ.get("GRASP_EVAL_BIG_RESULTS_MB", 1024))
 
 
 # ---------------------------------------------------------------------------- fixtures
@@ -273,20 +275,21 @@ def _big_results(path: Path, gt, size_mb: float) -> int:
 def _stream(path: Path, keep: bool = False) -> tuple[int, float, float]:
     """(rows, peak RSS growth in MB, seconds) of iterating the file in a fresh process."""
     out = subprocess.run([sys.executable, "-c", _RSS_CHILD, str(path), "keep" if keep else "count"],
-                         capture_output=True, text=True, timeout=60, check=True).stdout.split()
+                         capture_output=True, text=True, timeout=60 + path.stat().st_size / 2**20,
+                         check=True).stdout.split()
     return int(out[0]), float(out[1]), float(out[2])
 
 
 def test_results_big_file_streams_with_bounded_memory(tmp_path, gt0):
-    """A 150 MB file (680 000 rows, ~7 s) streams through iter_bop_results in a fresh
-    process with a peak RSS growth under 50 MB (measured: ~0 MB)."""
+    """A 1 GB file (4.7 million rows) streams through iter_bop_results in a fresh process
+    with a peak RSS growth under 50 MB (measured: ~0 MB)."""
     p = tmp_path / "big.csv"
     expected = _big_results(p, gt0, SIZE_MB)
     size_mb = p.stat().st_size / 2**20
     try:
         n, growth_mb, seconds = _stream(p)
     finally:
-        p.unlink()  # do not leave 150 MB in pytest's kept tmp dirs
+        p.unlink()  # do not leave 1 GB in pytest's kept tmp dirs
     assert n == expected and size_mb > 0.9 * SIZE_MB
     assert growth_mb < 50, f"peak RSS grew by {growth_mb:.1f} MB streaming {size_mb:.0f} MB"
     print(f"streamed {size_mb:.0f} MB ({n} rows) in {seconds:.1f} s, RSS growth {growth_mb:.1f} MB")

@@ -143,3 +143,26 @@ def test_reopened_trials_are_dispatched_again() -> None:
     (a,) = d.assign(0.1)
     assert a.grippers == ("underactuated",) and a.attempt == 1
     assert d.result("p0", "underactuated", "w0") and d.finished
+
+
+def test_restarted_bridge_adopts_the_pairs_workers_still_hold() -> None:
+    """A fresh dispatcher (the bridge was restarted) meets a worker busy with p1: p1 is not
+    sent to a second worker, its result is accepted once, and it is re-queued if that worker
+    is lost after all."""
+    d = Dispatcher(window=4, worker_timeout_s=5.0)
+    _fill(d, 3)
+    d.heartbeat("w0", "a", 1, BOTH, now=0.0, in_flight=["p1", "unknown"])
+    d.heartbeat("w1", "b", 1, BOTH, now=0.0)
+    assert d.holder("p1") == "w0" and d.adopted == 1
+    sent = d.assign(0.0)
+    assert [(a.pair_id, a.worker) for a in sent] == [("p0", "w1")]  # w0 is busy with p1
+    assert d.result("p1", "parallel", "w0") and d.result("p1", "underactuated", "w0")
+    assert d.holder("p1") is None
+    # A pair already complete is never adopted again.
+    d.heartbeat("w0", "a", 1, BOTH, now=1.0, in_flight=["p1"])
+    assert d.holder("p1") is None and d.adopted == 1
+    # Adopted, then lost: back in the queue with the next attempt.
+    d.heartbeat("w0", "a", 1, BOTH, now=1.0, in_flight=["p2"])
+    assert d.holder("p2") == "w0"
+    assert sorted(d.expire(now=7.0)) == ["p0", "p2"]
+    assert d.pairs["p2"].attempt == 1

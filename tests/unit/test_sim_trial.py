@@ -40,7 +40,9 @@ def test_zero_error_trials_succeed(runners, gripper) -> None:
         assert out.final_dev_m <= 0.05
         assert out.object_height_m > 0.05
         assert out.finger_contact and not out.approach_collision
-        assert out.sim_time_s == pytest.approx(19.8, abs=0.05)  # all stages + 15 s hold
+        # Every stage ran (4.8 s); the hold ended once the object rested in the hand.
+        assert out.stage_times["stage3"] == pytest.approx(4.8, abs=0.05)
+        assert 4.8 + 1.0 <= out.sim_time_s <= 19.8 + 0.05
 
 
 def test_gross_sideways_error_grasps_nothing(runners) -> None:
@@ -82,7 +84,7 @@ def test_outcome_json_and_motion(runners) -> None:
     out = runners["parallel"].run(8, T_GT, T_GT, record_motion_hz=10.0)
     d = json.loads(json.dumps(out.to_dict()))
     assert d["success"] is True and len(d["T_plan"]) == 4
-    assert len(out.motion) >= 150  # ~20 s at 10 Hz
+    assert len(out.motion) >= int(out.sim_time_s * 10) - 1 >= 50  # every 0.1 s of the trial
     names = set(out.motion[0][1])
     assert {"object", "hand", "finger_left", "finger_right"} <= names
     # the hand really lifted the object: last recorded object pose ~10 cm above the first
@@ -97,3 +99,18 @@ def test_bad_input_raises_input_error(dataset, runners) -> None:
         runners["parallel"].run(1, T_GT, T_GT)
     with pytest.raises(InputError, match="T_est"):
         runners["parallel"].run(2, T_GT, np.ones((4, 4)))
+
+
+@pytest.mark.parametrize("gripper", GRIPPERS)
+def test_settled_hold_stop_keeps_the_outcome_of_the_full_hold(dataset, runners, gripper, tmp_path) -> None:
+    """The early end of the hold (object at rest in the still hand) against the full 15 s:
+    the same outcome and final deviation within 0.5 mm, on a held and on a perturbed trial."""
+    full = TrialRunner(dataset, gripper, config={"cache_dir": tmp_path,
+                                                 "sim": {"trial": {"hold_settled_window_s": 0.0}}})
+    err = make_T(Rotation.from_rotvec([0.0, 0.08, 0.03]).as_matrix(), [0.006, -0.004, 0.008])
+    for obj_id, T_est in ((5, T_GT), (3, T_GT @ err)):
+        a, b = runners[gripper].run(obj_id, T_GT, T_est), full.run(obj_id, T_GT, T_est)
+        assert b.sim_time_s == pytest.approx(19.8, abs=0.05) or b.fail_stage is not None
+        assert (a.success, a.fail_stage) == (b.success, b.fail_stage), (obj_id, a, b)
+        assert abs(a.final_dev_m - b.final_dev_m) < 5e-4, (obj_id, a.final_dev_m, b.final_dev_m)
+        assert a.sim_time_s <= b.sim_time_s

@@ -17,6 +17,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("grasp_eval.demo", "the main job: demo dataset, synthetic estimators, full graph, report"),
     "run": ("grasp_eval.run_graph", "evaluate results CSVs (or a live estimator) through the node graph"),
     "replay": ("grasp_eval.replay", "re-run the estimates recorded in a bag through a fresh graph"),
+    "worker": ("grasp_eval.worker", "run a simulator worker that joins a graph on another machine"),
     "metrics": ("metrics_node.commands.metrics", "pose errors of a BOP results CSV against a BOP dataset"),
     "report": ("grasp_eval.report", "tables, AUCs and plots from a trials CSV or a bag"),
     "import-published": ("pose_estimate_bridge.commands.import_published",

@@ -54,15 +54,15 @@ def run(args: argparse.Namespace) -> int:
     results = write_synthetic_results(dataset, out / "results", seed=args.seed)
     print("demo: synthetic estimators " + ", ".join(p.name for p in DEMO_PROFILES)
           + f" -> {out / 'results'}", file=sys.stderr)
-    if not args.bag:
+    if not args.bag and not args.resume:
         args.bag = datetime.now(timezone.utc).strftime("demo-%Y%m%d-%H%M%S")
-    run_id, run_dir = run_dir_for(args)
     info = {"demo": {"profiles": [p.__dict__ for p in DEMO_PROFILES]}}
     if args.live:
-        code = _run_live_demo(args, run_id, run_dir, grippers, dataset, info)
+        code, run_dir = _run_live_demo(args, grippers, dataset, info)
     else:
         bridge = {"dataset": str(dataset_dir), "results": [str(r) for r in results],
                   "min_visib": args.min_visib, "on_bad_row": "error", "ortho_tol": 1e-3, "limit": 0}
+        run_id, run_dir = run_dir_for(args, bridge, grippers)
         code = run_graph(args, run_id, run_dir, grippers, bridge_params=bridge, dataset=dataset_dir,
                          extra_info=info)
     if (run_dir / "report").exists():
@@ -80,8 +80,7 @@ Layout > Import from file > {REPO_ROOT / 'src/grasp_eval/grasp_eval/foxglove/gra
     return code
 
 
-def _run_live_demo(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: list[str],
-                   dataset, info: dict) -> int:
+def _run_live_demo(args: argparse.Namespace, grippers: list[str], dataset, info: dict) -> tuple[int, Path]:
     """The live graph with the example estimator as a separate process: one PoseStamped topic
     per object, the way DOPE publishes, with a synthetic estimator's error statistics."""
     specs = [f"/demo_estimator/pose_obj{o}={o}" for o in dataset.obj_ids()]
@@ -93,4 +92,4 @@ def _run_live_demo(args: argparse.Namespace, run_id: str, run_dir: Path, gripper
     args.dataset, args.estimate_topic, args.estimator = Path(dataset.root), specs, f"live-{args.profile}"
     args.frames, args.max_frames, args.late_after, args.grace = "all", 0, 5.0, 3.0
     args.camera_frame = "camera"
-    return run_live(args, run_id, run_dir, grippers, extra_procs=[estimator], extra_info=info)
+    return run_live(args, grippers, extra_procs=[estimator], extra_info=info)

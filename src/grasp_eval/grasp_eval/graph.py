@@ -2,12 +2,15 @@
 
 A `Graph` owns the child processes of one run: each node is `python -m <module> --ros-args
 --params-file <run>/params.yaml -r __node:=<name>`, its output goes to `<run>/logs/<name>.log`.
-Simulator workers that die are restarted under the same name (the bridge re-dispatches what
-they held). Stopping sends SIGINT in dependency order (producers first, the recorder last)
-so the bag is closed cleanly.
+Nodes that die are restarted under the same name: simulator workers and the metrics node on
+any failure, the bridge and the recorder when a signal killed them (a bad input is not
+retried). Stopping sends SIGINT in dependency order (producers first, the recorder last) so
+the bag is closed cleanly. Every node gets SIGTERM from the kernel when the run script dies,
+even by SIGKILL, so no orphaned node of a dead run keeps publishing into the next one.
 """
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import subprocess
@@ -15,7 +18,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import yaml
 
@@ -34,13 +37,14 @@ class Proc:
     name: str
     module: str
     params: dict[str, Any]
-    restart: bool = False
+    restart: bool | str = False   # True: on any failure; "signal": only when killed by a signal
     max_restarts: int = 5
     popen: subprocess.Popen | None = None
     restarts: int = 0
     log_path: Path | None = None
     extra_args: list[str] = field(default_factory=list)
     ros_args: bool = True  # False: a tool with its own argparse options (recorder, Foxglove)
+    args_fn: Callable[[], list[str]] | None = None  # extra_args computed at each (re)start
 
     @property
     def alive(self) -> bool:
@@ -79,6 +83,8 @@ class Graph:
         proc = self.procs[name]
         proc.log_path = self.run_dir / "logs" / f"{name}.log"
         log = open(proc.log_path, "ab")
+        if proc.args_fn is not None:
+            proc.extra_args = proc.args_fn()
         cmd = [sys.executable, "-u", "-m", proc.module, *proc.extra_args]
         if proc.ros_args:
             cmd += ["--ros-args", "--params-file", str(self.params_file), "-r", f"__node:={name}"]
@@ -90,7 +96,8 @@ class Graph:
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             env.setdefault(var, "1")
         proc.popen = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
-                                      stdin=subprocess.DEVNULL, start_new_session=True, env=env)
+                                      stdin=subprocess.DEVNULL, start_new_session=True, env=env,
+                                      preexec_fn=_die_with_parent(os.getpid()))
         log.close()
         return proc
 
@@ -103,6 +110,8 @@ class Graph:
             code = proc.returncode
             if code == 0 or proc.restarts >= proc.max_restarts:
                 continue  # exit 0 means the node finished its job
+            if proc.restart == "signal" and code > 0:
+                continue  # it stopped on purpose (e.g. bad input): running it again cannot help
             proc.restarts += 1
             self.start(proc.name)
             events.append(f"{proc.name} exited with {code}; restarted ({proc.restarts}/{proc.max_restarts})")
@@ -129,3 +138,16 @@ class Graph:
     def stop_all(self, order: list[str] | None = None) -> None:
         names = order or list(self.procs)
         self.stop([n for n in names if n in self.procs])
+
+
+def _die_with_parent(parent_pid: int) -> Callable[[], None]:
+    """preexec_fn: have the kernel send SIGTERM to the child when the run script dies."""
+    def preexec() -> None:
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            return  # not Linux: Ctrl-C still stops the graph in order
+        if os.getppid() != parent_pid:  # the parent died before prctl took effect
+            os.kill(os.getpid(), signal.SIGTERM)
+    return preexec

@@ -45,11 +45,11 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"the recorded run's dataset {dataset} is not here; pass --dataset DIR",
                          source=args.run)
     grippers = parse_grippers(args.gripper)
-    if not args.bag:
+    if not args.bag and not args.resume:
         args.bag = f"{args.run.resolve().name}-replay-" + datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
-    run_id, run_dir = run_dir_for(args)
     bridge = {"dataset": str(dataset.resolve()), "replay_from": [str(s.resolve()) for s in segments],
               "rate": float(args.rate)}
+    run_id, run_dir = run_dir_for(args, bridge, grippers)
     return run_graph(args, run_id, run_dir, grippers, bridge_params=bridge, dataset=dataset.resolve(),
                      bridge_module="grasp_eval.replay",
                      extra_info={"replay_of": str(args.run.resolve()), "recorded_run": info.get("run_id")})

@@ -34,10 +34,17 @@ def add_graph_arguments(parser: argparse.ArgumentParser) -> None:
     """Options shared by run, demo and replay."""
     parser.add_argument("--gripper", default=",".join(GRIPPERS),
                         help="comma-separated grippers (default: parallel,underactuated)")
-    parser.add_argument("--workers", type=int, default=2, help="simulator worker processes (default 2)")
+    parser.add_argument("--workers", type=int, default=2,
+                        help="simulator worker processes on this machine (default 2; 0 with --remote-workers)")
+    parser.add_argument("--remote-workers", type=int, default=0, metavar="N",
+                        help="also wait for N workers started on other machines with 'grasp-eval worker' "
+                             "(see docs/multi_machine.md)")
     parser.add_argument("--bag", default=None,
                         help="run name: the bag goes to bags/NAME/ (default: run-<UTC time>); "
                              "an existing NAME is resumed")
+    parser.add_argument("--resume", action="store_true",
+                        help="resume a run: the one named by --bag, else the newest run in bags/ "
+                             "started with the same inputs")
     parser.add_argument("--bags-dir", type=Path, default=REPO_ROOT / "bags", help=argparse.SUPPRESS)
     parser.add_argument("--foxglove", action="store_true",
                         help="serve the graph to Foxglove over WebSocket (127.0.0.1:8765)")
@@ -91,11 +98,43 @@ def parse_grippers(text: str) -> list[str]:
     return grippers
 
 
-def run_dir_for(args: argparse.Namespace) -> tuple[str, Path]:
-    name = args.bag or datetime.now(timezone.utc).strftime("run-%Y%m%d-%H%M%S")
-    if "/" in name or name.startswith("."):
-        raise InputError(f"run name {name!r} must be a plain directory name", source="--bag")
-    return name, Path(args.bags_dir) / name
+def run_dir_for(args: argparse.Namespace, bridge_params: dict[str, Any] | None = None,
+                grippers: list[str] | None = None) -> tuple[str, Path]:
+    """The run's name and directory: --bag, else with --resume the newest run with these
+    inputs, else a new name from the time."""
+    bags_dir = Path(args.bags_dir)
+    if args.bag:
+        name = args.bag
+        if "/" in name or name.startswith("."):
+            raise InputError(f"run name {name!r} must be a plain directory name", source="--bag")
+        if getattr(args, "resume", False) and not (bags_dir / name / "run.json").exists():
+            raise InputError(f"no run {name!r} to resume in {bags_dir}", source="--resume")
+        return name, bags_dir / name
+    if getattr(args, "resume", False):
+        match = _newest_matching_run(bags_dir, bridge_params or {}, grippers or [])
+        if match is None:
+            raise InputError(f"no earlier run with these inputs in {bags_dir}; "
+                             "run without --resume to start one", source="--resume")
+        return match.name, match
+    name = datetime.now(timezone.utc).strftime("run-%Y%m%d-%H%M%S")
+    return name, bags_dir / name
+
+
+def _comparable(bridge: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in bridge.items() if k != "stats_file"}  # the live stats path names the run
+
+
+def _newest_matching_run(bags_dir: Path, bridge_params: dict[str, Any], grippers: list[str]) -> Path | None:
+    found = []
+    for info_file in bags_dir.glob("*/run.json"):
+        try:
+            info = json.loads(info_file.read_text())
+        except (OSError, ValueError):
+            continue
+        if _comparable(info.get("bridge") or {}) == _comparable(bridge_params) \
+                and info.get("grippers") == grippers:
+            found.append((info_file.stat().st_mtime, info_file.parent))
+    return max(found)[1] if found else None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -105,20 +144,21 @@ def run(args: argparse.Namespace) -> int:
     for r in args.results or []:
         if not r.is_file():
             raise InputError("results file not found", source=r)
-    run_id, run_dir = run_dir_for(args)
     if args.live:
-        return run_live(args, run_id, run_dir, grippers)
+        return run_live(args, grippers)[0]
     bridge = {"dataset": str(args.dataset.resolve()),
               "results": [str(r.resolve()) for r in args.results],
               "min_visib": args.min_visib, "on_bad_row": args.on_bad_row,
               "ortho_tol": float(args.ortho_tol), "limit": args.limit}
+    run_id, run_dir = run_dir_for(args, bridge, grippers)
     return run_graph(args, run_id, run_dir, grippers, bridge_params=bridge,
                      dataset=args.dataset.resolve())
 
 
-def run_live(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: list[str],
-             extra_procs: list[Proc] | None = None, extra_info: dict[str, Any] | None = None) -> int:
-    """Live mode: the live bridge plays frames and pairs estimates from running estimators."""
+def run_live(args: argparse.Namespace, grippers: list[str], extra_procs: list[Proc] | None = None,
+             extra_info: dict[str, Any] | None = None) -> tuple[int, Path]:
+    """Live mode: the live bridge plays frames and pairs estimates from running estimators.
+    Returns the exit code and the run directory."""
     from pose_estimate_bridge.bop import BopDataset
     from pose_estimate_bridge.live import parse_estimate_topics
 
@@ -129,11 +169,13 @@ def run_live(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: lis
               "fps": float(args.fps), "estimator": args.estimator, "min_visib": float(args.min_visib),
               "frames": args.frames, "max_frames": int(args.max_frames),
               "late_after_s": float(args.late_after), "grace_s": float(args.grace),
-              "camera_frame": args.camera_frame, "stats_file": str(run_dir / "live_stats.json")}
+              "camera_frame": args.camera_frame}
+    run_id, run_dir = run_dir_for(args, bridge, grippers)
+    bridge["stats_file"] = str(run_dir / "live_stats.json")
     topics = [spec.rpartition("=")[0] for spec in args.estimate_topic]
     return run_graph(args, run_id, run_dir, grippers, bridge_params=bridge,
                      dataset=args.dataset.resolve(), bridge_module="pose_estimate_bridge.live",
-                     record_topics=topics, extra_procs=extra_procs, extra_info=extra_info)
+                     record_topics=topics, extra_procs=extra_procs, extra_info=extra_info), run_dir
 
 
 # -- the graph --------------------------------------------------------------------------------
@@ -144,6 +186,12 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
     """Start the graph for one run, wait for its end, report. Shared by run, demo, replay."""
     resumed = (run_dir / "run.json").exists()
     run_dir.mkdir(parents=True, exist_ok=True)
+    lock = _lock_run(run_dir)  # held until this process ends (also by SIGKILL)
+    _stop_leftover_nodes(run_dir)
+    remote = max(0, int(getattr(args, "remote_workers", 0)))
+    if args.workers < 0 or (args.workers == 0 and remote == 0):
+        raise InputError("needs at least one simulator worker (--workers N, or --remote-workers N)",
+                         source="--workers")
     trials_csv, report_dir = run_dir / "trials.csv", run_dir / "report"
     info = {"run_id": run_id, "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "command": sys.argv, "seed": args.seed, "grippers": grippers, "workers": args.workers,
@@ -158,20 +206,22 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
     (run_dir / "run.json").write_text(json.dumps(info, indent=2))
     random.seed(args.seed)
 
-    window = args.window or 2 * max(1, args.workers)
+    window = args.window or 2 * (args.workers + remote)
     graph = Graph(run_dir)
     for event in merge_segments(run_dir):  # a recorder of an earlier attempt was cut off
         print(f"grasp-eval: bag: {event}", file=sys.stderr)
-    segment = next_segment(run_dir)
-    graph.add(Proc("grasp_eval_recorder", "grasp_eval.recorder", {},
-                   extra_args=["--bag", str(segment), "--all-grasp-eval",
-                               "--metadata-json", str(run_dir / "run.json"),
-                               *(["--topics", *record_topics] if record_topics else [])],
-                   ros_args=False))
+
+    def recorder_args() -> list[str]:  # a restarted recorder writes a segment of its own
+        return ["--bag", str(next_segment(run_dir)), "--all-grasp-eval",
+                "--metadata-json", str(run_dir / "run.json"),
+                *(["--topics", *record_topics] if record_topics else [])]
+
+    graph.add(Proc("grasp_eval_recorder", "grasp_eval.recorder", {}, args_fn=recorder_args,
+                   ros_args=False, restart="signal"))
     graph.add(Proc("grasp_eval_metrics", "metrics_node.node",
                    {"run_id": run_id, "dataset": str(dataset), "trials_csv": str(trials_csv),
                     "report_dir": str(report_dir), "min_output_subscribers": 1}, restart=True))
-    workers = [f"grasp_eval_sim_worker_{i}" for i in range(max(1, args.workers))]
+    workers = [f"grasp_eval_sim_worker_{i}" for i in range(args.workers)]
     for w in workers:
         graph.add(Proc(w, "mujoco_grasp_sim.node",
                        {"worker_name": w, "run_id": run_id, "dataset": str(dataset),
@@ -185,9 +235,9 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
                        ros_args=False))
     graph.add(Proc("grasp_eval_bridge", bridge_module,
                    {"run_id": run_id, "grippers": grippers, "window": window,
-                    "resume_from": str(trials_csv), "min_subscribers": 2 + len(workers),
+                    "resume_from": str(trials_csv), "min_subscribers": 2 + len(workers) + remote,
                     "min_pose_subscribers": 1,
-                    **bridge_params}))
+                    **bridge_params}, restart="signal"))
     graph.write_params()
 
     monitor = Monitor(run_id, quiet=args.quiet)
@@ -217,10 +267,13 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
         graph.stop(workers + extras + ["grasp_eval_foxglove"])
         graph.stop(["grasp_eval_metrics"], timeout_s=60)
         graph.stop(["grasp_eval_recorder"], timeout_s=60)
-        merge_segments(run_dir)
+        for event in merge_segments(run_dir):
+            if event.startswith("repaired"):
+                print(f"\ngrasp-eval: bag: {event}", file=sys.stderr)
         monitor.close()
         for s, h in old.items():
             signal.signal(s, h)
+        lock.close()
     elapsed = time.monotonic() - t0
     return _finish(code, run_dir, report_dir, trials_csv, graph, elapsed, resumed)
 
@@ -236,16 +289,16 @@ def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: 
             return 130
         for event in graph.supervise():
             print(f"\ngrasp-eval: {event}", file=sys.stderr)
-        if bridge.returncode not in (None, 0):
+        if bridge.returncode not in (None, 0) and not _will_restart(bridge):
             print(f"\ngrasp-eval: the bridge failed (exit {bridge.returncode}):\n{bridge.tail()}",
                   file=sys.stderr)
             return 1
-        if not recorder.alive:
+        if not recorder.alive and not _will_restart(recorder):
             print(f"\ngrasp-eval: the recorder stopped (exit {recorder.returncode}):\n{recorder.tail()}",
                   file=sys.stderr)
             return 1
-        if all(not graph.procs[w].alive and graph.procs[w].restarts >= graph.procs[w].max_restarts
-               for w in workers):
+        if workers and all(not graph.procs[w].alive and graph.procs[w].restarts >= graph.procs[w].max_restarts
+                           for w in workers):
             print(f"\ngrasp-eval: every simulator worker keeps failing:\n{graph.procs[workers[0]].tail()}",
                   file=sys.stderr)
             return 1
@@ -255,6 +308,71 @@ def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: 
         if metrics.returncode not in (None, 0) and metrics.restarts >= metrics.max_restarts:
             print(f"\ngrasp-eval: the metrics node failed:\n{metrics.tail()}", file=sys.stderr)
             return 1
+
+
+def _will_restart(proc: Proc) -> bool:
+    """A dead node that `Graph.supervise` restarts on its next round."""
+    code = proc.returncode
+    return (code is not None and code != 0 and bool(proc.restart) and proc.restarts < proc.max_restarts
+            and not (proc.restart == "signal" and code > 0))
+
+
+def _lock_run(run_dir: Path):
+    """One run script per run directory: a second one (e.g. the same command typed twice)
+    gets a clear error instead of a graph that races the first."""
+    import fcntl
+
+    f = open(run_dir / ".lock", "a+")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.seek(0)
+        holder = f.read().strip() or "another process"
+        f.close()
+        raise InputError(f"is in use by grasp-eval {holder}; wait for it or stop it first",
+                         source=run_dir) from None
+    f.truncate(0)
+    f.write(f"pid {os.getpid()}\n")
+    f.flush()
+    return f
+
+
+def _stop_leftover_nodes(run_dir: Path, timeout_s: float = 15.0) -> None:
+    """Nodes of an earlier run script of this run that are still alive (it was killed and
+    they have not finished stopping yet) are stopped before the new graph starts."""
+    marker = f"{run_dir / 'params.yaml'}".encode()
+    pids = []
+    for entry in Path("/proc").glob("[0-9]*"):
+        try:
+            if marker in (entry / "cmdline").read_bytes() and int(entry.name) != os.getpid():
+                pids.append(int(entry.name))
+        except (OSError, ValueError):
+            continue
+    if not pids:
+        return
+    print(f"grasp-eval: stopping {len(pids)} node(s) left over from an earlier attempt of this run",
+          file=sys.stderr)
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+    deadline = time.monotonic() + timeout_s
+    while pids and time.monotonic() < deadline:
+        pids = [pid for pid in pids if _running(pid)]
+        time.sleep(0.1)
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
+def _running(pid: int) -> bool:
+    try:  # the state letter follows the ")" closing the command name; Z: exited, not reaped
+        return Path(f"/proc/{pid}/stat").read_bytes().rpartition(b")")[2].split()[0] != b"Z"
+    except (OSError, IndexError):
+        return False
 
 
 def _finish(code: int, run_dir: Path, report_dir: Path, trials_csv: Path, graph: Graph,
@@ -334,7 +452,9 @@ class Monitor:
         if self.first_done and done > self.first_done[1]:
             rate = (done - self.first_done[1]) / (now - self.first_done[0])
             eta = (total - done) / rate if rate > 0 else math.nan
-        if self.status.message.startswith("live:"):  # live mode: the total grows as frames play
+        if self.status.message.startswith("starting:"):
+            line = f"{self.status.message}  elapsed {now - self.t0:5.0f} s "
+        elif self.status.message.startswith("live:"):  # live mode: the total grows as frames play
             line = f"{self.status.message}  trials {trials}  elapsed {now - self.t0:5.0f} s "
         else:
             line = (f"pose pairs {done}/{total}  trials {trials}  "

@@ -8,6 +8,9 @@
 2. Throughput: trials per second on one core, per gripper.
 3. Timestep: outcomes of randomly perturbed trials (fixed seed) at dt and at dt/2 must agree
    (>= 200 trials by default, 40 with --quick).
+4. Hold: the same perturbed trials with the settled-object early stop of the hold (sim.yaml
+   ``hold_settled_*``) against the full 15 s hold: outcome agreement, largest difference of
+   the final deviation, and the speed-up.
 """
 from __future__ import annotations
 
@@ -105,6 +108,13 @@ def main(argv: list[str] | None = None) -> int:
         t_coarse = time.perf_counter() - t0
         fine_out = [fine.run(o, np.eye(4), E) for o, E in cases]
         agree = [a.success == b.success for a, b in zip(coarse_out, fine_out)]
+        full = TrialRunner(dataset, gripper, config={"sim": {"trial": {"hold_settled_window_s": 0.0}}})
+        for o in OBJECTS:
+            full.scene(o)
+        t0 = time.perf_counter()
+        full_out = [full.run(o, np.eye(4), E) for o, E in cases]
+        t_full = time.perf_counter() - t0
+        hold_agree = [a.success == b.success for a, b in zip(coarse_out, full_out)]
         report["grippers"][gripper] = {
             "overhead": ov,
             "trials_per_s_per_core": len(cases) / t_coarse,
@@ -112,7 +122,13 @@ def main(argv: list[str] | None = None) -> int:
             "dt_check": {"n": len(cases), "agreement": float(np.mean(agree)),
                          "success_rate_dt": float(np.mean([a.success for a in coarse_out])),
                          "success_rate_dt_half": float(np.mean([b.success for b in fine_out])),
-                         "disagreements": [int(i) for i, a in enumerate(agree) if not a]}}
+                         "disagreements": [int(i) for i, a in enumerate(agree) if not a]},
+            "hold_check": {"n": len(cases), "agreement": float(np.mean(hold_agree)),
+                           "max_final_dev_diff_m": float(max(abs(a.final_dev_m - b.final_dev_m)
+                                                             for a, b in zip(coarse_out, full_out))),
+                           "speedup": t_full / t_coarse,
+                           "full_hold_trials_per_s_per_core": len(cases) / t_full,
+                           "disagreements": [int(i) for i, a in enumerate(hold_agree) if not a]}}
         g = report["grippers"][gripper]
         print(f"{gripper:13s} dt {dt * 1000:.1f} ms: trial {ov['trial_wall_s']:.3f} s vs its "
               f"mj_step calls {ov['mj_step_wall_s']:.3f} s ({ov['steps']} steps; bare from rest "
@@ -121,6 +137,11 @@ def main(argv: list[str] | None = None) -> int:
               f"dt vs dt/2 agreement {g['dt_check']['agreement']:.3f} on {len(cases)} perturbed "
               f"trials (success {g['dt_check']['success_rate_dt']:.2f} / "
               f"{g['dt_check']['success_rate_dt_half']:.2f})")
+        h = g["hold_check"]
+        print(f"{'':13s} settled-hold stop vs full 15 s hold: agreement {h['agreement']:.3f}, "
+              f"max |final dev diff| {1000 * h['max_final_dev_diff_m']:.2f} mm, speed-up "
+              f"{h['speedup']:.2f}x ({h['full_hold_trials_per_s_per_core']:.2f} -> "
+              f"{g['trials_per_s_per_core']:.2f} trials/s/core)")
     if args.out:
         args.out.write_text(json.dumps(report, indent=1))
     return 0

@@ -26,6 +26,13 @@ trial:
   stage2_close_s: 1.0        # Stage II: fixed closing time (deterministic)
   stage3_lift_s: 1.5         # Stage III: lift (min-jerk)
   hold_s: 15.0               # the paper: success is judged 15 s after Stage III
+  # The hold ends early once its outcome is known: over the last hold_settled_window_s the
+  # object moved less than hold_settled_motion_m and turned less than hold_settled_turn_deg,
+  # and drifting on at 4x that rate to the end of the hold could not cross the success
+  # tolerance (0 disables). Against the full 15 s hold: `grasp-eval bench sim` (hold check).
+  hold_settled_window_s: 1.0
+  hold_settled_motion_m: 1.0e-3
+  hold_settled_turn_deg: 0.5
   success_tolerance_m: 0.05  # the paper: |d_final - d_ref| <= 5 cm
   # approach_collision: before Stage II the object moved (or turned) more than this, or the
   # hand pushed on the object or the table harder than approach_push_force_n. Calibrated

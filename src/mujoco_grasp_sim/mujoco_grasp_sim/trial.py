@@ -23,6 +23,7 @@ pick it up again open-loop); ``sim_time_s`` says how far it ran.
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -151,13 +152,17 @@ class _Sim:
                 check()
 
     def wait(self, seconds: float, chunk_s: float, stop: Callable[[], bool] | None = None) -> bool:
-        """Step with fixed targets; returns True if ``stop`` ended it early."""
-        chunk = self.steps(min(chunk_s, self.record_dt or chunk_s))
+        """Step with fixed targets; returns True if ``stop`` (asked every `chunk_s`) ended it
+        early. Recording motion steps in smaller pieces but asks `stop` at the same instants,
+        so a recorded trial has the same outcome as an unrecorded one."""
+        chunk = self.steps(chunk_s)
+        piece = self.steps(min(chunk_s, self.record_dt or chunk_s))
         total = self.steps(seconds)
         done = 0
         while done < total:
             n = min(chunk, total - done)
-            self.step(n)
+            for k in range(0, n, piece):
+                self.step(min(piece, n - k))
             done += n
             if stop is not None and stop():
                 return True
@@ -198,6 +203,41 @@ class _Sim:
             mujoco.mj_contactForce(self.model, self.data, int(i), force)
             total += abs(force[0])
         return total
+
+
+class _Settled:
+    """Has the object come to rest in the still hand, for good?
+
+    Over the last `window_s` of the hold (sampled every `chunk_s`, every sample counts, so a
+    swing cannot alias) the centroid stayed within `motion_m` of where it was and the object
+    turned less than `turn_rad`; and even drifting on at that rate `safety` times over for
+    the rest of the hold, the deviation could not cross the success tolerance. Then the
+    outcome of the full hold is already known. Never true with window 0.
+    """
+
+    def __init__(self, sim: _Sim, window_s: float, chunk_s: float, motion_m: float, turn_rad: float,
+                 *, hold_end_s: float, deviation: Callable[[], float], tolerance_m: float,
+                 safety: float = 4.0) -> None:
+        self.sim, self.motion_m, self.turn_rad = sim, motion_m, turn_rad
+        self.window_s, self.hold_end_s, self.safety = window_s, hold_end_s, safety
+        self.deviation, self.tolerance_m = deviation, tolerance_m
+        self.poses: deque[np.ndarray] = deque(maxlen=max(1, round(window_s / chunk_s)) + 1)
+        self.enabled = window_s > 0
+
+    def __call__(self) -> bool:
+        if not self.enabled:
+            return False
+        self.poses.append(self.sim.object_pose())
+        if len(self.poses) < self.poses.maxlen:
+            return False
+        first = self.poses[0]
+        moved = max(float(np.linalg.norm(T[:3, 3] - first[:3, 3])) for T in self.poses)
+        turned = max(rotation_angle(first[:3, :3].T @ T[:3, :3]) for T in self.poses)
+        if moved >= self.motion_m or turned >= self.turn_rad:
+            return False
+        remaining_windows = max(0.0, self.hold_end_s - float(self.sim.data.time)) / self.window_s
+        margin = abs(self.tolerance_m - self.deviation())
+        return self.safety * moved * remaining_windows < margin
 
 
 class TrialRunner:
@@ -342,9 +382,17 @@ class TrialRunner:
         hook("stage3", scene.model, data)
         lift_ok, lift_height = self._judge(sim, d_ref, rest, ref.lift)
 
-        # Hold 15 s; stop early once the object is back on the table (no way to recover).
+        # Hold 15 s; stop early once the object is back on the table (no way to recover) or
+        # has come to rest in the hand (the hand is still, so nothing changes any more).
         on_table = lambda: sim.object_centroid()[2] < rest + 0.01  # noqa: E731
-        sim.wait(float(tr["hold_s"]), HOLD_CHUNK_S, on_table)
+        settled = _Settled(sim, float(tr.get("hold_settled_window_s", 0.0)), HOLD_CHUNK_S,
+                           float(tr.get("hold_settled_motion_m", 0.0)),
+                           np.radians(float(tr.get("hold_settled_turn_deg", 0.0))),
+                           hold_end_s=float(data.time) + float(tr["hold_s"]),
+                           deviation=lambda: abs(float(np.linalg.norm(sim.hand_position()
+                                                                      - sim.object_centroid())) - d_ref),
+                           tolerance_m=float(tr["success_tolerance_m"]))
+        sim.wait(float(tr["hold_s"]), HOLD_CHUNK_S, lambda: on_table() or settled())
         stage_times["hold"] = data.time
         hook("hold", scene.model, data)
         success, _ = self._judge(sim, d_ref, rest, ref.lift)

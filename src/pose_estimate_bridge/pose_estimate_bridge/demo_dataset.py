@@ -26,7 +26,6 @@ Everything is a function of ``seed``: the same seed gives byte-identical files.
 from __future__ import annotations
 
 import json
-import struct
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -322,7 +321,7 @@ def _camera_pose(rng: np.random.Generator, placed: list[_Placed],
     return best
 
 
-def _json_dump(path: Path, data) -> None:
+def write_bop_json(path: Path, data) -> None:
     """One top-level entry per line, like BOP's files; fixed formatting so that files are
     byte-identical for one seed."""
     if isinstance(data, dict):
@@ -334,7 +333,7 @@ def _json_dump(path: Path, data) -> None:
         fh.write(text)
 
 
-def _flat(a: np.ndarray) -> list[float]:
+def flat(a: np.ndarray) -> list[float]:
     return [float(x) for x in np.asarray(a).ravel()]
 
 
@@ -350,16 +349,9 @@ pipeline, not to measure estimators.
 """
 
 
-def make_demo_dataset(out: Path | str, seed: int = 0, n_scenes: int = 3,
-                      images_per_scene: int = 4) -> Path:
-    """Write the demo dataset under ``out/ycbv`` and return that dataset root."""
-    if n_scenes < 1 or images_per_scene < 1:
-        raise ValueError("n_scenes and images_per_scene must be >= 1")
-    root = Path(out) / "ycbv"
-    models = root / "models"
+def write_proxy_models(models: Path) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
+    """The study objects' proxy PLYs (mm) and models_info.json; returns vertices and faces."""
     models.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(seed)
-
     verts: dict[int, np.ndarray] = {}
     faces: dict[int, np.ndarray] = {}
     info = {}
@@ -371,7 +363,18 @@ def make_demo_dataset(out: Path | str, seed: int = 0, n_scenes: int = 3,
         info[str(obj_id)] = {"diameter": _diameter(v),
                              **{f"min_{a}": float(lo[i]) for i, a in enumerate("xyz")},
                              **{f"size_{a}": float(hi[i] - lo[i]) for i, a in enumerate("xyz")}}
-    _json_dump(models / "models_info.json", info)
+    write_bop_json(models / "models_info.json", info)
+    return verts, faces
+
+
+def make_demo_dataset(out: Path | str, seed: int = 0, n_scenes: int = 3,
+                      images_per_scene: int = 4) -> Path:
+    """Write the demo dataset under ``out/ycbv`` and return that dataset root."""
+    if n_scenes < 1 or images_per_scene < 1:
+        raise ValueError("n_scenes and images_per_scene must be >= 1")
+    root = Path(out) / "ycbv"
+    verts, faces = write_proxy_models(root / "models")
+    rng = np.random.default_rng(seed)
 
     ids = list(STUDY_OBJECTS)
     targets = []
@@ -392,13 +395,13 @@ def make_demo_dataset(out: Path | str, seed: int = 0, n_scenes: int = 3,
             for p in placed:
                 R = R_cw @ p.R_wo
                 t = R_cw @ p.t_wo + t_cw
-                gts.append({"cam_R_m2c": _flat(R), "cam_t_m2c": _flat(t), "obj_id": p.obj_id})
+                gts.append({"cam_R_m2c": flat(R), "cam_t_m2c": flat(t), "obj_id": p.obj_id})
                 cam_pts.append(samples_obj[p.obj_id] @ R.T + t)
             infos = _visibility(cam_pts, YCBV_K)
             scene_gt[str(im_id)] = gts
             scene_info[str(im_id)] = infos
-            scene_cam[str(im_id)] = {"cam_K": _flat(YCBV_K), "depth_scale": DEPTH_SCALE,
-                                     "cam_R_w2c": _flat(R_cw), "cam_t_w2c": _flat(t_cw)}
+            scene_cam[str(im_id)] = {"cam_K": flat(YCBV_K), "depth_scale": DEPTH_SCALE,
+                                     "cam_R_w2c": flat(R_cw), "cam_t_w2c": flat(t_cw)}
             for g, inf in zip(gts, infos):
                 # BOP19 targets list instances at least 10% visible.
                 if inf["visib_fract"] >= 0.1:
@@ -406,9 +409,9 @@ def make_demo_dataset(out: Path | str, seed: int = 0, n_scenes: int = 3,
                                     "scene_id": scene_id})
         d = root / "test" / f"{scene_id:06d}"
         d.mkdir(parents=True, exist_ok=True)
-        _json_dump(d / "scene_gt.json", scene_gt)
-        _json_dump(d / "scene_gt_info.json", scene_info)
-        _json_dump(d / "scene_camera.json", scene_cam)
-    _json_dump(root / "test_targets_bop19.json", targets)
+        write_bop_json(d / "scene_gt.json", scene_gt)
+        write_bop_json(d / "scene_gt_info.json", scene_info)
+        write_bop_json(d / "scene_camera.json", scene_cam)
+    write_bop_json(root / "test_targets_bop19.json", targets)
     (root / "README.txt").write_text(README.format(seed=seed), encoding="utf-8")
     return root

@@ -74,6 +74,7 @@ class Dispatcher:
         self.duplicates = 0
         self.redispatched = 0
         self.unknown_results = 0
+        self.adopted = 0
 
     # -- input -----------------------------------------------------------------------------
     def add(self, pair_id: str, seq: int, grippers: frozenset[str] | set[str],
@@ -87,8 +88,13 @@ class Dispatcher:
             self._queue.append(pair_id)
 
     def heartbeat(self, name: str, incarnation: str, capacity: int, grippers: list[str] | set[str],
-                  now: float) -> list[str]:
-        """A worker is alive. Returns pose pairs re-queued because it restarted."""
+                  now: float, in_flight: list[str] | tuple[str, ...] = ()) -> list[str]:
+        """A worker is alive. Returns pose pairs re-queued because it restarted.
+
+        `in_flight`: the pose pairs the worker says it holds. One that no worker holds here is
+        adopted (a restarted bridge meets workers still busy with its predecessor's pairs), so
+        it is not sent to a second worker while the first one finishes it.
+        """
         requeued: list[str] = []
         known = self.workers.get(name)
         if known is not None and known.incarnation != incarnation:
@@ -100,6 +106,12 @@ class Dispatcher:
         known.last_seen = now
         known.capacity = max(1, capacity)
         known.grippers = frozenset(grippers)
+        for pair_id in in_flight:
+            state = self.pairs.get(pair_id)
+            if state is not None and not state.complete and state.worker is None:
+                state.worker, state.dispatched = name, True
+                known.holding.add(pair_id)
+                self.adopted += 1
         return requeued
 
     def result(self, pair_id: str, gripper: str, worker: str) -> bool:

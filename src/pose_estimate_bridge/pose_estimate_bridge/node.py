@@ -26,7 +26,6 @@ from grasp_eval_msgs.msg import GraspTrialResult, PoseEstimate, RunStatus, Worke
 
 from .bop import BopDataset
 from .dispatch import Dispatcher
-from .errors import InputError
 from .messages import pose_estimate_msg, pose_stamped
 from .pose_pairs import camera_k, pose_pair_id, pose_pairs_from_results
 from .markers import ESTIMATE_COLOR, GT_COLOR, camera_marker, display_triangles, mesh_marker
@@ -140,7 +139,8 @@ class BridgeNode(Node):
     # -- callbacks -------------------------------------------------------------------------
     def _on_worker(self, msg: WorkerStatus) -> None:
         requeued = self.dispatcher.heartbeat(msg.worker, msg.incarnation, msg.capacity,
-                                             list(msg.grippers), time.monotonic())
+                                             list(msg.grippers), time.monotonic(),
+                                             in_flight=list(msg.in_flight))
         if requeued:
             self.get_logger().warning(f"worker {msg.worker} restarted: re-dispatching {len(requeued)} pose pairs")
 
@@ -249,6 +249,11 @@ class BridgeNode(Node):
         msg.pose_pairs_total, msg.pose_pairs_dispatched, msg.pose_pairs_done = (
             d.total, d.dispatched, d.completed)
         msg.estimates_rejected = self.rejected
+        if not message and self.state == RunStatus.STATE_STARTING:
+            # What the run waits for, e.g. workers on other machines that have not joined yet.
+            message = (f"starting: waiting for subscribers on {TOPIC_ESTIMATES} "
+                       f"({self.pub_estimates.get_subscription_count()} of {self.min_subscribers}: "
+                       f"workers {len(d.workers)}, metrics, recorder)")
         msg.message = message or f"{d.in_flight} in flight, {d.redispatched} re-dispatched, {d.duplicates} duplicate results"
         self.pub_status.publish(msg)
 

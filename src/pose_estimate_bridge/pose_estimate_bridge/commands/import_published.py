@@ -1,4 +1,5 @@
-"""``grasp-eval import-published DIR --out TRIALS.csv``: the authors' data as a trials table."""
+"""``grasp-eval import-published DIR --out TRIALS.csv [--bop OUTDIR]``: the authors' data as a
+trials table, and optionally their YCB-V pose pairs as BOP inputs for ``grasp-eval run``."""
 from __future__ import annotations
 
 import argparse
@@ -11,6 +12,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the published data (Pose-Estimates/, Parallel-Gripper/, "
                              "Underactuated-Gripper/, BOP-Metrics/)")
     parser.add_argument("--out", type=Path, required=True, help="trials CSV to write")
+    parser.add_argument("--bop", type=Path, metavar="OUTDIR",
+                        help="also write the YCB-V pose pairs as a BOP dataset (proxy models) and one "
+                             "results CSV per estimator, to run them through the graph")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -24,4 +28,12 @@ def run(args: argparse.Namespace) -> int:
     n = write_trials(args.out, rows)
     pairs = len({r.key()[:6] for r in rows})
     log(f"wrote {n} trials ({pairs} pose pairs) to {args.out}")
+    if args.bop:
+        from pose_estimate_bridge.published_bop import write_bop_inputs
+
+        root, results = write_bop_inputs(rows, args.bop)
+        log(f"wrote the YCB-V pose pairs as BOP inputs: dataset {root}, results "
+            + ", ".join(str(r) for r in results))
+        log(f"run them: ./grasp-eval run --dataset {root} --results {' '.join(map(str, results))} "
+            "--min-visib 0")
     return 0

@@ -1,0 +1,167 @@
+"""Faults injected into real runs: SIGKILL of the recorder, of the bridge, of the whole run
+script, at a random moment.
+
+Afterwards the run completes by itself (a killed bridge or recorder is restarted) or stops
+with a clear message, and `--resume` finishes it: no trial finished before the fault is run
+again, none is in the table twice, and the final tables equal those of an uninterrupted run
+of the same inputs. The moment is drawn from GRASP_EVAL_FAULT_SEED (default: the clock) and
+printed with every failure, so a failing moment can be replayed.
+"""
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import time
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from graph_run import exactly_once, make_tiny, node_pids, run_cmd, run_pids, wait_rows
+from pose_estimate_bridge.trials import read_trials
+
+pytestmark = pytest.mark.ros
+GRIPPERS = ("parallel",)
+SEED = int(os.environ.get("GRASP_EVAL_FAULT_SEED", time.time_ns() % 1_000_000))
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    return make_tiny(tmp_path_factory.mktemp("faults"))
+
+
+@pytest.fixture(scope="module")
+def reference(tiny: dict) -> dict:
+    """The uninterrupted run every faulty run must end up equal to."""
+    out = subprocess.run(run_cmd(tiny, "reference", "--gripper", "parallel", "--workers", "2"),
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    run_dir = tiny["bags"] / "reference"
+    return {"trials": {r.key(): r for r in read_trials(run_dir / "trials.csv")},
+            "summary": (run_dir / "report" / "summary.csv").read_text()}
+
+
+def _moment(tiny: dict, what: str, last: int) -> tuple[int, float, str]:
+    """Kill after a random number of finished trials (from none, while the graph starts, up
+    to `last`) plus a random delay."""
+    rng = random.Random(f"{SEED}-{what}")
+    rows, delay = rng.randint(0, last), rng.uniform(0.0, 0.6)
+    return rows, delay, f"(GRASP_EVAL_FAULT_SEED={SEED}: killed after {rows} trials + {delay:.2f} s)"
+
+
+def _same_as_reference(run_dir: Path, reference: dict, tiny: dict, where: str) -> None:
+    rows = read_trials(run_dir / "trials.csv")
+    exactly_once(rows, tiny["pairs"], GRIPPERS)
+    for r in rows:
+        ref = reference["trials"][r.key()]
+        assert (r.success, r.fail_stage, r.final_dev_mm, r.te_mm) == \
+               (ref.success, ref.fail_stage, ref.final_dev_mm, ref.te_mm), f"{r.key()} {where}"
+    assert (run_dir / "report" / "summary.csv").read_text() == reference["summary"], where
+
+
+def _results_per_segment(run_dir: Path) -> list[Counter]:
+    """Trial ids of the recorded results, one Counter per MCAP file of the run's bag."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from grasp_eval.run_bag import mcap_files
+
+    out = []
+    for path in mcap_files(run_dir):
+        with open(path, "rb") as f:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            out.append(Counter(m.trial_id for _, _, _, m in
+                               reader.iter_decoded_messages(topics=["/grasp_eval/trial_results"])))
+    return out
+
+
+@pytest.mark.parametrize("victim", ["grasp_eval_recorder", "grasp_eval_bridge"])
+def test_killed_recorder_or_bridge_is_restarted_and_the_run_completes(tiny: dict, reference: dict,
+                                                                      victim: str) -> None:
+    run_dir = tiny["bags"] / f"kill-{victim}"
+    proc = subprocess.Popen(run_cmd(tiny, run_dir.name, "--gripper", "parallel", "--workers", "2"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    rows, delay, where = _moment(tiny, victim, last=tiny["pairs"] - 1)
+    wait_rows(run_dir / "trials.csv", rows, proc)
+    time.sleep(delay)
+    if proc.poll() is not None:
+        pytest.fail(f"the run ended before the fault could be injected {where}")
+    if victim == "grasp_eval_recorder":  # the recorder has its own options, no params file
+        pids = [p for p in run_pids(run_dir) if b"grasp_eval.recorder" in Path(f"/proc/{p}/cmdline").read_bytes()]
+    else:
+        pids = node_pids(run_dir, victim)
+    assert pids, f"{victim} not found {where}"
+    for pid in pids:
+        os.kill(pid, signal.SIGKILL)
+    _, stderr = proc.communicate(timeout=300)
+    if proc.returncode != 0:  # allowed: a clear stop, then --resume finishes the run
+        assert "grasp-eval:" in stderr, stderr[-3000:]
+        again = subprocess.run(run_cmd(tiny, run_dir.name, "--gripper", "parallel", "--resume"),
+                               capture_output=True, text=True, timeout=300)
+        assert again.returncode == 0, f"{where}\n{again.stderr[-3000:]}"
+    else:
+        assert f"{victim} exited with -9; restarted" in stderr, f"{where}\n{stderr[-3000:]}"
+    _same_as_reference(run_dir, reference, tiny, where)
+    # The bag survived: the killed recorder's segment was repaired and merged, and it opens
+    # as one bag that has every trial's result (a few may be missing from the bag, never
+    # from the table, if the recorder was down when they came).
+    from grasp_eval.bag import topic_counts
+
+    counts = topic_counts(run_dir)
+    assert counts["/grasp_eval/trial_results"] >= 1
+    if victim == "grasp_eval_recorder":
+        assert len(_results_per_segment(run_dir)) >= 2, where
+        recorder_log = (run_dir / "logs" / "grasp_eval_recorder.log").read_text()[-2000:]
+        assert "repaired .segment_" in stderr, f"{where}\n{stderr[-3000:]}\n{recorder_log}"
+
+
+def test_killed_run_script_leaves_no_node_behind_and_resume_finishes_it(tiny: dict,
+                                                                        reference: dict) -> None:
+    bags = tiny["bags"] / "own"  # --resume without --bag picks the newest matching run in here
+    cmd = run_cmd(tiny, None, "--gripper", "parallel", "--workers", "2", bags=bags)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not list(bags.glob("run-*/trials.csv")) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    (run_dir,) = [p.parent for p in bags.glob("run-*/trials.csv")]
+    rows, delay, where = _moment(tiny, "run-script", last=tiny["pairs"])  # up to the report
+    wait_rows(run_dir / "trials.csv", rows, proc)
+    time.sleep(delay)
+    proc.kill()
+    proc.communicate(timeout=30)
+    # Every node learns that its parent died (PR_SET_PDEATHSIG) and stops by itself.
+    deadline = time.monotonic() + 30
+    while run_pids(run_dir) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not run_pids(run_dir), f"nodes of the killed run are still running {where}"
+    before = read_trials(run_dir / "trials.csv")
+    done_before = {r.key() for r in before}
+    assert len(done_before) <= tiny["pairs"], where
+
+    again = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, f"{where}\n{again.stderr[-3000:]}"
+    assert list(bags.glob("run-*")) == [run_dir], "--resume started a new run instead"
+    _same_as_reference(run_dir, reference, tiny, where)
+    after = read_trials(run_dir / "trials.csv")
+    assert [r.key() for r in after[: len(before)]] == [r.key() for r in before], "rows were rewritten"
+    # No trial finished before the kill was simulated again: the resumed attempt's bag
+    # segment has none of their results.
+    segments = _results_per_segment(run_dir)
+    assert len(segments) >= 2, where
+    redone = set(segments[-1]) & {r.trial_id() for r in before}
+    assert not redone, f"finished trials were run again: {sorted(redone)} {where}"
+
+
+def test_a_second_run_script_on_the_same_run_is_refused(tiny: dict) -> None:
+    cmd = run_cmd(tiny, "locked", "--gripper", "parallel", "--workers", "1")
+    first = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_rows(tiny["bags"] / "locked" / "trials.csv", 0, first, timeout=60)
+        second = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+        assert second.returncode == 2, second.stderr
+        assert "locked: is in use by grasp-eval pid" in second.stderr, second.stderr
+    finally:
+        first.send_signal(signal.SIGINT)
+        first.communicate(timeout=120)
