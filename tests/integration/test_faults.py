@@ -104,13 +104,13 @@ def test_killed_recorder_or_bridge_is_restarted_and_the_run_completes(tiny: dict
     else:
         assert f"{victim} exited with -9; restarted" in stderr, f"{where}\n{stderr[-3000:]}"
     _same_as_reference(run_dir, reference, tiny, where)
-    # The bag survived: the killed recorder's segment was repaired and merged, and it opens
-    # as one bag that has every trial's result (a few may be missing from the bag, never
-    # from the table, if the recorder was down when they came).
+    # The bag survived: the killed recorder's segment was repaired (to its last complete
+    # chunk) and merged, and the run directory opens as one bag. Messages published while
+    # no recorder was up are missing from the bag, never from the table.
     from grasp_eval.bag import topic_counts
 
     counts = topic_counts(run_dir)
-    assert counts["/grasp_eval/trial_results"] >= 1
+    assert counts["/grasp_eval/run_info"] >= 1 and counts["/grasp_eval/workers"] >= 1, counts
     if victim == "grasp_eval_recorder":
         assert len(_results_per_segment(run_dir)) >= 2, where
         recorder_log = (run_dir / "logs" / "grasp_eval_recorder.log").read_text()[-2000:]

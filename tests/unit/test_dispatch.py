@@ -124,6 +124,7 @@ def test_every_pair_completes_exactly_once_despite_worker_crashes(n: int, window
                     if d.result(job.pair_id, g, w):
                         accepted.append((job.pair_id, g))
         assert d.in_flight <= window
+        assert d.completed == sum(s.complete for s in d.pairs.values())  # the kept count
         if d.finished:
             break
     assert d.finished

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import statistics
 import subprocess
 import sys
 import time
@@ -112,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", default=None, help="comma-separated worker counts (graph: 1,2; paper-scale: 2)")
     ap.add_argument("--pairs", type=int, default=60, help="graph: pose pairs per run (default 60)")
     ap.add_argument("--published", type=Path, help="the joyce2025 folder (paper-scale: required)")
+    ap.add_argument("--repeat", type=int, default=1, help="runs per worker count; medians are reported")
     ap.add_argument("--out", type=Path, help="write the figures as JSON")
     args = ap.parse_args(argv)
     if args.which == "paper-scale" and args.published is None:
@@ -129,28 +131,40 @@ def main(argv: list[str] | None = None) -> int:
         published_trials = CACHE / "published_trials.csv"
         if not published_trials.exists():
             write_trials(published_trials, read_published(args.published))
-    for w in counts:
-        name = f"bench-{args.which}-{w}w"
-        r = timed_run(dataset, results, w, name, limit=args.pairs if args.which == "graph" else 0,
-                      published_trials=published_trials)
-        report["runs"].append(r)
-        print(f"{args.which}: {w} worker(s): {r['trials']} trials in {r['wall_s']:.1f} s wall "
-              f"({r['overall_trials_per_s']:.2f} trials/s overall, {r['steady_trials_per_s']:.2f} "
-              f"trials/s steady; first trial after {r['first_trial_after_s']:.1f} s)", flush=True)
-        for g, a in (r.get("agreement_with_published") or {}).items():
-            print(f"  {g}: outcome agreement with the published trials {a['agreement']:.3f} "
-                  f"(n {a['n']}; success ours {a['ours']:.3f}, published {a['published']:.3f})")
-    if len(report["runs"]) >= 2:
-        base = report["runs"][0]
-        for r in report["runs"][1:]:
-            ratio = r["steady_trials_per_s"] / base["steady_trials_per_s"]
-            r["speedup_vs_first"] = ratio
-            print(f"{r['workers']} workers vs {base['workers']}: {ratio:.2f}x steady-state throughput "
-                  f"({r['wall_s'] and base['wall_s'] / r['wall_s']:.2f}x wall)")
+    for rep in range(args.repeat):  # alternating, so drifting machine load hits all counts alike
+        for w in counts:
+            name = f"bench-{args.which}-{w}w"
+            r = timed_run(dataset, results, w, name, limit=args.pairs if args.which == "graph" else 0,
+                          published_trials=published_trials)
+            report["runs"].append(r)
+            print(f"{args.which}: {w} worker(s): {r['trials']} trials in {r['wall_s']:.1f} s wall "
+                  f"({r['overall_trials_per_s']:.2f} trials/s overall, {r['steady_trials_per_s']:.2f} "
+                  f"trials/s steady; first trial after {r['first_trial_after_s']:.1f} s)", flush=True)
+            for g, a in (r.get("agreement_with_published") or {}).items():
+                print(f"  {g}: outcome agreement with the published trials {a['agreement']:.3f} "
+                      f"(n {a['n']}; success ours {a['ours']:.3f}, published {a['published']:.3f})")
+    medians = {w: statistics.median(r["steady_trials_per_s"] for r in report["runs"] if r["workers"] == w)
+               for w in counts}
+    report["median_steady_trials_per_s"] = medians
+    if len(counts) >= 2:
+        base = counts[0]
+        for w in counts[1:]:
+            ratio = medians[w] / medians[base]
+            report.setdefault("speedup", {})[w] = ratio
+            print(f"{w} workers vs {base}: {ratio:.2f}x steady-state throughput (medians of "
+                  f"{args.repeat}: {medians[w]:.2f} vs {medians[base]:.2f} trials/s)")
     print(f"inputs: {what}")
     if args.out:
         args.out.write_text(json.dumps(report, indent=1))
     return 0
+
+
+def graph_main(argv: list[str] | None = None) -> int:
+    return main(["graph", *(argv or [])])
+
+
+def paper_scale_main(argv: list[str] | None = None) -> int:
+    return main(["paper-scale", *(argv or [])])
 
 
 if __name__ == "__main__":

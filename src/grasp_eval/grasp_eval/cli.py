@@ -28,7 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("mujoco_grasp_sim.commands.simulate", "run every pose pair of a trials CSV (resumable)"),
     "validate-grasps": ("mujoco_grasp_sim.commands.validate_grasps",
                         "check every reference grasp succeeds at zero error and print its margins"),
-    "bench": ("grasp_eval.bench", "benchmarks: metrics, sim"),
+    "bench": ("grasp_eval.bench", "benchmarks: metrics, sim, live-burst, recorder, graph, paper-scale"),
 }
 
 

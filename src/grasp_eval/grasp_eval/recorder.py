@@ -48,8 +48,13 @@ def subscription_qos(publisher_qos: Sequence[Any]) -> Any:
         q.reliability == ReliabilityPolicy.RELIABLE for q in publisher_qos)
     latched = bool(publisher_qos) and all(
         q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in publisher_qos)
+    # Reliable topics KEEP_ALL: a KEEP_LAST reader acknowledges samples and then overwrites
+    # the ones not yet taken, so a burst faster than this process (10 000 estimates in 0.3 s)
+    # lost 15 % in the bag; a KEEP_ALL reader holds them (within Fast DDS's resource limits)
+    # and otherwise stops acknowledging, so the writer keeps and resends them.
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH,
+        history=HistoryPolicy.KEEP_ALL if reliable else HistoryPolicy.KEEP_LAST,
+        depth=SUBSCRIPTION_DEPTH,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 

@@ -75,6 +75,7 @@ class Dispatcher:
         self.redispatched = 0
         self.unknown_results = 0
         self.adopted = 0
+        self._completed = 0
 
     # -- input -----------------------------------------------------------------------------
     def add(self, pair_id: str, seq: int, grippers: frozenset[str] | set[str],
@@ -84,7 +85,9 @@ class Dispatcher:
             raise ValueError(f"pose pair {pair_id!r} added twice")
         state = PairState(pair_id, seq, frozenset(grippers), set(already_done or ()))
         self.pairs[pair_id] = state
-        if not state.complete:
+        if state.complete:
+            self._completed += 1
+        else:
             self._queue.append(pair_id)
 
     def heartbeat(self, name: str, incarnation: str, capacity: int, grippers: list[str] | set[str],
@@ -124,6 +127,8 @@ class Dispatcher:
             self.duplicates += 1
             return False
         state.done.add(gripper)
+        if state.complete:
+            self._completed += 1
         if state.complete and state.worker is not None:
             holder = self.workers.get(state.worker)
             if holder is not None:
@@ -138,6 +143,8 @@ class Dispatcher:
         lost = set(grippers) & state.done
         if not lost:
             return
+        if state.complete:
+            self._completed -= 1
         state.done -= lost
         state.attempt += 1
         if state.worker is None:
@@ -184,7 +191,7 @@ class Dispatcher:
 
     @property
     def completed(self) -> int:
-        return sum(1 for s in self.pairs.values() if s.complete)
+        return self._completed  # kept as results come: asked 20 times a second
 
     @property
     def dispatched(self) -> int:

@@ -27,6 +27,18 @@ taken, whether or not it is paired already: a second estimate of the same instan
 duplicate, it never steals another instance (the dataset-mode matching does the same for
 hidden instances).
 
+Load: every estimate that reaches the bridge is counted exactly once (``paired`` or one
+reason; ``estimates_received == paired + rejected_total``), and under a burst none is
+dropped on the way in: the subscriptions are reliable KEEP_ALL (DDS holds back what the
+node has not taken yet, the publisher keeps the rest), each callback takes up to
+``DRAIN_BATCH`` waiting estimates, and the stats keep counters and at most
+``MAX_EXAMPLES`` details per reason, so memory does not grow with the burst (measured: 10 000
+and 40 000 estimates, peak RSS 131 and 134 MiB; ``grasp-eval bench live-burst``). An
+estimator that publishes faster than the bridge reads (1-5 k/s) needs a KEEP_ALL (or deep
+enough) publisher of its own, and estimates still in flight when the run ends are not
+counted: ``grace_s`` must cover the burst. The stats file also holds the bridge's peak
+RSS, the receive times of the first and last estimate and the camera timer's worst lag.
+
 The core imports no rclpy. ``LiveBridgeNode`` (the ROS node, a ``BridgeNode`` subclass) is
 built on first access of ``pose_estimate_bridge.live.LiveBridgeNode`` so that importing
 this module for the core (unit tests, the example estimator's schedule) needs no ROS.
@@ -56,6 +68,11 @@ from .trials import TrialRow
 NS = 1_000_000_000
 MM_PER_M = 1000.0
 QUAT_NORM_TOL = 1e-3
+# Details kept per rejection reason for the stats file: the first few only, so that a flood
+# of bad estimates costs a counter, never a growing list.
+MAX_EXAMPLES = 3
+# Estimates taken per subscription callback at most (the node's _drain).
+DRAIN_BATCH = 100
 REJECTION_REASONS: tuple[str, ...] = ("malformed", "unknown_object", "unknown_stamp", "late",
                                       "below_min_visib", "duplicate", "overflow", "error")
 
@@ -204,6 +221,7 @@ class LivePairing:
         self.published_ns: dict[int, int] = {}             # frame index -> when it went out
         self._paired: set[tuple[str, int, int, int]] = set()  # (estimator, frame, obj, gt_id)
         self.counts: Counter[str] = Counter()               # "paired" and each reason
+        self.examples: dict[str, list[str]] = {}            # reason -> first MAX_EXAMPLES details
         self.received = 0
 
     # -- frames --------------------------------------------------------------------------
@@ -217,6 +235,9 @@ class LivePairing:
         if reason not in REJECTION_REASONS:
             raise ValueError(f"unknown rejection reason {reason!r}")
         self.counts[reason] += 1
+        examples = self.examples.setdefault(reason, [])
+        if len(examples) < MAX_EXAMPLES:
+            examples.append(detail)
         return PairingOutcome(reason=reason, detail=detail)
 
     @property
@@ -280,10 +301,15 @@ class LivePairing:
 
     def stats(self) -> dict[str, Any]:
         """Counters for the user and the stats file."""
+        # How late the camera timer published a frame after its stamp: a flood of estimates
+        # must not starve the timer (the schedule would drift from the stamps' promise).
+        lag_ns = max((t - self.player.frame(k).stamp_ns for k, t in self.published_ns.items()), default=0)
         return {"frames_total": len(self.player), "frames_published": len(self.published_ns),
+                "frame_lag_max_s": lag_ns / NS,
                 "estimates_received": self.received, "paired": self.counts["paired"],
                 "rejected_total": self.rejected,
-                "rejected": {r: self.counts[r] for r in REJECTION_REASONS}}
+                "rejected": {r: self.counts[r] for r in REJECTION_REASONS},
+                "rejected_examples": {r: list(v) for r, v in self.examples.items()}}
 
 
 def _fmt_stamp(ns: int) -> str:
@@ -362,6 +388,7 @@ def write_stats(path: Path | str, stats: dict[str, Any]) -> None:
 
 def _define_node_class() -> type:
     """Build LiveBridgeNode; imports rclpy and the messages (only when the node is used)."""
+    import resource
     import time
 
     from builtin_interfaces.msg import Time
@@ -380,8 +407,14 @@ def _define_node_class() -> type:
 
     def estimate_qos(name: str) -> QoSProfile:
         if name == "reliable":
-            return QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                              history=HistoryPolicy.KEEP_LAST)
+            # KEEP_ALL, not KEEP_LAST: a KEEP_LAST reader acknowledges a sample and then
+            # overwrites it if the callback has not taken it yet, so a burst is silently lost
+            # (measured: 10 000 estimates at 40 k/s, depth 100: 85 % lost). A KEEP_ALL reader
+            # holds what it has not handed over, within Fast DDS's resource limits, and stops
+            # acknowledging when they are reached: the publisher keeps the rest and resends
+            # (flow control), so nothing is lost and the bridge's memory stays bounded.
+            return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                              history=HistoryPolicy.KEEP_ALL)
         if name == "best_effort":
             return QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
                               history=HistoryPolicy.KEEP_LAST)
@@ -406,7 +439,8 @@ def _define_node_class() -> type:
           start_delay_s    wait this long once everything is matched, before frame 0 (1.0)
           wait_for_estimators  play only once every estimate topic has a publisher (true)
           min_camera_subscribers  ... and the camera_info topic this many subscribers (0)
-          estimate_qos     "reliable" or "best_effort" subscriptions (reliable)
+          estimate_qos     "reliable" (KEEP_ALL: a burst is held back, never dropped) or
+                           "best_effort" (KEEP_LAST 100: drops what it cannot keep up with)
           image_width/image_height  CameraInfo size when the dataset has no image (640x480)
           stats_file       JSON of the counters, written when the input closes and at exit
         """
@@ -442,15 +476,14 @@ def _define_node_class() -> type:
             self.pub_image = self.create_publisher(Image, TOPIC_IMAGE, qos_camera)
             qos = estimate_qos(qos_name)
             for topic, obj_id in self.topics:
-                # Default arguments bind this topic's values (a plain closure would see the last).
-                self.create_subscription(PoseStamped, topic,
-                                         lambda msg, o=obj_id, t=topic: self._on_live_estimate(msg, o, t),
-                                         qos)
+                self._subscribe(topic, obj_id, qos)
             self.next_frame = 0
             self._play_after: float | None = None   # monotonic time playing may begin
             self._last_frame_at: float | None = None
             self._waiting_logged = -math.inf   # when "waiting for ..." was last logged
             self.input_done = False
+            self.first_estimate_ns = 0   # wall clock of the first and last estimate received
+            self.last_estimate_ns = 0
             self.create_timer(1.0 / self.fps, self._play)
             self.get_logger().info(
                 f"live: {len(self.player)} frames of {self.dataset.name} at {self.fps:g} fps; "
@@ -552,10 +585,48 @@ def _define_node_class() -> type:
             self._write_stats()
 
         # -- estimates -------------------------------------------------------------------
-        def _on_live_estimate(self, msg: PoseStamped, obj_id: int, topic: str) -> None:
+        def _subscribe(self, topic: str, obj_id: int, qos: QoSProfile) -> None:
+            subs: list = []
+
+            # Two positional parameters: rclpy passes the message info (reception time).
+            def on_message(msg: PoseStamped, info: dict) -> None:
+                self._on_live_estimate(msg, obj_id, topic, info)
+                self._drain(subs[0], obj_id, topic)
+
+            subs.append(self.create_subscription(PoseStamped, topic, on_message, qos))
+
+        def _drain(self, sub, obj_id: int, topic: str) -> None:
+            """Take up to DRAIN_BATCH more waiting estimates of `sub` in this callback.
+
+            rclpy's executor takes one message per subscription per wait, and each wait
+            costs about 0.3 ms here: a burst of 10 000 took 3-5 s. Taking what is waiting
+            directly (the call the executor itself makes) made it 1.5-2 times faster
+            (measured, grasp-eval bench live-burst); the batch is bounded, so the camera
+            timer and the other callbacks still run between batches.
+            """
+            for _ in range(DRAIN_BATCH):
+                try:
+                    with sub.handle:
+                        taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                except Exception:  # noqa: BLE001 - InvalidHandle: being destroyed; stop
+                    return
+                if taken is None:
+                    return
+                self._on_live_estimate(taken[0], obj_id, topic, taken[1])
+
+        def _on_live_estimate(self, msg: PoseStamped, obj_id: int, topic: str,
+                              info: dict | None = None) -> None:
+            # Every message ends as exactly one of: paired (and queued) or one rejection, so
+            # estimates_received == paired + rejected_total whatever goes wrong in between.
+            now_ns = time.time_ns()
+            self.first_estimate_ns = self.first_estimate_ns or now_ns
+            self.last_estimate_ns = now_ns
+            received = self.pairing.received
+            paired = False
             try:
-                outcome = self._pair(msg, obj_id)
-                if outcome.paired:
+                outcome = self._pair(msg, obj_id, self._received_ns(info))
+                paired = outcome.paired
+                if paired:
                     sec, nanosec = stamp_parts(outcome.frame.stamp_ns)
                     stamp = Time(sec=sec, nanosec=nanosec)
                     K = self.dataset.camera(outcome.frame.scene_id, outcome.frame.im_id).K
@@ -564,11 +635,25 @@ def _define_node_class() -> type:
                 else:
                     self._log_rejection(outcome.reason, f"{topic}: {outcome.detail}")
             except Exception as exc:  # noqa: BLE001 - one bad message must not end the run
-                self.pairing.reject("error")
+                if self.pairing.received == received:
+                    self.pairing.received += 1   # it failed before the pairing counted it
+                if paired:
+                    self.pairing.counts["paired"] -= 1   # paired but never queued
+                self.pairing.reject("error", f"{topic}: {exc!r}")
                 self._log_rejection("error", f"{topic}: {exc!r}")
             self.rejected = self.pairing.rejected
 
-        def _pair(self, msg: PoseStamped, obj_id: int) -> PairingOutcome:
+        def _received_ns(self, info: dict | None) -> int:
+            """When DDS received the message (the bridge's clock), else now.
+
+            Lateness is the estimator's, counted at reception: a backlog in this node's own
+            queue (after a burst) must not make estimates late.
+            """
+            now_ns = self.get_clock().now().nanoseconds
+            rx = int((info or {}).get("received_timestamp") or 0)
+            return rx if 0 < rx <= now_ns + NS else now_ns   # a clock from elsewhere: now
+
+        def _pair(self, msg: PoseStamped, obj_id: int, received_ns: int) -> PairingOutcome:
             if self.input_done:
                 self.pairing.received += 1
                 return self.pairing.reject("late", "the live input is closed (all frames played "
@@ -583,7 +668,7 @@ def _define_node_class() -> type:
                                quat_xyzw=(q.x, q.y, q.z, q.w),
                                stamp_ns=stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec),
                                estimator=self.estimator_name, frame_id=msg.header.frame_id)
-            return self.pairing.pair(est, self.get_clock().now().nanoseconds)
+            return self.pairing.pair(est, received_ns)
 
         def _log_rejection(self, reason: str, detail: str) -> None:
             line = self.rejection_log.note(reason, detail, time.monotonic())
@@ -607,7 +692,11 @@ def _define_node_class() -> type:
                      "estimator": self.estimator_name, "dataset": self.dataset.name,
                      "topics": {t: o for t, o in self.topics},
                      "pose_pairs_done": self.dispatcher.completed,
-                     "finished": self.state == RunStatus.STATE_DONE}
+                     "finished": self.state == RunStatus.STATE_DONE,
+                     "first_estimate_at": self.first_estimate_ns / NS or None,
+                     "last_estimate_at": self.last_estimate_ns / NS or None,
+                     # Linux reports ru_maxrss in KiB: the bridge's peak resident memory so far.
+                     "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
             try:
                 write_stats(self.stats_file, stats)
             except OSError as exc:

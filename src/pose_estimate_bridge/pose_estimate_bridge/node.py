@@ -67,7 +67,7 @@ class BridgeNode(Node):
         self.pub_markers = self.create_publisher(MarkerArray, TOPIC_MARKERS, QOS_RELIABLE)
         self.pub_tf = self.create_publisher(TFMessage, TOPIC_TF, QOS_RELIABLE)
         self._shown_obj: int | None = None
-        self._triangles: dict[int, object] = {}
+        self._markers: dict[tuple, MarkerArray] = {}  # (obj_id, camera K, frame) -> markers
         self.dataset = None
         self.create_subscription(WorkerStatus, TOPIC_WORKERS, self._on_worker, QOS_RELIABLE)
         self.create_subscription(GraspTrialResult, TOPIC_TRIAL_RESULTS, self._on_result, QOS_RELIABLE)
@@ -226,17 +226,20 @@ class BridgeNode(Node):
         if self._shown_obj == msg.obj_id or self.dataset is None:
             return
         self._shown_obj = msg.obj_id
-        if msg.obj_id not in self._triangles:
+        # Built once per object and camera: making thousands of Point messages in Python was
+        # most of the bridge's CPU when the object changes from one pose pair to the next.
+        key = (msg.obj_id, tuple(msg.camera_k), msg.header.frame_id)
+        markers = self._markers.get(key)
+        if markers is None:
             mesh = self.dataset.model_mesh(msg.obj_id)
-            self._triangles[msg.obj_id] = display_triangles(mesh.vertices * 1e-3, mesh.faces)
-        tri = self._triangles[msg.obj_id]
-        markers = MarkerArray()
-        markers.markers = [
-            camera_marker(msg.camera_k, frame_id=msg.header.frame_id),
-            mesh_marker(tri, frame_id="ground_truth", ns="pose_pair/ground_truth", marker_id=0,
-                        rgba=GT_COLOR, frame_locked=True),
-            mesh_marker(tri, frame_id="estimate", ns="pose_pair/estimate", marker_id=0,
-                        rgba=ESTIMATE_COLOR, frame_locked=True)]
+            tri = display_triangles(mesh.vertices * 1e-3, mesh.faces)
+            markers = self._markers[key] = MarkerArray()
+            markers.markers = [
+                camera_marker(msg.camera_k, frame_id=msg.header.frame_id),
+                mesh_marker(tri, frame_id="ground_truth", ns="pose_pair/ground_truth", marker_id=0,
+                            rgba=GT_COLOR, frame_locked=True),
+                mesh_marker(tri, frame_id="estimate", ns="pose_pair/estimate", marker_id=0,
+                            rgba=ESTIMATE_COLOR, frame_locked=True)]
         for m in markers.markers:
             m.header.stamp = msg.header.stamp
         self.pub_markers.publish(markers)
