@@ -1,5 +1,5 @@
-"""Faults injected into real runs: SIGKILL of the recorder, of the bridge, of the whole run
-script, at a random moment.
+"""Faults injected into real runs: SIGKILL of a simulator worker, of the metrics node, of the
+recorder, of the bridge, of the whole run script, at a random moment.
 
 Afterwards the run completes by itself (a killed bridge or recorder is restarted) or stops
 with a clear message, and `--resume` finishes it: no trial finished before the fault is run
@@ -77,9 +77,13 @@ def _results_per_segment(run_dir: Path) -> list[Counter]:
     return out
 
 
-@pytest.mark.parametrize("victim", ["grasp_eval_recorder", "grasp_eval_bridge"])
-def test_killed_recorder_or_bridge_is_restarted_and_the_run_completes(tiny: dict, reference: dict,
-                                                                      victim: str) -> None:
+@pytest.mark.parametrize("victim", ["grasp_eval_sim_worker_0", "grasp_eval_metrics",
+                                    "grasp_eval_recorder", "grasp_eval_bridge"])
+def test_killed_node_is_restarted_and_the_run_completes(tiny: dict, reference: dict, victim: str) -> None:
+    """A worker's pose pairs go to the other worker; results published while the metrics
+    node is down reach the bridge but not the table, so the bridge has exactly those run
+    again; a restarted bridge adopts what the workers hold; a restarted recorder writes a
+    new segment. Each time every trial ends up in the table once, as in the reference."""
     run_dir = tiny["bags"] / f"kill-{victim}"
     proc = subprocess.Popen(run_cmd(tiny, run_dir.name, "--gripper", "parallel", "--workers", "2"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

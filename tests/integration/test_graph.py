@@ -1,21 +1,19 @@
 """The whole node graph on a tiny dataset, as real processes: ./grasp-eval run, replay, report.
 
-Every estimate must yield exactly one result per gripper (also with two workers, also when
-a worker is killed mid-run); the bag, read back with rosbags' AnyReader and with mcap's own
+Every estimate must yield exactly one result per gripper (also with two workers; killed
+nodes are tested in test_faults.py); the bag, read back with rosbags' AnyReader and with mcap's own
 reader, holds every topic with the expected counts; replaying it gives identical outcomes;
 SIGINT mid-run leaves a readable bag and a run that resumes without redoing anything.
 """
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import time
-from pathlib import Path
 
 import pytest
 
-from graph_run import GRASP_EVAL, exactly_once, make_tiny, node_pids, run_cmd, wait_rows
+from graph_run import GRASP_EVAL, exactly_once, make_tiny, run_cmd, wait_rows
 from pose_estimate_bridge.trials import read_trials
 
 pytestmark = pytest.mark.ros
@@ -96,27 +94,6 @@ def test_run_two_workers_every_estimate_once_per_gripper_and_bag_decodes(tiny: d
     for key, r in first.items():
         assert (replayed[key].success, replayed[key].fail_stage, replayed[key].final_dev_mm) == \
                (r.success, r.fail_stage, r.final_dev_mm), key
-
-
-@pytest.mark.parametrize("node", ["grasp_eval_sim_worker_0", "grasp_eval_metrics"])
-def test_node_killed_mid_run_loses_and_duplicates_nothing(tiny: dict, node: str) -> None:
-    """SIGKILL of a worker (its pose pairs are re-dispatched) or of the metrics node (results
-    published while it is down reach the bridge but not the table: the bridge sees the gap
-    in trials.csv and has exactly those trials run again). Either way the node is restarted
-    and every trial ends up in the table once."""
-    bag = f"killed-{node}"
-    run_dir = tiny["bags"] / bag
-    proc = subprocess.Popen(run_cmd(tiny, bag, "--gripper", "parallel", "--workers", "2"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    wait_rows(run_dir / "trials.csv", 2, proc)
-    pids = node_pids(run_dir, node)
-    assert pids, f"{node} not found"
-    for pid in pids:
-        os.kill(pid, signal.SIGKILL)
-    _, stderr = proc.communicate(timeout=300)
-    assert proc.returncode == 0, stderr[-3000:]
-    assert f"{node} exited with -9; restarted" in stderr
-    exactly_once(read_trials(run_dir / "trials.csv"), tiny["pairs"], ("parallel",))
 
 
 def test_sigint_leaves_a_readable_bag_and_the_same_command_resumes(tiny: dict) -> None:
