@@ -77,28 +77,65 @@ def _results_per_segment(run_dir: Path) -> list[Counter]:
     return out
 
 
-@pytest.mark.parametrize("victim", ["grasp_eval_sim_worker_0", "grasp_eval_metrics",
-                                    "grasp_eval_recorder", "grasp_eval_bridge"])
-def test_killed_node_is_restarted_and_the_run_completes(tiny: dict, reference: dict, victim: str) -> None:
+def _victim_pids(run_dir: Path, victim: str) -> list[int]:
+    if victim == "grasp_eval_recorder":  # the recorder has its own options, no params file
+        return [p for p in run_pids(run_dir) if _cmdline(p).find(b"grasp_eval.recorder") >= 0]
+    return node_pids(run_dir, victim)
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
+def _start_and_kill(tiny: dict, victim: str, moment: str) -> tuple[Path, subprocess.Popen, str]:
+    """Start a run and SIGKILL `victim` at the moment: "random" (after a random number of
+    trials) or "end" (every trial done, and the other one of bridge and metrics node has
+    exited: the last instants a fault can hit). A run that ends before the moment comes is
+    tried again."""
+    for attempt in range(8):
+        run_dir = tiny["bags"] / f"kill-{victim}-{moment}-{attempt}"
+        proc = subprocess.Popen(run_cmd(tiny, run_dir.name, "--gripper", "parallel", "--workers", "2"),
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        if moment == "random":
+            rows, delay, where = _moment(tiny, victim, last=tiny["pairs"] - 1)
+            wait_rows(run_dir / "trials.csv", rows, proc)
+            time.sleep(delay if attempt == 0 else 0.0)
+        elif victim == "grasp_eval_bridge":  # the metrics node has finished, the bridge not yet
+            where = "(at the end of the run, after the metrics node exited)"
+            wait_rows(run_dir / "trials.csv", tiny["pairs"], proc)
+            while proc.poll() is None and node_pids(run_dir, "grasp_eval_metrics"):
+                time.sleep(0.01)
+        else:  # the metrics node hangs at the end, the bridge finishes, the hung node is killed
+            where = "(metrics node hung at the end of the run, killed after the bridge exited)"
+            wait_rows(run_dir / "trials.csv", tiny["pairs"], proc)
+            for pid in _victim_pids(run_dir, victim):
+                os.kill(pid, signal.SIGSTOP)
+            while proc.poll() is None and node_pids(run_dir, "grasp_eval_bridge"):
+                time.sleep(0.01)
+        pids = _victim_pids(run_dir, victim) if proc.poll() is None else []
+        for pid in pids:
+            os.kill(pid, signal.SIGKILL)
+        if pids:
+            return run_dir, proc, where
+        proc.communicate(timeout=300)  # too late: the run (or the victim) had finished
+    pytest.fail(f"could not kill {victim} {moment} in 8 runs {where}")
+
+
+@pytest.mark.parametrize("victim,moment", [
+    ("grasp_eval_sim_worker_0", "random"), ("grasp_eval_metrics", "random"),
+    ("grasp_eval_recorder", "random"), ("grasp_eval_bridge", "random"),
+    ("grasp_eval_bridge", "end"), ("grasp_eval_metrics", "end")])
+def test_killed_node_is_restarted_and_the_run_completes(tiny: dict, reference: dict, victim: str,
+                                                        moment: str) -> None:
     """A worker's pose pairs go to the other worker; results published while the metrics
     node is down reach the bridge but not the table, so the bridge has exactly those run
-    again; a restarted bridge adopts what the workers hold; a restarted recorder writes a
-    new segment. Each time every trial ends up in the table once, as in the reference."""
-    run_dir = tiny["bags"] / f"kill-{victim}"
-    proc = subprocess.Popen(run_cmd(tiny, run_dir.name, "--gripper", "parallel", "--workers", "2"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    rows, delay, where = _moment(tiny, victim, last=tiny["pairs"] - 1)
-    wait_rows(run_dir / "trials.csv", rows, proc)
-    time.sleep(delay)
-    if proc.poll() is not None:
-        pytest.fail(f"the run ended before the fault could be injected {where}")
-    if victim == "grasp_eval_recorder":  # the recorder has its own options, no params file
-        pids = [p for p in run_pids(run_dir) if b"grasp_eval.recorder" in Path(f"/proc/{p}/cmdline").read_bytes()]
-    else:
-        pids = node_pids(run_dir, victim)
-    assert pids, f"{victim} not found {where}"
-    for pid in pids:
-        os.kill(pid, signal.SIGKILL)
+    again; a restarted bridge adopts what the workers hold, and one killed after the run was
+    done does not wait for a metrics node that has left (nor does a metrics node restarted
+    after the bridge left wait for it); a restarted recorder writes a new segment. Each time every trial ends up in the table once, as in the reference."""
+    run_dir, proc, where = _start_and_kill(tiny, victim, moment)
     _, stderr = proc.communicate(timeout=300)
     if proc.returncode != 0:  # allowed: a clear stop, then --resume finishes the run
         assert "grasp-eval:" in stderr, stderr[-3000:]
@@ -107,6 +144,8 @@ def test_killed_node_is_restarted_and_the_run_completes(tiny: dict, reference: d
         assert again.returncode == 0, f"{where}\n{again.stderr[-3000:]}"
     else:
         assert f"{victim} exited with -9; restarted" in stderr, f"{where}\n{stderr[-3000:]}"
+    if (victim, moment) == ("grasp_eval_metrics", "end"):
+        assert "report written from" in stderr, stderr[-3000:]  # by the run script, see run_graph
     _same_as_reference(run_dir, reference, tiny, where)
     # The bag survived: the killed recorder's segment was repaired (to its last complete
     # chunk) and merged, and the run directory opens as one bag. Messages published while

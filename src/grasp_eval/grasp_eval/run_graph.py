@@ -27,6 +27,7 @@ from .graph import Graph, Proc
 from .run_bag import merge_segments, next_segment
 
 GRIPPERS = ("parallel", "underactuated")
+METRICS_GRACE_S = 15.0  # a metrics node still running this long after the bridge's end gets replaced
 REPO_ROOT = Path(__file__).resolve().parents[3]
 
 
@@ -261,7 +262,7 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
             print(f"Foxglove: open ws://{args.foxglove_host}:{args.foxglove_port} "
                   "(Open connection > Foxglove WebSocket)", file=sys.stderr)
         graph.start("grasp_eval_bridge")
-        code = _wait(graph, monitor, workers, stop_requested)
+        code = _wait(graph, monitor, workers, stop_requested, trials_csv, report_dir)
     finally:
         graph.stop(["grasp_eval_bridge"])
         graph.stop(workers + extras + ["grasp_eval_foxglove"])
@@ -278,9 +279,11 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
     return _finish(code, run_dir, report_dir, trials_csv, graph, elapsed, resumed)
 
 
-def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: list[int]) -> int:
+def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: list[int],
+          trials_csv: Path, report_dir: Path) -> int:
     bridge, metrics = graph.procs["grasp_eval_bridge"], graph.procs["grasp_eval_metrics"]
     recorder = graph.procs["grasp_eval_recorder"]
+    bridge_done_at: float | None = None
     while True:
         monitor.spin(0.2)
         if stop_requested:
@@ -302,9 +305,26 @@ def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: 
             print(f"\ngrasp-eval: every simulator worker keeps failing:\n{graph.procs[workers[0]].tail()}",
                   file=sys.stderr)
             return 1
-        if bridge.returncode == 0 and metrics.returncode == 0:
+        # The metrics node exits 0 only after the bridge declared the run done (every trial in
+        # the table) and the report is written; a bridge killed after that point and restarted
+        # would wait for a metrics node that is gone, so the run is over either way.
+        if metrics.returncode == 0 and (bridge.returncode == 0 or bridge.restarts > 0):
             monitor.spin(0.5)
             return 0
+        if bridge.returncode == 0 and metrics.restarts > 0:
+            # Every trial is in the table, but a metrics node restarted after the bridge
+            # announced the end never hears it (the latched status left with the bridge):
+            # after a grace period the report is written from the table here.
+            bridge_done_at = bridge_done_at or time.monotonic()
+            if time.monotonic() - bridge_done_at > METRICS_GRACE_S:
+                graph.stop(["grasp_eval_metrics"])
+                from metrics_node.commands.report import write_report
+                from pose_estimate_bridge.trials import read_trials
+
+                write_report(read_trials(trials_csv), report_dir)
+                print("\ngrasp-eval: the metrics node was restarted after the end of the run; "
+                      f"report written from {trials_csv}", file=sys.stderr)
+                return 0
         if metrics.returncode not in (None, 0) and metrics.restarts >= metrics.max_restarts:
             print(f"\ngrasp-eval: the metrics node failed:\n{metrics.tail()}", file=sys.stderr)
             return 1
