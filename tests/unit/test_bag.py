@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from grasp_eval import bag as bagmod
 from pose_estimate_bridge.errors import InputError
@@ -169,3 +170,48 @@ def test_repair_of_a_cut_bag_keeps_a_prefix(tmp_path: Path) -> None:
 def test_repair_without_mcap_is_an_input_error(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="no .mcap"):
         bagmod.repair(tmp_path)
+
+
+def test_segments_merge_into_one_bag_even_after_a_cut_off_merge(tmp_path: Path) -> None:
+    """Each recorder (re)start writes a segment; merging moves them into one split bag.
+    A merge cut off after moving the file, or after rewriting metadata.yaml, is done again
+    next time without losing or listing anything twice; a segment whose recorder died is
+    repaired first."""
+    from grasp_eval.run_bag import mcap_files, merge_segments
+
+    run = tmp_path / "myrun"
+    _write_bag(run / ".segment_0", 30, 10)
+    merge_segments(run)
+    _write_bag(run / ".segment_1", 20, 10)
+    # Cut off after the move: the file is in the run dir, the segment still lists it.
+    (seg1_file,) = (run / ".segment_1").glob("*.mcap")
+    seg1_file.rename(run / "myrun_1.mcap")
+    merge_segments(run)
+    # Cut off after metadata.yaml was rewritten, before the segment was removed.
+    _write_bag(run / ".segment_2", 10, 10)
+    import shutil
+
+    saved = tmp_path / "seg2_copy"
+    shutil.copytree(run / ".segment_2", saved)
+    merge_segments(run)
+    shutil.copytree(saved, run / ".segment_2")
+    for f in (run / ".segment_2").glob("*.mcap"):
+        f.unlink()
+    merge_segments(run)
+    # A recorder killed mid-write: no metadata.yaml, a truncated MCAP.
+    _write_bag(run / ".segment_3", 40, 10)
+    (seg3_file,) = (run / ".segment_3").glob("*.mcap")
+    data = seg3_file.read_bytes()
+    (run / ".segment_3" / "metadata.yaml").unlink()
+    seg3_file.write_bytes(data[: len(data) // 2])
+    events = merge_segments(run)
+    assert any(e.startswith("repaired .segment_3") for e in events), events
+
+    assert not list(run.glob(".segment_*"))
+    assert [p.name for p in mcap_files(run)] == [f"myrun_{k}.mcap" for k in range(4)]
+    info = yaml.safe_load((run / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["relative_file_paths"] == [f"myrun_{k}.mcap" for k in range(4)]
+    secs = [m.header.stamp.sec for _, _, _, m in bagmod.read_messages(run, ["/grasp_eval/pose/estimated"])]
+    assert secs[:60] == list(range(30)) + list(range(20)) + list(range(10))
+    assert 0 < len(secs) - 60 < 40 and secs[60:] == list(range(len(secs) - 60))  # a prefix of the cut one
+    assert bagmod.topic_counts(run)["/grasp_eval/pose/estimated"] == len(secs)

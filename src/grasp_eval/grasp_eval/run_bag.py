@@ -55,19 +55,25 @@ def merge_segments(run_dir: Path) -> list[str]:
 
 
 def _absorb(run_dir: Path, seg: Path) -> None:
+    """Move one segment into the run's bag. Each step can be cut off (the run script killed)
+    and the whole is simply done again next time: a moved file is not moved twice, a listed
+    file not listed twice."""
     seg_info = _info(seg)
     k = int(seg.name[len(SEGMENT_PREFIX):])
     name = f"{run_dir.name}_{k}.mcap"
     (src,) = [seg / Path(p).name for p in seg_info["relative_file_paths"]]
-    src.rename(run_dir / name)
+    if src.exists() or not (run_dir / name).exists():
+        src.rename(run_dir / name)
     for f in seg_info.get("files") or []:
         f["path"] = name
     seg_info["relative_file_paths"] = [name]
-    if (run_dir / METADATA).exists():
-        seg_info = _combine(_info(run_dir), seg_info)
-    tmp = run_dir / f".{METADATA}.tmp"
-    tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": seg_info}, sort_keys=False))
-    tmp.replace(run_dir / METADATA)
+    listed = (run_dir / METADATA).exists() and name in _info(run_dir)["relative_file_paths"]
+    if not listed:
+        if (run_dir / METADATA).exists():
+            seg_info = _combine(_info(run_dir), seg_info)
+        tmp = run_dir / f".{METADATA}.tmp"
+        tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": seg_info}, sort_keys=False))
+        tmp.replace(run_dir / METADATA)
     stats = seg / "recorder_stats.json"
     if stats.exists():
         stats.replace(run_dir / "logs" / f"recorder_stats_{k}.json") if (run_dir / "logs").is_dir() \
