@@ -53,6 +53,7 @@ class SimWorkerNode(Node):
         self.holding: dict[str, int] = {}  # pose-pair id -> attempt, queued or running
         self.lock = threading.Lock()
         self.trials_run = 0
+        self.warned_datasets: set[str] = set()
 
         self.pub_results = self.create_publisher(GraspTrialResult, TOPIC_TRIAL_RESULTS, QOS_RELIABLE)
         self.pub_status = self.create_publisher(WorkerStatus, TOPIC_WORKERS, QOS_RELIABLE)
@@ -123,6 +124,15 @@ class SimWorkerNode(Node):
         try:
             if gripper not in self.grippers:
                 raise InputError(f"worker {self.worker} does not run gripper {gripper!r}")
+            if self.dataset is not None and msg.dataset and msg.dataset != self.dataset.name \
+                    and msg.dataset not in self.warned_datasets:
+                # A worker on another machine pointed at the wrong copy would simulate the
+                # wrong object models. Names can differ for one dataset (a renamed copy), so
+                # it is a warning, once per name.
+                self.warned_datasets.add(msg.dataset)
+                self.get_logger().warning(
+                    f"pose pairs of dataset {msg.dataset!r}, but this worker has {self.dataset.name!r} "
+                    f"({self.dataset_dir}): check that it is the same dataset")
             outcome: TrialOutcome = self._runner(gripper).run(
                 int(msg.obj_id), pose_to_T(msg.ground_truth), pose_to_T(msg.estimate),
                 record_motion_hz=self.motion_hz)
