@@ -33,7 +33,6 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -46,9 +45,9 @@ from sensor_msgs.msg import CameraInfo
 
 from .bop import BopDataset
 from .errors import InputError
-from .live import NS, FramePlayer, frame_list, parse_estimate_topics, stamp_ns, stamp_parts
-from .ros_common import TOPIC_CAMERA_INFO, run_node
-from .se3 import make_T, pos_quat_xyzw
+from .live import NS, FramePlayer, ScheduleFollower, frame_list, parse_estimate_topics, stamp_ns, stamp_parts
+from .ros_common import TOPIC_CAMERA_INFO, T_to_pose, run_node
+from .se3 import make_T
 
 MM = 1e-3
 
@@ -99,7 +98,8 @@ class ExampleEstimator(Node):
             if args.profile not in by_name:
                 raise InputError(f"unknown --profile {args.profile!r} (known: {', '.join(by_name)})")
             self.profile = by_name[args.profile]
-        self.player = FramePlayer(frame_list(self.dataset, args.frames, args.max_frames), args.fps)
+        self.schedule = ScheduleFollower(
+            FramePlayer(frame_list(self.dataset, args.frames, args.max_frames), args.fps), args.idle_exit_s)
         self.rng = np.random.default_rng(args.seed)
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
         self.pubs = {obj: self.create_publisher(PoseStamped, topic, qos) for topic, obj in self.topics}
@@ -109,28 +109,19 @@ class ExampleEstimator(Node):
             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST))
         self.injected = 0
         self.published = 0
-        self.last_frame_seen = -1
-        self.last_info_at: float | None = None
 
     @property
     def finished(self) -> bool:
         """The schedule's last frame was answered, or the camera went quiet."""
-        if self.last_frame_seen == len(self.player) - 1:
-            return True
-        return (self.last_info_at is not None
-                and time.monotonic() - self.last_info_at > self.args.idle_exit_s)
+        return self.schedule.finished
 
     def _on_camera_info(self, info: CameraInfo) -> None:
-        self.last_info_at = time.monotonic()
         stamp = stamp_ns(info.header.stamp.sec, info.header.stamp.nanosec)
-        if self.player.start_ns is None:
-            self.player.start(stamp)   # the first frame seen is frame 0 (see module doc)
-        frame = self.player.lookup(stamp)
+        frame = self.schedule.on_stamp(stamp)  # the first frame seen is frame 0 (see module doc)
         if frame is None:
             self.get_logger().warning(f"CameraInfo stamp {stamp} is not on the schedule "
                                       f"(--fps/--frames differ from the bridge's?)")
             return
-        self.last_frame_seen = frame.index
         K = self.dataset.camera(frame.scene_id, frame.im_id).K
         if not np.allclose(np.asarray(info.k).reshape(3, 3), K):
             self.get_logger().error(f"frame {frame.index}: intrinsics differ from scene "
@@ -165,16 +156,13 @@ class ExampleEstimator(Node):
     def _pose_msg(self, info: CameraInfo, T: np.ndarray) -> PoseStamped:
         msg = PoseStamped()
         msg.header = info.header          # the frame's stamp and camera frame: how to pair it
-        pos, q = pos_quat_xyzw(T)
-        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in pos)
-        (msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z,
-         msg.pose.orientation.w) = (float(v) for v in q)
+        msg.pose = T_to_pose(T)
         return msg
 
     def _inject_bad(self, pub, good: PoseStamped) -> None:
         wrong_stamp = PoseStamped()
         wrong_stamp.header.frame_id, wrong_stamp.pose = good.header.frame_id, good.pose
-        half_way = round(NS / (2 * self.player.fps))   # between two frames: no frame has it
+        half_way = round(NS / (2 * self.schedule.player.fps))   # between two frames: no frame has it
         wrong_stamp.header.stamp.sec, wrong_stamp.header.stamp.nanosec = stamp_parts(
             stamp_ns(good.header.stamp.sec, good.header.stamp.nanosec) + half_way)
         nan_pose = PoseStamped()

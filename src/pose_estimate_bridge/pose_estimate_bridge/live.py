@@ -52,6 +52,7 @@ import bisect
 import json
 import math
 import sys
+import time
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -175,6 +176,33 @@ class FramePlayer:
             if 0 <= j < len(self._stamps) and abs(self._stamps[j] - stamp) <= self.stamp_tol_ns:
                 return self.frame(j)
         return None
+
+
+class ScheduleFollower:
+    """An estimator's copy of the bridge's schedule, rebuilt from the CameraInfo stamps it
+    sees (the first one is frame 0): which frame a stamp is, and whether the bridge is done
+    (the schedule's last frame came, or the camera has been quiet for `idle_exit_s`)."""
+
+    def __init__(self, player: FramePlayer, idle_exit_s: float) -> None:
+        self.player, self.idle_exit_s = player, float(idle_exit_s)
+        self.last_index = -1
+        self.last_info_at: float | None = None
+
+    def on_stamp(self, stamp: int) -> Frame | None:
+        """The frame of a CameraInfo stamp (None: not on the schedule)."""
+        self.last_info_at = time.monotonic()
+        if self.player.start_ns is None:
+            self.player.start(stamp)
+        frame = self.player.lookup(stamp)
+        if frame is not None:
+            self.last_index = frame.index
+        return frame
+
+    @property
+    def finished(self) -> bool:
+        if self.last_index == len(self.player) - 1:
+            return True
+        return self.last_info_at is not None and time.monotonic() - self.last_info_at > self.idle_exit_s
 
 
 # ---------------------------------------------------------------------------- pairing
