@@ -73,13 +73,14 @@ class BurstPublisher:
         from sensor_msgs.msg import CameraInfo
 
         from pose_estimate_bridge.bop import BopDataset
-        from pose_estimate_bridge.live import FramePlayer, frame_list, parse_estimate_topics
+        from pose_estimate_bridge.live import FramePlayer, ScheduleFollower, frame_list, parse_estimate_topics
         from pose_estimate_bridge.ros_common import TOPIC_CAMERA_INFO
 
         self.node, self.args = node, args
         self.dataset = BopDataset(args.dataset)
         self.topics = parse_estimate_topics(args.object, self.dataset)
         self.player = FramePlayer(frame_list(self.dataset, args.frames, args.max_frames), args.fps)
+        self.schedule = ScheduleFollower(self.player, args.idle_exit_s)
         # KEEP_ALL by default: a KEEP_LAST writer drops its own unacknowledged samples when it
         # runs more than `depth` ahead of a reader (measured: 17 % of 10 000 with depth 1000).
         self.qos = (QoSProfile(depth=args.depth, reliability=ReliabilityPolicy.RELIABLE,
@@ -95,7 +96,6 @@ class BurstPublisher:
         self.retries = 0
         self.frames_seen: list[int] = []
         self.frame_delay_max_s = 0.0   # CameraInfo received - its stamp: the bridge's timer lag
-        self.last_info_at: float | None = None
         self.t_first: float | None = None
         self.t_last: float | None = None
         self.publish_s = 0.0
@@ -107,19 +107,13 @@ class BurstPublisher:
 
     @property
     def finished(self) -> bool:
-        if self.frames_seen and self.frames_seen[-1] == len(self.player) - 1:
-            return True
-        return (self.last_info_at is not None
-                and time.monotonic() - self.last_info_at > self.args.idle_exit_s)
+        return self.schedule.finished
 
     def _on_camera_info(self, info: Any) -> None:
         from pose_estimate_bridge.live import stamp_ns
 
-        self.last_info_at = time.monotonic()
         stamp = stamp_ns(info.header.stamp.sec, info.header.stamp.nanosec)
-        if self.player.start_ns is None:
-            self.player.start(stamp)   # the first frame seen is frame 0, as example_estimator
-        frame = self.player.lookup(stamp)
+        frame = self.schedule.on_stamp(stamp)  # the first frame seen is frame 0, as example_estimator
         if frame is None:
             self.node.get_logger().error(f"CameraInfo stamp {stamp} is not on the schedule")
             return
@@ -133,7 +127,7 @@ class BurstPublisher:
         from geometry_msgs.msg import PoseStamped
 
         from pose_estimate_bridge.live import stamp_parts
-        from pose_estimate_bridge.se3 import pos_quat_xyzw
+        from pose_estimate_bridge.ros_common import T_to_pose
 
         msg = PoseStamped()
         msg.header.frame_id = info.header.frame_id if frame_id is None else frame_id
@@ -141,10 +135,7 @@ class BurstPublisher:
             msg.header.stamp = info.header.stamp
         else:
             msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_parts(stamp)
-        pos, q = pos_quat_xyzw(T)
-        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in pos)
-        (msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z,
-         msg.pose.orientation.w) = (float(v) for v in q)
+        msg.pose = T_to_pose(T)
         return msg
 
     def _plan(self, frame: Any, info: Any, quota: int) -> list[tuple[str, str, Any]]:
@@ -238,16 +229,10 @@ def burst_publisher_main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
-    from pose_estimate_bridge.ros_common import TOPIC_CAMERA_INFO, wait_until
+    from pose_estimate_bridge.ros_common import TOPIC_CAMERA_INFO, node_session, wait_until
 
-    rclpy.init(args=[])
-    node = rclpy.create_node("burst_publisher")
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    spin = lambda dt: ex.spin_once(timeout_sec=dt)  # noqa: E731
-    try:
+    with node_session("burst_publisher") as (node, spin):
         burst = BurstPublisher(node, args)
         # The camera subscription first, the estimate publishers once the camera exists: the
         # bridge plays when it sees them, and by then it knows this subscriber (frame 0 is seen).
@@ -264,9 +249,6 @@ def burst_publisher_main(argv: list[str] | None = None) -> int:
               f"({rep['publish_rate_hz']:.0f}/s), frames {len(burst.frames_seen)}/{rep['frames_total']}, "
               f"all acknowledged: {acked}", flush=True)
         return 0 if acked and burst.frames_seen else 1
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
 
 
 # ================================================================ the 1 kHz publisher
@@ -285,17 +267,11 @@ def seq_publisher_main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
     from grasp_eval_msgs.msg import PoseEstimate
-    from pose_estimate_bridge.ros_common import QOS_RELIABLE, wait_until
+    from pose_estimate_bridge.ros_common import QOS_RELIABLE, node_session, wait_until
 
-    rclpy.init(args=[])
-    node = rclpy.create_node("bench_seq_publisher")
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    spin = lambda dt: ex.spin_once(timeout_sec=dt)  # noqa: E731
-    try:
+    with node_session("bench_seq_publisher") as (node, spin):
         pub = node.create_publisher(PoseEstimate, args.topic, QOS_RELIABLE)
         if not wait_until(lambda: pub.get_subscription_count() >= args.wait_subscribers, 120, spin):
             print("seq-publisher: the recorder did not subscribe", file=sys.stderr)
@@ -330,9 +306,6 @@ def seq_publisher_main(argv: list[str] | None = None) -> int:
         print(f"seq-publisher: {sent} sent in {elapsed:.2f} s ({sent / elapsed:.1f}/s), "
               f"all acknowledged: {acked}", flush=True)
         return 0 if acked else 1
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
 
 
 # ================================================================ live-burst

@@ -91,36 +91,28 @@ def _echo(token: str) -> int:
 
 
 def _round_trip(timeout: float) -> tuple[bool, str]:
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from grasp_eval_msgs.msg import PoseEstimate
-    from pose_estimate_bridge.ros_common import QOS_RELIABLE, wait_until
+    from pose_estimate_bridge.ros_common import QOS_RELIABLE, node_session, wait_until
 
     token = uuid.uuid4().hex[:8]
     child = subprocess.Popen([sys.executable, "-m", "grasp_eval.doctor", "--echo", token])
-    rclpy.init()
-    node = rclpy.create_node(f"grasp_eval_doctor_{token}")
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
     got: list[PoseEstimate] = []
-    pub = node.create_publisher(PoseEstimate, PING.format(token), QOS_RELIABLE)
-    node.create_subscription(PoseEstimate, PONG.format(token), got.append, QOS_RELIABLE)
     t0 = time.monotonic()
     try:
-        spin = lambda dt: executor.spin_once(timeout_sec=dt)  # noqa: E731
-        if not wait_until(lambda: pub.get_subscription_count() > 0
-                          and node.count_publishers(PONG.format(token)) > 0, timeout, spin):
-            return False, "the echo process never matched (is DDS discovery blocked?)"
-        sent = _sample_estimate(token)
-        pub.publish(sent)
-        if not wait_until(lambda: bool(got), timeout, spin):
-            return False, "published, but no reply within the timeout"
-        if got[0] != sent:
-            return False, f"reply differs from what was sent: {got[0]} != {sent}"
-        return True, f"PoseEstimate round trip between two processes in {time.monotonic() - t0:.2f} s"
+        with node_session(f"grasp_eval_doctor_{token}") as (node, spin):
+            pub = node.create_publisher(PoseEstimate, PING.format(token), QOS_RELIABLE)
+            node.create_subscription(PoseEstimate, PONG.format(token), got.append, QOS_RELIABLE)
+            if not wait_until(lambda: pub.get_subscription_count() > 0
+                              and node.count_publishers(PONG.format(token)) > 0, timeout, spin):
+                return False, "the echo process never matched (is DDS discovery blocked?)"
+            sent = _sample_estimate(token)
+            pub.publish(sent)
+            if not wait_until(lambda: bool(got), timeout, spin):
+                return False, "published, but no reply within the timeout"
+            if got[0] != sent:
+                return False, f"reply differs from what was sent: {got[0]} != {sent}"
+            return True, f"PoseEstimate round trip between two processes in {time.monotonic() - t0:.2f} s"
     finally:
-        node.destroy_node()
-        rclpy.shutdown()
         try:
             child.wait(timeout=10)
         except subprocess.TimeoutExpired:

@@ -6,6 +6,8 @@ module needs the ROS message packages (not rclpy itself), so pure cores never im
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Callable
 
 import numpy as np
@@ -58,6 +60,24 @@ def T_to_pose(T: np.ndarray) -> Pose:
     msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = (
         float(v) for v in quat)
     return msg
+
+
+@contextmanager
+def node_session(name: str) -> Iterator[tuple[object, Callable[[float], None]]]:
+    """rclpy up with one node in a single-threaded executor, for a short-lived tool (doctor,
+    benchmark publishers); yields the node and ``spin(seconds)``, and tears both down."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    rclpy.init(args=[])
+    node = rclpy.create_node(name)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        yield node, lambda dt: executor.spin_once(timeout_sec=dt)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
 
 
 def wait_until(predicate: Callable[[], bool], timeout_s: float, spin: Callable[[float], None]) -> bool:
