@@ -349,6 +349,16 @@ pipeline, not to measure estimators.
 """
 
 
+def write_bop_scene(root: Path, scene_id: int, scene_gt: dict, scene_info: dict, scene_cam: dict) -> Path:
+    """One scene of the test split: ``test/<scene>/scene_{gt,gt_info,camera}.json``."""
+    d = root / "test" / f"{scene_id:06d}"
+    d.mkdir(parents=True, exist_ok=True)
+    write_bop_json(d / "scene_gt.json", scene_gt)
+    write_bop_json(d / "scene_gt_info.json", scene_info)
+    write_bop_json(d / "scene_camera.json", scene_cam)
+    return d
+
+
 def write_proxy_models(models: Path) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
     """The study objects' proxy PLYs (mm) and models_info.json; returns vertices and faces."""
     models.mkdir(parents=True, exist_ok=True)
@@ -407,11 +417,7 @@ def make_demo_dataset(out: Path | str, seed: int = 0, n_scenes: int = 3,
                 if inf["visib_fract"] >= 0.1:
                     targets.append({"im_id": im_id, "inst_count": 1, "obj_id": g["obj_id"],
                                     "scene_id": scene_id})
-        d = root / "test" / f"{scene_id:06d}"
-        d.mkdir(parents=True, exist_ok=True)
-        write_bop_json(d / "scene_gt.json", scene_gt)
-        write_bop_json(d / "scene_gt_info.json", scene_info)
-        write_bop_json(d / "scene_camera.json", scene_cam)
+        write_bop_scene(root, scene_id, scene_gt, scene_info, scene_cam)
     write_bop_json(root / "test_targets_bop19.json", targets)
     (root / "README.txt").write_text(README.format(seed=seed), encoding="utf-8")
     return root

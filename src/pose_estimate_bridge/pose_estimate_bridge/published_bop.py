@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .demo_dataset import DEPTH_SCALE, STUDY_OBJECTS, YCBV_K, flat, write_bop_json, write_proxy_models
+from .demo_dataset import (DEPTH_SCALE, STUDY_OBJECTS, YCBV_K, flat, write_bop_json, write_bop_scene,
+                           write_proxy_models)
 from .errors import InputError
 from .trials import TrialRow
 
@@ -64,11 +65,7 @@ def write_bop_inputs(rows: list[TrialRow], out: Path | str, dataset: str = "ycbv
             scene_cam[str(im_id)] = {"cam_K": flat(YCBV_K), "depth_scale": DEPTH_SCALE}
             targets += [{"im_id": im_id, "inst_count": 1, "obj_id": int(r.obj_id), "scene_id": scene_id}
                         for r in inst]
-        d = root / "test" / f"{scene_id:06d}"
-        d.mkdir(parents=True, exist_ok=True)
-        write_bop_json(d / "scene_gt.json", scene_gt)
-        write_bop_json(d / "scene_gt_info.json", scene_info)
-        write_bop_json(d / "scene_camera.json", scene_cam)
+        write_bop_scene(root, scene_id, scene_gt, scene_info, scene_cam)
     write_bop_json(root / "test_targets_bop19.json", targets)
 
     results = []
