@@ -179,6 +179,10 @@ class _Sim:
     def hand_position(self) -> np.ndarray:
         return self.data.xpos[self.scene.hand_body].copy()
 
+    def hand_object_distance(self) -> float:
+        """|hand base - object centroid|: the paper's d, compared with the reference grasp's."""
+        return float(np.linalg.norm(self.hand_position() - self.object_centroid()))
+
     def contact_pairs(self) -> tuple[np.ndarray, np.ndarray]:
         n = self.data.ncon
         c = self.data.contact
@@ -351,7 +355,7 @@ class TrialRunner:
         hook("stage1", scene.model, data)
         if collided[0] and bool(tr.get("approach_collision_is_failure", False)):
             # The plan hit the object or the table: a real controller would abort here.
-            d_now = float(np.linalg.norm(sim.hand_position() - sim.object_centroid()))
+            d_now = sim.hand_object_distance()
             return TrialOutcome(
                 success=False, fail_stage="approach_collision", final_dev_m=abs(d_now - d_ref),
                 distance_ref_m=d_ref, distance_final_m=d_now, T_plan=plan.grasp,
@@ -389,14 +393,13 @@ class TrialRunner:
                            float(tr.get("hold_settled_motion_m", 0.0)),
                            np.radians(float(tr.get("hold_settled_turn_deg", 0.0))),
                            hold_end_s=float(data.time) + float(tr["hold_s"]),
-                           deviation=lambda: abs(float(np.linalg.norm(sim.hand_position()
-                                                                      - sim.object_centroid())) - d_ref),
+                           deviation=lambda: abs(sim.hand_object_distance() - d_ref),
                            tolerance_m=float(tr["success_tolerance_m"]))
         sim.wait(float(tr["hold_s"]), HOLD_CHUNK_S, lambda: on_table() or settled())
         stage_times["hold"] = data.time
         hook("hold", scene.model, data)
         success, _ = self._judge(sim, d_ref, rest, ref.lift)
-        d_final = float(np.linalg.norm(sim.hand_position() - sim.object_centroid()))
+        d_final = sim.hand_object_distance()
 
         fail_stage = None
         if not success:
@@ -420,9 +423,8 @@ class TrialRunner:
     def _judge(self, sim: _Sim, d_ref: float, rest: float, lift: float) -> tuple[bool, float]:
         """The paper's success test at this instant, and the centroid's height above rest."""
         tol = float(self.sim["trial"]["success_tolerance_m"])
-        com = sim.object_centroid()
-        dev = abs(float(np.linalg.norm(sim.hand_position() - com)) - d_ref)
-        height = float(com[2] - rest)
+        dev = abs(sim.hand_object_distance() - d_ref)
+        height = float(sim.object_centroid()[2] - rest)
         return bool(dev <= tol and height > 0.5 * lift), height
 
     def _reset(self, scene: Scene, data: mujoco.MjData, plan: GraspPlan) -> None:
