@@ -63,11 +63,16 @@ def timed_run(dataset: Path, results: list[Path], workers: int, name: str, *, li
     t0 = time.monotonic()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     samples: list[tuple[float, int]] = []
+    lines, offset = 0, 0  # only the bytes appended since the last look are read
     while proc.poll() is None:
         time.sleep(0.25)
         if csv.exists():
             with open(csv, "rb") as f:
-                rows = max(0, sum(1 for _ in f) - 1)
+                f.seek(offset)
+                chunk = f.read()
+            offset += len(chunk)
+            lines += chunk.count(b"\n")
+            rows = max(0, lines - 1)  # the header
             if not samples or rows != samples[-1][1]:
                 samples.append((time.monotonic(), rows))
     wall = time.monotonic() - t0
