@@ -20,13 +20,11 @@ from collections.abc import Iterator
 
 import pytest
 
-from conftest import REPO_ROOT
-from graph_run import make_tiny
+from graph_run import GRASP_EVAL, make_tiny, run_cmd
 from grasp_eval.netns import HostsUnavailable, TestHosts
 from pose_estimate_bridge.trials import read_trials
 
 pytestmark = pytest.mark.ros
-GRASP_EVAL = str(REPO_ROOT / "grasp-eval")
 HEAD, HOST_A, HOST_B = 0, 1, 2
 
 
@@ -75,8 +73,7 @@ def _popen_logged(hosts: TestHosts, host: int, cmd: list[str], env: dict, log) -
 
 
 def _run_cmd(tiny: dict, bag: str, *extra: str) -> list[str]:
-    return [GRASP_EVAL, "run", "--dataset", str(tiny["dataset"]), "--results", str(tiny["results"]),
-            "--gripper", "parallel", "--bag", bag, "--bags-dir", str(tiny["bags"]), "--quiet", *extra]
+    return run_cmd(tiny, bag, "--gripper", "parallel", *extra)
 
 
 def _outcomes(bag_dir) -> dict:
