@@ -31,6 +31,8 @@ export PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-egl}"
 # Caches (coacd decompositions, demo data) stay inside the checkout.
 export GRASP_EVAL_CACHE="${GRASP_EVAL_CACHE:-$GRASP_EVAL_ROOT/.cache}"
 export ROS_LOG_DIR="${ROS_LOG_DIR:-$GRASP_EVAL_CACHE/ros_log}"
+# numba (metrics kernels) compiles once and keeps the machine code here.
+export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$GRASP_EVAL_CACHE/numba}"
 export MPLCONFIGDIR="${MPLCONFIGDIR:-$GRASP_EVAL_CACHE/matplotlib}"
 # Mesa (software EGL for MuJoCo rendering) caches compiled shaders; keep them in the checkout too.
 export MESA_SHADER_CACHE_DIR="${MESA_SHADER_CACHE_DIR:-$GRASP_EVAL_CACHE/mesa_shader_cache}"

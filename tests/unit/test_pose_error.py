@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from metrics_node import pose_error as pe
+from metrics_node import reference as ref
 from metrics_node.symmetry import symmetry_transformations
 from pose_estimate_bridge.bop import ModelInfo
 from pose_estimate_bridge.errors import InputError
@@ -152,25 +153,9 @@ def test_mspd_of_a_pure_image_plane_shift():
 
 
 # --------------------------------------------------------------------------- oracle
+# The plain camera-frame loops of the BOP toolkit's definitions (metrics_node.reference).
 
-def mssd_loop(R_e, t_e, R_g, t_g, pts, syms):
-    best = np.inf
-    for R_s, t_s in zip(*syms):
-        est = pts @ R_e.T + t_e
-        gt = (pts @ R_s.T + t_s) @ R_g.T + t_g
-        best = min(best, np.max(np.linalg.norm(est - gt, axis=1)))
-    return best
-
-
-def mspd_loop(R_e, t_e, R_g, t_g, pts, syms, K):
-    def proj(p):
-        h = p @ K.T
-        return h[:, :2] / h[:, 2:]
-    best = np.inf
-    for R_s, t_s in zip(*syms):
-        d = proj(pts @ R_e.T + t_e) - proj((pts @ R_s.T + t_s) @ R_g.T + t_g)
-        best = min(best, np.max(np.linalg.norm(d, axis=1)))
-    return best
+mssd_loop, mspd_loop = ref.mssd, ref.mspd
 
 
 def test_vectorised_metrics_match_a_plain_per_symmetry_loop():
@@ -274,53 +259,11 @@ def test_bad_points_camera_and_symmetries_raise_input_error():
 
 
 # --------------------------------------------------------------------------- branch and bound
-# MSSD/MSPD evaluate only the symmetries that can still win on all vertices. The oracles: the
-# plain loop above (1e-9) and, bit for bit, the all-pairs implementation the module had before.
-
-def previous_mssd(R_e, t_e, R_g, t_g, x, syms):
-    """The previous all-(vertex, symmetry)-pairs MSSD, kept verbatim in substance as an oracle."""
-    Rs, ts = syms
-    P = x @ (R_g.T @ R_e).T + R_g.T @ (t_e - t_g)
-    base = np.sum(P * P, axis=1) + np.sum(x * x, axis=1)
-    F = np.concatenate([x, (P[:, :, None] * x[:, None, :]).reshape(-1, 9), P], axis=1)
-    out, step = np.empty(len(Rs)), max(1, (1 << 20) // len(x))
-    for a in range(0, len(Rs), step):
-        R, t = Rs[a:a + step], ts[a:a + step]
-        W = np.concatenate([2.0 * np.einsum("sji,sj->si", R, t), -2.0 * R.reshape(-1, 9),
-                            -2.0 * t], axis=1)
-        d2 = F @ W.T
-        d2 += base[:, None]
-        d2 += np.sum(t * t, axis=1)[None, :]
-        out[a:a + step] = d2.max(axis=0)
-    b = int(np.argmin(out))
-    return float(np.max(np.linalg.norm(P - (x @ Rs[b].T + ts[b]), axis=1)))
-
-
-def previous_mspd(R_e, t_e, R_g, t_g, x, syms, K):
-    """The previous all-pairs MSPD (oracle)."""
-    Rs, ts = syms
-    h = (x @ R_e.T + t_e) @ K.T
-    uv = h[:, :2] / h[:, 2:3]
-    M = K @ np.concatenate([R_g @ Rs, (ts @ R_g.T + t_g)[:, :, None]], axis=2)
-    xh = np.concatenate([x, np.ones((len(x), 1))], axis=1)
-    Au = np.concatenate([xh, -uv[:, :1] * xh], axis=1)
-    Av = np.concatenate([xh, -uv[:, 1:] * xh], axis=1)
-    out, step = np.empty(len(M)), max(1, (1 << 20) // len(x))
-    for a in range(0, len(M), step):
-        m = M[a:a + step]
-        num_u = Au @ np.concatenate([m[:, 0], m[:, 2]], axis=1).T
-        num_v = Av @ np.concatenate([m[:, 1], m[:, 2]], axis=1).T
-        depth = xh @ m[:, 2].T
-        num_u *= num_u
-        num_v *= num_v
-        num_u += num_v
-        num_u /= depth * depth
-        out[a:a + step] = num_u.max(axis=0)
-    return float(np.sqrt(np.min(out)))
-
+# MSSD/MSPD evaluate only the symmetries that can still win on all vertices, then measure
+# those directly; the oracle is the plain per-symmetry loop (1e-9).
 
 _B = np.random.default_rng(11)
-_N = 1500  # > 4x the probe vertices, so pruning is on; equal sizes share no probe (content key)
+_N = 1500  # > 4x the probe vertices, so pruning is on
 _u, _v = _B.uniform(0, 2 * np.pi, (2, _N))
 MESHES = {
     # Non-convex: a torus (most vertices inside the hull) with an off-centre bump.
@@ -334,55 +277,36 @@ CYL_FLIP = info(209, disc=[flip_z_about_offset()], cont=[((0.2, 0.1, 1.0), OFFSE
 SYM_MODELS = {"cont+disc": CYL_FLIP, "cont": CYL, "disc": DISC, "none": ASYM}
 
 
-def _check_exact(R_e, t_e, R_g, t_g, pts, syms, loop=True):
-    """New == previous bit for bit, and (loop) == the plain per-symmetry loop to 1e-9."""
-    m, p = pe.mssd(R_e, t_e, R_g, t_g, pts, syms), pe.mspd(R_e, t_e, R_g, t_g, pts, syms, K)
-    assert m == previous_mssd(R_e, t_e, R_g, t_g, pts, syms)
-    assert p == previous_mspd(R_e, t_e, R_g, t_g, pts, syms, K)
-    if not loop:
-        return
-    assert m == pytest.approx(mssd_loop(R_e, t_e, R_g, t_g, pts, syms), rel=1e-9, abs=1e-9)
-    assert p == pytest.approx(mspd_loop(R_e, t_e, R_g, t_g, pts, syms, K), rel=1e-9, abs=1e-9)
+def _check_exact(R_e, t_e, R_g, t_g, pts, syms):
+    """MSSD and MSPD == the plain per-symmetry loop to 1e-9."""
+    x = pts.x if isinstance(pts, pe.ModelPoints) else pts
+    assert pe.mssd(R_e, t_e, R_g, t_g, pts, syms) == pytest.approx(
+        mssd_loop(R_e, t_e, R_g, t_g, x, syms), rel=1e-9, abs=1e-12)
+    assert pe.mspd(R_e, t_e, R_g, t_g, pts, syms, K) == pytest.approx(
+        mspd_loop(R_e, t_e, R_g, t_g, x, syms, K), rel=1e-9, abs=1e-12)
 
 
 @pytest.mark.parametrize("mesh", sorted(MESHES))
 @pytest.mark.parametrize("model", sorted(SYM_MODELS))
-def test_pruned_metrics_equal_previous_implementation_bit_for_bit(mesh, model):
+def test_pruned_metrics_equal_the_loop(mesh, model):
     rng = np.random.default_rng(len(mesh) * 31 + len(model))
     syms = symmetry_transformations(SYM_MODELS[model])
     R_g = Rotation.random(random_state=rng).as_matrix()
-    # Near GT under a random symmetry (much pruning), a fair error, and far off (little);
-    # the slow loop oracle on the far-off pose only.
+    # Near GT under a random symmetry (much pruning), a fair error, and far off (little).
     for spread in (0.005, 0.2, 3.0):
         k = int(rng.integers(len(syms[0])))
         R_e = Rotation.from_rotvec(rng.normal(size=3) * spread).as_matrix() @ R_g @ syms[0][k]
         t_e = R_g @ syms[1][k] + T_GT + rng.normal(size=3) * 30 * spread
-        _check_exact(R_e, t_e, R_g, T_GT, MESHES[mesh], syms, loop=spread > 1)
-
-
-def test_exact_when_the_winner_sits_alone_in_its_chunk():
-    # 630 symmetries, 28 100 vertices: chunks of 37, so symmetry 629 is a chunk of width 1,
-    # which BLAS multiplies by another kernel; the pruned path must reproduce those bits.
-    pts = np.random.default_rng(5).normal(size=(28100, 3)) * 30
-    syms = symmetry_transformations(CYL_FLIP)
-    assert len(syms[0]) % ((1 << 20) // len(pts)) == 1
-    R_g = Rotation.from_rotvec([0.1, 0.7, -0.3]).as_matrix()
-    R_e = Rotation.from_rotvec([0.01, 0.0, 0.02]).as_matrix() @ R_g @ syms[0][629]
-    t_e = R_g @ syms[1][629] + T_GT + [1.0, -0.5, 2.0]
-    assert pe.mssd(R_e, t_e, R_g, T_GT, pts, syms) == previous_mssd(R_e, t_e, R_g, T_GT, pts, syms)
-    assert pe.mspd(R_e, t_e, R_g, T_GT, pts, syms, K) == previous_mspd(R_e, t_e, R_g, T_GT, pts,
-                                                                      syms, K)
+        _check_exact(R_e, t_e, R_g, T_GT, MESHES[mesh], syms)
 
 
 def _evaluated_symmetries(monkeypatch, n_pts: int) -> list[int]:
-    """Record how many symmetries the branch and bound evaluates on all vertices (not counted:
-    the final recomputation of the winner within its chunk, for bit-identical rounding)."""
+    """Record how many symmetries the branch and bound evaluates on all vertices."""
     seen: list[int] = []
-    for name in ("_max_sq_dist", "_max_sq_proj_dist"):
-        def counting(*args, _kernel=getattr(pe, name)):
-            rows, symmetries, only = args[0], args[-2], args[-1]  # called as (*rows, syms, only)
-            if len(rows) == n_pts and only is None:
-                seen.append(len(symmetries))
+    for name, n_maps in (("_max_sq_dist", 2), ("_max_sq_proj_dist", 1)):
+        def counting(*args, _kernel=getattr(pe, name), _n=n_maps):
+            if len(args[0]) == n_pts:  # called as (*rows, maps...)
+                seen.append(len(args[-_n]))
             return _kernel(*args)
         monkeypatch.setattr(pe, name, counting)
     return seen
@@ -395,21 +319,31 @@ def test_pruning_evaluates_few_symmetries_on_all_vertices(monkeypatch, spread, m
     R_g = Rotation.from_rotvec([0.3, -0.5, 0.2]).as_matrix()
     R_e = Rotation.from_rotvec(rng.normal(size=3) * spread).as_matrix() @ R_g
     t_e = T_GT + rng.normal(size=3) * 20 * spread
-    for metric in (lambda: pe.mssd(R_e, t_e, R_g, T_GT, MESHES["blob"], syms),
-                   lambda: pe.mspd(R_e, t_e, R_g, T_GT, MESHES["blob"], syms, K)):
+    # An ellipsoid's surface: every vertex is on the hull, so MSSD prunes on all of them too.
+    d = MESHES["blob"] / np.linalg.norm(MESHES["blob"], axis=1, keepdims=True)
+    shell = pe.ModelPoints(d * [40.0, 25.0, 15.0])
+    assert len(shell.hull) == _N
+    for metric in (lambda: pe.mssd(R_e, t_e, R_g, T_GT, shell, syms),
+                   lambda: pe.mspd(R_e, t_e, R_g, T_GT, shell, syms, K)):
         seen = _evaluated_symmetries(monkeypatch, _N)
         metric()
         assert 1 <= sum(seen) <= most, seen  # of 630
 
 
-def test_probe_vertices_are_hull_vertices_and_cached():
+def test_probe_vertices_are_hull_vertices_and_prepared_once():
     from scipy.spatial import ConvexHull
-    pts = MESHES["torus"]
-    probe = pe._probe_vertices(pts)
+    pts = MESHES["torus"].copy()
+    pts.setflags(write=False)
+    prepared = pe.model_points(pts)
+    assert pe.model_points(pts) is prepared  # a read-only array is checked once
+    assert pe.model_points(prepared) is prepared
+    probe = prepared.probe
     assert 20 < len(probe) <= 256
-    assert set(probe.tolist()) <= set(ConvexHull(pts).vertices.tolist())
-    assert pe._probe_vertices(pts.copy()) is probe  # keyed by content, not identity
-    assert len(pe._probe_vertices(MESHES["flat"])) > 0  # no hull needed for a flat model
+    hull = set(ConvexHull(pts).vertices.tolist())
+    assert set(probe.tolist()) <= hull
+    assert len(prepared.hull) == len(hull)
+    assert len(pe.model_points(MESHES["flat"]).probe) > 0  # no hull needed for a flat model
+    assert len(pe.model_points(MESHES["flat"]).hull) == _N  # no 3-D hull: every vertex
 
 
 @settings(max_examples=20, deadline=None)
@@ -417,11 +351,9 @@ def test_probe_vertices_are_hull_vertices_and_cached():
        st.lists(st.floats(-150.0, 150.0), min_size=3, max_size=3), st.integers(0, 629),
        st.sampled_from(sorted(MESHES)))
 def test_pruned_metrics_are_exact_for_any_pose(rv, sh, k, mesh):
-    # Bit for bit against the previous implementation (itself checked against the loop).
     syms = symmetry_transformations(CYL_FLIP)
     R_e = Rotation.from_rotvec(rv).as_matrix() @ R_G @ syms[0][k]
-    _check_exact(R_e, R_G @ syms[1][k] + T_GT + np.asarray(sh), R_G, T_GT, MESHES[mesh], syms,
-                 loop=False)
+    _check_exact(R_e, R_G @ syms[1][k] + T_GT + np.asarray(sh), R_G, T_GT, MESHES[mesh], syms)
 
 
 @pytest.mark.parametrize("mesh", ["torus", "blob"])
@@ -433,5 +365,61 @@ def test_exact_with_a_poor_probe(monkeypatch, mesh):
     rng = np.random.default_rng(17)
     for spread in (0.05, 0.5, 2.0):
         R_e = Rotation.from_rotvec(rng.normal(size=3) * spread).as_matrix() @ R_G
-        _check_exact(R_e, T_GT + rng.normal(size=3) * 20 * spread, R_G, T_GT, MESHES[mesh], syms,
-                     loop=False)
+        _check_exact(R_e, T_GT + rng.normal(size=3) * 20 * spread, R_G, T_GT,
+                     pe.ModelPoints(MESHES[mesh]), syms)
+
+
+# --------------------------------------------------------------------------- poses as given
+# Real GT rotations are not exactly orthonormal (LM-O: |R R^T - I| up to 9.6e-3, det 1.014);
+# every metric is the definition on R and t exactly as given, like the BOP toolkit's.
+
+def _skewed(R: np.ndarray, rng: np.random.Generator, dev: float) -> np.ndarray:
+    """R times (I + E), |E| ~ dev: a rotation as a real annotation stores it."""
+    return R @ (np.eye(3) + rng.uniform(-dev, dev, size=(3, 3)))
+
+
+@pytest.mark.parametrize("mesh", ["torus", "blob", "flat", "cyl", "disc"])
+def test_every_metric_is_the_definition_on_a_non_orthonormal_gt(mesh):
+    pts = {"cyl": PTS_CYL, "disc": PTS_DISC}.get(mesh, MESHES.get(mesh))
+    rng = np.random.default_rng(len(mesh))
+    for model in (ASYM, DISC, CYL_FLIP):
+        syms = symmetry_transformations(model)
+        for spread in (0.01, 0.3):
+            R_true = Rotation.random(random_state=rng).as_matrix()
+            R_g = _skewed(R_true, rng, 1e-2)
+            assert np.abs(R_g @ R_g.T - np.eye(3)).max() > 5e-3
+            R_e = Rotation.from_rotvec(rng.normal(size=3) * spread).as_matrix() @ R_true
+            t_e = T_GT + rng.normal(size=3) * 30 * spread
+            args = (R_e, t_e, R_g, T_GT, pts)
+            assert pe.add(*args) == pytest.approx(ref.add(*args), rel=1e-9)
+            assert pe.adi(*args) == pytest.approx(ref.adi(*args), rel=1e-9)
+            assert pe.mssd(*args, syms) == pytest.approx(ref.mssd(*args, syms), rel=1e-9)
+            assert pe.mspd(*args, syms, K) == pytest.approx(ref.mspd(*args, syms, K), rel=1e-9)
+
+
+@pytest.mark.parametrize("dev", [0.0, 1e-7, 1e-3])
+@pytest.mark.parametrize("mesh", ["torus", "blob", "flat", "line", "cyl", "disc", "dup", "tiny"])
+def test_adi_is_exact_on_ties_degenerate_models_and_a_skewed_estimate(mesh, dev):
+    # Symmetric point sets (cyl, disc) give exact ties between nearest vertices; "dup" repeats
+    # every vertex; flat, line and tiny have no 3-D Delaunay graph (KD-tree path); a skewed
+    # estimate rotation makes the camera metric differ from the model frame's.
+    rng = np.random.default_rng(int(dev * 1e7) + len(mesh))
+    pts = {"cyl": PTS_CYL, "disc": PTS_DISC, "dup": np.repeat(MESHES["blob"][:400], 2, axis=0),
+           "tiny": MESHES["blob"][:4]}.get(mesh, MESHES.get(mesh))
+    for spread in (0.0, 0.02, 0.5, 3.0):
+        R_g = _skewed(Rotation.random(random_state=rng).as_matrix(), rng, 5e-3)
+        R_e = _skewed(Rotation.from_rotvec(rng.normal(size=3) * spread).as_matrix() @ R_g, rng, dev)
+        t_e = T_GT + rng.normal(size=3) * 30 * spread
+        assert pe.adi(R_e, t_e, R_g, T_GT, pts) == pytest.approx(
+            ref.adi(R_e, t_e, R_g, T_GT, pts), rel=1e-9, abs=1e-12), spread
+
+
+def test_adi_settles_near_ties_in_the_camera_frame():
+    # A vertex exactly between two others in the model frame: under a stretched estimate
+    # rotation the camera-frame nearest is the one along the stretched axis' short side.
+    x = np.array([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]] + [[9.0, 9.0, 9.0]] * 2
+                 + RNG.uniform(20, 30, size=(20, 3)).tolist())
+    R_e = np.diag([1.0, 1.0 + 1e-3, 1.0])
+    for R_g, t_g in ((np.eye(3), T_GT), (np.diag([1.0, 1.0, 1.0 + 5e-3]), T_GT + 1.0)):
+        assert pe.adi(R_e, T_GT, R_g, t_g, x) == pytest.approx(ref.adi(R_e, T_GT, R_g, t_g, x),
+                                                                rel=1e-12)

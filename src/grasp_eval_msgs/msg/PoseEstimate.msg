@@ -17,9 +17,18 @@ uint32 scene_id                 # BOP scene id
 uint32 im_id                    # BOP image id within the scene
 uint32 obj_id                   # BOP object id
 int32 gt_id                     # index of the GT instance in scene_gt.json (-1 if unknown)
-float64 score                   # estimator confidence, unitless (-1 if not given)
+float64 score                   # estimator confidence, unitless, any sign (NaN if not given)
 float64 visib_fract             # visible fraction of the GT instance, 0..1 (-1 if unknown)
 float64[9] camera_k             # camera intrinsics K, row-major, pixels
 
 geometry_msgs/Pose estimate     # estimated pose, camera frame, metres
 geometry_msgs/Pose ground_truth # ground-truth pose, camera frame, metres
+
+# The same two poses exactly as the inputs give them (BOP convention: R row-major, t in mm).
+# Real GT rotations are orthonormal only to ~1e-2 (LM-O); a Pose above is the nearest rigid
+# motion of such a pose (for ROS tools and the simulator), these are what the metrics use.
+# All zeros in messages recorded before these fields existed: then the Pose fields count.
+float64[9] estimate_r_as_given      # estimate rotation, row-major, unitless
+float64[3] estimate_t_as_given_mm   # estimate translation, mm
+float64[9] ground_truth_r_as_given  # ground-truth rotation, row-major, unitless
+float64[3] ground_truth_t_as_given_mm  # ground-truth translation, mm

@@ -1,12 +1,18 @@
 """Benchmark of the metrics (``./grasp-eval bench metrics``).
 
-MSSD, MSPD and ADD(-S) on a closed cylinder-like mesh of 20 000 vertices with a continuous
-symmetry about its axis and an end-for-end flip, i.e. 315 x 2 = 630 symmetry transforms,
-against plain reference loops (one symmetry at a time for MSSD/MSPD, as the BOP toolkit
-does; one vertex at a time, brute-force nearest neighbour, for ADD(-S) = ADI here) and, for
-MSSD/MSPD, against the all-pairs evaluation (every vertex x every symmetry, the previous
-implementation). All sides get the same poses and must agree (all-pairs: bit for bit); the
-table shows medians over the repeats and the speed-ups measured in this run.
+Each surface metric (ADD, ADI = ADD-S of a symmetric object, MSSD, MSPD) against its
+reference in :mod:`metrics_node.reference`: the BOP toolkit's definition computed the way the
+toolkit does (per symmetry a posed copy of the model; for ADI a KD-tree built on the
+estimate-posed points each call), on the same poses, whose values must agree to 1e-9.
+
+Models: a capped cylinder of 20 000 vertices with a continuous symmetry about its axis and
+an end-for-end flip (315 x 2 = 630 symmetry transforms), and with ``--dataset DIR`` every
+model of a BOP dataset (or ``--obj-id``) with its own symmetries. GT rotations are skewed by
+``--gt-skew`` (a real annotation's non-orthonormality, LM-O's is ~1e-2). Poses at two error
+levels; the table shows medians per pose and the speed-up, measured in this run.
+
+With ``--results FILE`` (and ``--dataset``) it also times ``metrics`` on a whole submission:
+read, match and all six metrics of every matched instance, wall time and rows per second.
 """
 from __future__ import annotations
 
@@ -14,10 +20,12 @@ import argparse
 import statistics
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 
 K_YCBV = np.array([[1066.778, 0.0, 312.9869], [0.0, 1067.487, 241.3109], [0.0, 0.0, 1.0]])
+ERROR_LEVELS = {"small": (0.01, 1.5), "typical": (0.1, 8.0)}  # (rad, mm) per axis
 
 
 def _cylinder_points(n: int, rng: np.random.Generator) -> np.ndarray:
@@ -29,133 +37,140 @@ def _cylinder_points(n: int, rng: np.random.Generator) -> np.ndarray:
     return np.c_[r * np.cos(a), r * np.sin(a), z]
 
 
-def mssd_loop(R_e, t_e, R_g, t_g, pts, syms) -> float:
-    """Reference MSSD: a Python loop over the symmetries."""
-    est = pts @ R_e.T + t_e
-    return min(float(np.max(np.linalg.norm(est - ((pts @ R_s.T + t_s) @ R_g.T + t_g), axis=1)))
-               for R_s, t_s in zip(*syms))
-
-
-def mspd_loop(R_e, t_e, R_g, t_g, pts, syms, K) -> float:
-    """Reference MSPD: a Python loop over the symmetries."""
-    def proj(p):
-        h = p @ K.T
-        return h[:, :2] / h[:, 2:]
-    uv = proj(pts @ R_e.T + t_e)
-    return min(float(np.max(np.linalg.norm(uv - proj((pts @ R_s.T + t_s) @ R_g.T + t_g), axis=1)))
-               for R_s, t_s in zip(*syms))
-
-
-def mssd_all_pairs(R_e, t_e, R_g, t_g, pts, syms) -> float:
-    """MSSD from every (vertex, symmetry) pair, the module's kernel without pruning."""
-    from metrics_node import pose_error as pe
-    P = pe._model_frame_estimate(R_e, t_e, R_g, t_g, pts)
-    best = int(np.argmin(pe._max_sq_dist(*pe._sq_dist_rows(P, pts), *syms)))
-    return float(np.max(np.linalg.norm(P - (pts @ syms[0][best].T + syms[1][best]), axis=1)))
-
-
-def mspd_all_pairs(R_e, t_e, R_g, t_g, pts, syms, K) -> float:
-    """MSPD from every (vertex, symmetry) pair, the module's kernel without pruning."""
-    from metrics_node import pose_error as pe
-    uv = pe._project(K, pts @ R_e.T + t_e)
-    M = K @ np.concatenate([R_g @ syms[0], (syms[1] @ R_g.T + t_g)[:, :, None]], axis=2)
-    return float(np.sqrt(np.min(pe._max_sq_proj_dist(*pe._proj_rows(uv, pts), M))))
-
-
-def adi_loop(R_e, t_e, R_g, t_g, pts) -> float:
-    """Reference ADI: a Python loop over the GT vertices, brute-force nearest estimate vertex."""
-    est, gt = pts @ R_e.T + t_e, pts @ R_g.T + t_g
-    return float(np.mean([np.sqrt(np.min(np.sum((est - p) ** 2, axis=1))) for p in gt]))
-
-
-def _time(fn: Callable[[], float], repeats: int) -> tuple[float, list[float]]:
-    times, value = [], float("nan")
+def _median_ms(fn: Callable[[], float], repeats: int) -> tuple[list[float], float]:
+    values, times = [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        value = fn()
+        values.append(fn())
         times.append(time.perf_counter() - t0)
-    return value, times
+    return values, 1e3 * statistics.median(times)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def _bench_model(name: str, pts: np.ndarray, info, K: np.ndarray, args, rng) -> bool:
     from scipy.spatial.transform import Rotation
 
     from metrics_node import pose_error as pe
+    from metrics_node import reference as ref
     from metrics_node.symmetry import symmetry_transformations
-    from pose_estimate_bridge.bop import ModelInfo
+
+    syms = symmetry_transformations(info)
+    pts = np.array(pts, dtype=float)
+    pts.setflags(write=False)
+    t0 = time.perf_counter()
+    model = pe.model_points(pts)
+    _ = model.hull, model.probe
+    if pe.is_symmetric(info):
+        _ = model.sites
+    prep = time.perf_counter() - t0
+    R_true = Rotation.from_rotvec([0.3, -0.5, 0.2]).as_matrix()
+    R_g = R_true @ (np.eye(3) + rng.uniform(-args.gt_skew, args.gt_skew, (3, 3)))
+    t_g = np.array([20.0, -15.0, 750.0])
+    print(f"\n{name}: {len(pts)} vertices, {len(syms[0])} symmetry transforms, GT |R R^T - I| "
+          f"{np.abs(R_g @ R_g.T - np.eye(3)).max():.1e}; prepared once in {prep:.2f} s")
+    print(f"  {'metric':<9}{'errors':<9}{'ours ms':>9}{'reference ms':>14}{'speed-up':>10}"
+          f"{'max rel diff':>14}")
+    ok = True
+    for level, (rot, shift) in ERROR_LEVELS.items():
+        poses = [(Rotation.from_rotvec(rng.normal(size=3) * rot).as_matrix() @ R_true,
+                  t_g + rng.normal(size=3) * shift) for _ in range(args.repeats)]
+        cases = {
+            "ADD": (lambda R, t: pe.add(R, t, R_g, t_g, pts), lambda R, t: ref.add(R, t, R_g, t_g, pts)),
+            "ADI": (lambda R, t: pe.adi(R, t, R_g, t_g, pts), lambda R, t: ref.adi(R, t, R_g, t_g, pts)),
+            "MSSD": (lambda R, t: pe.mssd(R, t, R_g, t_g, pts, syms),
+                     lambda R, t: ref.mssd(R, t, R_g, t_g, pts, syms)),
+            "MSPD": (lambda R, t: pe.mspd(R, t, R_g, t_g, pts, syms, K),
+                     lambda R, t: ref.mspd(R, t, R_g, t_g, pts, syms, K)),
+        }
+        for metric, (ours, theirs) in cases.items():
+            ours(*poses[0])  # first call: compiled kernels loaded from the cache
+            it = iter(poses)
+            a, a_ms = _median_ms(lambda: ours(*next(it)), len(poses))
+            n_ref = min(len(poses), args.reference_repeats)
+            it = iter(poses)
+            b, b_ms = _median_ms(lambda: theirs(*next(it)), n_ref)
+            diff = max(abs(x - y) / max(abs(y), 1e-12) for x, y in zip(a, b))
+            ok &= diff <= 1e-9
+            print(f"  {metric:<9}{level:<9}{a_ms:>9.3f}{b_ms:>14.3f}{b_ms / a_ms:>9.1f}x{diff:>14.1e}")
+    return ok
+
+
+def _first_camera(ds) -> np.ndarray:
+    """The intrinsics of the dataset's first image (YCB-V's when it has no scenes)."""
+    scene_path = next(iter(sorted(ds.split_dir.glob("*/scene_camera.json"))), None)
+    if scene_path is None:
+        return K_YCBV
+    import json
+
+    first = next(iter(json.loads(scene_path.read_text()).values()))
+    return np.asarray(first["cam_K"], dtype=float).reshape(3, 3)
+
+
+def _bench_submission(dataset: Path, results: Path) -> None:
+    import contextlib
+    import io
+    import tempfile
+
+    from metrics_node.commands import metrics
+
+    parser = argparse.ArgumentParser()
+    metrics.add_arguments(parser)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "metrics.csv"
+        args = parser.parse_args(["--dataset", str(dataset), "--results", str(results),
+                                  "--out", str(out)])
+        log = io.StringIO()
+        t0 = time.perf_counter()
+        with contextlib.redirect_stderr(log):
+            metrics.run(args)
+        wall = time.perf_counter() - t0
+        rows = sum(1 for _ in out.open()) - 1
+    print(f"\nmetrics on a whole submission: {results.name}")
+    print(f"  {rows} matched instances (all six metrics each) in {wall:.2f} s wall, "
+          f"{rows / wall:.0f} instances/s, including reading, matching and per-model preparation")
+    for line in log.getvalue().splitlines():
+        print(f"  {line}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from pose_estimate_bridge.bop import BopDataset, ModelInfo
 
     p = argparse.ArgumentParser(prog="grasp-eval bench metrics", description=__doc__.split("\n")[0])
-    p.add_argument("--vertices", type=int, default=20000)
-    p.add_argument("--repeats", type=int, default=21, help="timed runs of each vectorised metric")
-    p.add_argument("--loop-repeats", type=int, default=3, help="timed runs of each reference loop")
-    p.add_argument("--all-pairs-repeats", type=int, default=7,
-                   help="timed runs of each all-pairs evaluation")
-    p.add_argument("--spread", type=float, default=1.0,
-                   help="scale of the estimate errors (1: ~6 deg, 8 mm per axis)")
+    p.add_argument("--vertices", type=int, default=20000, help="vertices of the cylinder model")
+    p.add_argument("--repeats", type=int, default=21, help="poses per metric and error level")
+    p.add_argument("--reference-repeats", type=int, default=5,
+                   help="of those, timed with the (slow) references")
+    p.add_argument("--gt-skew", type=float, default=5e-3,
+                   help="GT rotation times (I + E), |E_ij| <= this (0: an exact rotation)")
+    p.add_argument("--dataset", type=Path, help="also every model of this BOP dataset")
+    p.add_argument("--obj-id", type=int, nargs="*", help="only these objects of --dataset")
+    p.add_argument("--results", type=Path, help="time `metrics` on this submission (--dataset)")
+    p.add_argument("--no-cylinder", action="store_true", help="skip the synthetic cylinder")
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(list(argv or []))
 
     rng = np.random.default_rng(args.seed)
-    pts = _cylinder_points(args.vertices, rng)
-    info = ModelInfo(obj_id=1, diameter_mm=float(np.hypot(66.0, 100.0)),
-                     min_mm=np.array([-33.0, -33.0, -50.0]), size_mm=np.array([66.0, 66.0, 100.0]),
-                     symmetries_discrete=np.diag([1.0, -1.0, -1.0, 1.0])[None],
-                     symmetries_continuous=((np.array([0.0, 0.0, 1.0]), np.zeros(3)),))
-    syms = symmetry_transformations(info)
-    R_g, t_g = Rotation.from_rotvec([0.3, -0.5, 0.2]).as_matrix(), np.array([20.0, -15.0, 750.0])
-    n_poses = max(args.repeats, args.loop_repeats, args.all_pairs_repeats)
-    poses = [(Rotation.from_rotvec(rng.normal(size=3) * 0.1 * args.spread).as_matrix() @ R_g,
-              t_g + rng.normal(size=3) * 8.0 * args.spread) for _ in range(n_poses)]
-
-    cases = {
-        "MSSD": (lambda R, t: pe.mssd(R, t, R_g, t_g, pts, syms),
-                 lambda R, t: mssd_loop(R, t, R_g, t_g, pts, syms),
-                 lambda R, t: mssd_all_pairs(R, t, R_g, t_g, pts, syms)),
-        "MSPD": (lambda R, t: pe.mspd(R, t, R_g, t_g, pts, syms, K_YCBV),
-                 lambda R, t: mspd_loop(R, t, R_g, t_g, pts, syms, K_YCBV),
-                 lambda R, t: mspd_all_pairs(R, t, R_g, t_g, pts, syms, K_YCBV)),
-        "ADD(-S)": (lambda R, t: pe.add_s(R, t, R_g, t_g, pts, info),
-                    lambda R, t: adi_loop(R, t, R_g, t_g, pts), None),
-    }
-    print(f"metrics benchmark: {len(pts)} vertices, {len(syms[0])} symmetry transforms "
-          f"(315 continuous steps x {len(syms[0]) // 315} discrete), medians of "
-          f"{args.repeats} (pruned) / {args.all_pairs_repeats} (all pairs) / "
-          f"{args.loop_repeats} (loop) runs, different poses")
-    print(f"{'metric':<9}{'pruned ms':>11}{'evals/s':>9}{'all-pairs ms':>14}{'loop ms':>10}"
-          f"{'vs all-pairs':>14}{'vs loop':>10}")
-    for name, (fast, slow, all_pairs) in cases.items():
-        # The per-vertex ADI loop takes seconds per call: one run is enough to compare.
-        n_loop = 1 if name == "ADD(-S)" else args.loop_repeats
-        fast_vals = [fast(*pose) for pose in poses[:n_loop]]
-        slow_vals, slow_t = [], []
-        for pose in poses[:n_loop]:
-            v, t = _time(lambda: slow(*pose), 1)
-            slow_vals.append(v)
-            slow_t += t
-        if not np.allclose(fast_vals, slow_vals, rtol=1e-9, atol=1e-9):
-            print(f"{name}: vectorised {fast_vals} != loop {slow_vals}")
-            return 1
-        fast_t = []
-        for pose in poses[:args.repeats]:
-            fast_t += _time(lambda: fast(*pose), 1)[1]
-        f_med, s_med = statistics.median(fast_t), statistics.median(slow_t)
-        a_cols = f"{'-':>14}{'':>14}"
-        if all_pairs is not None:
-            a_vals, a_t = [], []
-            for pose in poses[:args.all_pairs_repeats]:
-                v, t = _time(lambda: all_pairs(*pose), 1)
-                a_vals.append(v)
-                a_t += t
-            if a_vals != [fast(*pose) for pose in poses[:args.all_pairs_repeats]]:
-                print(f"{name}: pruned and all-pairs results differ")
-                return 1
-            a_med = statistics.median(a_t)
-            a_cols = f"{1e3 * a_med:>14.1f}{a_med / f_med:>13.1f}x"
-        print(f"{name:<9}{1e3 * f_med:>11.1f}{1 / f_med:>9.1f}{a_cols[:14]}{1e3 * s_med:>10.1f}"
-              f"{a_cols[14:]}{s_med / f_med:>9.1f}x")
-    print("pruned == all-pairs bit for bit, == loop to rtol 1e-9, on every pose; the ADD(-S) "
-          "loop (brute-force nearest neighbour per vertex) is timed once")
-    return 0
+    print(f"metrics benchmark: medians of {args.repeats} poses (references: "
+          f"{args.reference_repeats}) per metric and error level "
+          + ", ".join(f"{k} ~{np.degrees(r):.1f} deg {s:g} mm per axis"
+                      for k, (r, s) in ERROR_LEVELS.items()))
+    ok = True
+    if not args.no_cylinder:
+        info = ModelInfo(obj_id=1, diameter_mm=float(np.hypot(66.0, 100.0)),
+                         min_mm=np.array([-33.0, -33.0, -50.0]), size_mm=np.array([66.0, 66.0, 100.0]),
+                         symmetries_discrete=np.diag([1.0, -1.0, -1.0, 1.0])[None],
+                         symmetries_continuous=((np.array([0.0, 0.0, 1.0]), np.zeros(3)),))
+        ok &= _bench_model("cylinder", _cylinder_points(args.vertices, rng), info, K_YCBV, args, rng)
+    if args.dataset is not None:
+        ds = BopDataset(args.dataset)
+        K = _first_camera(ds)
+        for obj in args.obj_id or sorted(ds.models_info):
+            ok &= _bench_model(f"{args.dataset.name} object {obj}", ds.model_points(obj),
+                               ds.models_info[obj], K, args, rng)
+        if args.results is not None:
+            _bench_submission(args.dataset, args.results)
+    print("\nvalues: ours == reference to 1e-9 relative on every pose" if ok
+          else "\nvalues DIFFER from the reference (see max rel diff)")
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":

@@ -6,23 +6,36 @@ Conventions (BOP's, so numbers compare with published ones): a pose is ``(R, t)`
 in pixels. ``syms`` is a symmetry set ``(R_s (S,3,3), t_s (S,3) mm)`` from
 :func:`metrics_node.symmetry.symmetry_transformations` (identity first).
 
-MSSD and MSPD minimise over up to ``315 x (1 + K)`` symmetries of a mesh with tens of
-thousands of vertices. A chunk of symmetries is evaluated at a time with matrix products
-whose output is one number per (vertex, symmetry), instead of materialising every
-transformed vertex; the chunk size bounds memory (see ``_chunks``). An exact branch and
-bound (``_min_over_symmetries``) bounds every symmetry from a few hundred extreme vertices
-and evaluates only the few that can still win on all vertices: the same values, bit for
-bit, as evaluating every pair, ~10x faster than that (and >100x than one symmetry at a time)
-on the benchmark's 20 000 vertices x 630 symmetries (``python -m metrics_node.bench``).
+Every surface distance is the BOP toolkit's definition on the poses **as given**: both
+posed point sets in the camera frame, ``R x + t`` with R exactly as read. Real GT rotations
+are not exactly orthonormal (LM-O: max |R R^T - I| 9.6e-3, det up to 1.014), so nothing here
+inverts a GT rotation by transposing it or moves the GT side into a model frame; the one
+inverse taken (ADI, the estimate's) is a true matrix inverse, and what the metric measures
+is always re-measured in the camera frame. :mod:`metrics_node.reference` holds the plain
+loops of the same definitions that the tests and ``bench metrics`` compare against (1e-9).
+
+Speed: a model is prepared once (:class:`ModelPoints`: points checked, per-model indexes
+built lazily), then per pose
+- ADD is one compiled pass over the vertices (:mod:`metrics_node.kernels`);
+- ADI finds each GT-posed vertex's nearest estimate-posed vertex by walking a Delaunay graph
+  of the model built once per model (exact, see ``kernels.adi_sum``), not by building a
+  KD-tree per pose;
+- MSSD and MSPD are ``min_s max_x e_s(x)`` over up to ``315 x (1 + K)`` symmetries: an exact
+  branch and bound bounds every symmetry from a few hundred extreme vertices, evaluates the
+  few that can still win on all vertices with matrix products (one number per (vertex,
+  symmetry) pair, a chunk of symmetries at a time), and re-measures the candidates directly.
 """
 from __future__ import annotations
 
+import math
+from collections import OrderedDict
 from typing import Any, Callable, Iterator
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
+from metrics_node import kernels
 from metrics_node.symmetry import discrete_symmetries, symmetry_transformations
 from pose_estimate_bridge.errors import InputError
 
@@ -37,6 +50,9 @@ _CHUNK_ELEMENTS = 1 << 20
 
 def _finite(a: ArrayLike, shape: tuple[int | None, ...], name: str) -> Array:
     """``a`` as a float array of the given shape (None = any length), finite, else InputError."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == shape \
+            and math.isfinite(a.sum()):
+        return a  # the common case, in a few microseconds (every pose of every metric)
     try:
         arr = np.asarray(a, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -59,13 +75,6 @@ def _vec(t: ArrayLike, name: str) -> Array:
     if np.ndim(t) == 2 and np.size(t) == 3:  # accept BOP's 3x1 column vectors too
         t = np.ravel(t)
     return _finite(t, (3,), name)
-
-
-def _points(pts: ArrayLike) -> Array:
-    p = _finite(pts, (None, 3), "model points")
-    if len(p) == 0:
-        raise InputError("model points are empty")
-    return p
 
 
 def _syms(syms: Symmetries) -> Symmetries:
@@ -155,29 +164,203 @@ def translation_error_view_mm(t_est: ArrayLike, t_gt: ArrayLike) -> float:
     return float(abs(np.dot(t_e - t_g, t_g / dist)))
 
 
-# --------------------------------------------------------------------------- surface distances
+# --------------------------------------------------------------------------- prepared models
 
-def _transform(R: Array, t: Array, pts: Array) -> Array:
-    return pts @ R.T + t
+class ModelPoints:
+    """A model's vertices (N, 3) in mm, checked once, with what the metrics build per model.
 
+    Pass one to the metric functions instead of a raw array to skip the per-call check; a
+    read-only array (as :meth:`BopDataset.model_points` returns) is prepared once and then
+    found again by identity. The nearest-vertex index for ADI is built on first use.
+    """
+
+    def __init__(self, pts: ArrayLike) -> None:
+        x = np.ascontiguousarray(_finite(pts, (None, 3), "model points"))
+        if len(x) == 0:
+            raise InputError("model points are empty")
+        x.setflags(write=False)
+        self.x: Array = x
+        self.xT: Array = np.ascontiguousarray(x.T)  # (3, N): contiguous rows for the kernels
+        self.extent = float(np.abs(x).max())
+        self._probe: NDArray[np.intp] | None = None
+        self._sites: _NearestSites | None = None
+        self._hull: ModelPoints | None = None
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+    @property
+    def probe(self) -> NDArray[np.intp]:
+        if self._probe is None:
+            self._probe = _probe_vertices(self.x)
+        return self._probe
+
+    @property
+    def hull(self) -> "ModelPoints":
+        """The model's convex-hull vertices (all vertices when qhull finds no 3-D hull).
+
+        MSSD's per-vertex error ``|D x + d|`` is convex in x, so its max over the model is
+        attained on a hull vertex: MSSD needs only these, exactly.
+        """
+        if self._hull is None:
+            from scipy.spatial import ConvexHull, QhullError
+            try:
+                keep = np.sort(ConvexHull(self.x).vertices)
+            except (QhullError, ValueError):
+                keep = np.arange(len(self.x))
+            self._hull = self if len(keep) == len(self.x) else ModelPoints(self.x[keep])
+        return self._hull
+
+    @property
+    def sites(self) -> "_NearestSites":
+        if self._sites is None:
+            self._sites = _NearestSites(self.x)
+        return self._sites
+
+
+# Prepared read-only arrays by identity, most recent last; an entry holds its array, so an
+# id is not reused while it is here. A dataset has a few dozen models at most.
+_PREPARED: OrderedDict[int, tuple[np.ndarray, ModelPoints]] = OrderedDict()
+_PREPARED_SIZE = 64
+
+
+def model_points(pts: ArrayLike | ModelPoints) -> ModelPoints:
+    """``pts`` prepared for the metrics (checked; cached for read-only arrays)."""
+    if isinstance(pts, ModelPoints):
+        return pts
+    if not (isinstance(pts, np.ndarray) and not pts.flags.writeable):
+        return ModelPoints(pts)
+    hit = _PREPARED.get(id(pts))
+    if hit is not None and hit[0] is pts:
+        _PREPARED.move_to_end(id(pts))
+        return hit[1]
+    prepared = ModelPoints(pts)
+    _PREPARED[id(pts)] = (pts, prepared)
+    if len(_PREPARED) > _PREPARED_SIZE:
+        _PREPARED.popitem(last=False)
+    return prepared
+
+
+# --------------------------------------------------------------------------- ADD, ADI
 
 def add(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
-        pts: ArrayLike) -> float:
+        pts: ArrayLike | ModelPoints) -> float:
     """ADD (mm): mean distance between corresponding model points in the two poses."""
-    p = _points(pts)
-    d = _transform(_rot(R_est, "R_est"), _vec(t_est, "t_est"), p) \
-        - _transform(_rot(R_gt, "R_gt"), _vec(t_gt, "t_gt"), p)
-    return float(np.mean(np.linalg.norm(d, axis=1)))
+    m = model_points(pts)
+    D = _rot(R_est, "R_est") - _rot(R_gt, "R_gt")
+    d = _vec(t_est, "t_est") - _vec(t_gt, "t_gt")
+    return float(kernels.add_sum(m.xT, D, d) / len(m))
+
+
+def _morton_order(p: Array, bits: int = 10) -> NDArray[np.intp]:
+    """Indices that sort points along a Z-order curve over their bounding box."""
+    q = ((p - p.min(0)) / (float(np.ptp(p, axis=0).max()) or 1.0) * (2 ** bits - 1)).astype(np.uint64)
+    code = np.zeros(len(p), np.uint64)
+    for bit in range(bits):
+        for k in range(3):
+            code |= ((q[:, k] >> np.uint64(bit)) & np.uint64(1)) << np.uint64(3 * bit + k)
+    return np.argsort(code, kind="stable")
+
+
+class _NearestSites:
+    """Per model: its distinct vertices ("sites") and what finds the nearest one to a point.
+
+    The Delaunay graph of the sites (qhull) with each site's neighbours sorted by distance,
+    and a coarse grid of the nearest site to each cell centre (the walk's start), all built
+    once per model (~0.1-2 s for 10-20 k vertices).
+    A model whose sites have no 3-D Delaunay triangulation (flat, collinear, under five
+    sites) or that qhull leaves vertices out of uses the KD-tree alone: exact too, slower.
+    """
+
+    GRID_CELLS = 48  # along the longest side of the box around the model
+
+    def __init__(self, x: Array) -> None:
+        sites, site_of = np.unique(x, axis=0, return_inverse=True)
+        # Sites in Morton (Z-curve) order: Delaunay neighbours lie close in memory.
+        order = _morton_order(sites)
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order))
+        self.sites = np.ascontiguousarray(sites[order])
+        # The vertices (ADI's queries) in the same order, so consecutive queries read nearby
+        # memory; ADI is a mean, the order of its terms is free.
+        site_of = rank[site_of.ravel()]
+        by_site = np.argsort(site_of, kind="stable")
+        self.x = np.ascontiguousarray(x[by_site])
+        self.site_of = np.ascontiguousarray(site_of[by_site], dtype=np.int64)
+        self.tree = cKDTree(self.sites)
+        self.graph: tuple[NDArray[np.int32], NDArray[np.int32]] | None = None
+        if len(self.sites) >= 5:
+            from scipy.spatial import Delaunay, QhullError
+            try:
+                tri = Delaunay(self.sites)
+                if len(tri.coplanar) == 0:
+                    self.graph = tuple(np.ascontiguousarray(a, dtype=np.int32)
+                                       for a in tri.vertex_neighbor_vertices)
+            except (QhullError, ValueError):
+                pass
+        if self.graph is None:
+            return
+        # Each site's neighbours nearest first, with their distances: a scan stops early.
+        indptr, indices = self.graph
+        row = np.repeat(np.arange(len(self.sites)), np.diff(indptr))
+        length = np.linalg.norm(self.sites[indices] - self.sites[row], axis=1)
+        order = np.lexsort((length, row))
+        self.graph = (indptr, np.ascontiguousarray(indices[order]))
+        self.length2 = np.ascontiguousarray(length[order] ** 2)
+        lo, hi = self.sites.min(0), self.sites.max(0)
+        margin = 0.25 * float(np.linalg.norm(hi - lo))
+        lo, hi = lo - margin, hi + margin
+        h = float((hi - lo).max()) / self.GRID_CELLS
+        shape = np.maximum(1, np.ceil((hi - lo) / h).astype(int))
+        centres = np.stack(np.meshgrid(*[lo[k] + h * (np.arange(shape[k]) + 0.5) for k in range(3)],
+                                       indexing="ij"), axis=-1).reshape(-1, 3)
+        self.grid = np.ascontiguousarray(self.tree.query(centres)[1].reshape(tuple(shape)),
+                                         dtype=np.int32)
+        self.lo, self.inv_h = np.ascontiguousarray(lo), 1.0 / h
 
 
 def adi(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
-        pts: ArrayLike) -> float:
+        pts: ArrayLike | ModelPoints) -> float:
     """ADI (mm): mean distance from each GT-posed point to the nearest estimate-posed point."""
-    p = _points(pts)
-    est = _transform(_rot(R_est, "R_est"), _vec(t_est, "t_est"), p)
-    gt = _transform(_rot(R_gt, "R_gt"), _vec(t_gt, "t_gt"), p)
-    nearest, _ = cKDTree(est).query(gt, k=1)
-    return float(np.mean(nearest))
+    m = model_points(pts)
+    R_e, t_e = _rot(R_est, "R_est"), _vec(t_est, "t_est")
+    R_g, t_g = _rot(R_gt, "R_gt"), _vec(t_gt, "t_gt")
+    sigma = np.linalg.svd(R_e, compute_uv=False)
+    if not sigma[-1] > 1e-6 * sigma[0]:
+        raise InputError(f"R_est is singular (singular values {sigma.tolist()})")
+    # In the estimate's model frame, y = R_e^-1 (R_g x + t_g - t_e), the camera distance to a
+    # site s is |R_e (s - y)|: Euclidean up to the ratio kappa of R_e's singular values.
+    R_e_inv = np.linalg.inv(R_e)
+    M, b = R_e_inv @ R_g, R_e_inv @ (t_g - t_e)
+    kappa = float(sigma[0] / sigma[-1]) * (1.0 + 1e-12)
+    slack = 1e-9 * (m.extent + float(np.abs(b).max()) + 1.0)  # >> round-off of y (mm)
+    s = m.sites
+    if s.graph is not None:
+        total, unsure, chosen = kernels.adi_sum(
+            s.x, s.site_of, s.sites, *s.graph, s.length2, s.grid, s.lo, s.inv_h,
+            M, b, R_e, t_e, R_g, t_g, kappa, slack)
+    else:
+        y = s.x @ M.T + b
+        k = min(2, len(s.sites))
+        dist, idx = s.tree.query(y, k=k)
+        dist, idx = dist.reshape(len(y), k), idx.reshape(len(y), k)
+        chosen = idx[:, 0]
+        total = float(np.sum(np.linalg.norm(s.sites[chosen] @ R_e.T - s.x @ R_g.T + (t_e - t_g),
+                                            axis=1)))
+        sure = dist[:, -1] > kappa * dist[:, 0] + slack if k == 2 else np.ones(len(y), bool)
+        unsure = np.flatnonzero(~sure)
+        chosen = chosen[unsure]
+    if len(unsure):
+        # Two sites about as near in the model frame: settle in the camera frame among every
+        # site that can be the camera-frame nearest (within kappa of the model-frame nearest).
+        x = s.x[unsure]
+        y, gap = x @ M.T + b, x @ R_g.T - (t_e - t_g)  # camera distance: |R_e s - gap|
+        counted = np.linalg.norm(s.sites[chosen] @ R_e.T - gap, axis=1)
+        radius = kappa * np.linalg.norm(s.sites[chosen] - y, axis=1) + 2.0 * slack
+        for k, near in enumerate(s.tree.query_ball_point(y, radius)):
+            best = np.min(np.linalg.norm(s.sites[near] @ R_e.T - gap[k], axis=1))
+            total += float(best) - float(counted[k])
+    return float(total / len(m))
 
 
 def is_symmetric(info: Any) -> bool:
@@ -190,30 +373,20 @@ def is_symmetric(info: Any) -> bool:
 
 
 def add_s(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
-          pts: ArrayLike, info: Any) -> float:
+          pts: ArrayLike | ModelPoints, info: Any) -> float:
     """ADD(-S) (mm): ADI for an object with any symmetry, ADD otherwise."""
     metric = adi if is_symmetric(info) else add
     return metric(R_est, t_est, R_gt, t_gt, pts)
 
 
-def _model_frame_estimate(R_e: Array, t_e: Array, R_g: Array, t_g: Array, p: Array) -> Array:
-    """The estimate-posed points expressed in the GT model frame: ``R_g^T (R_e x + t_e - t_g)``.
-
-    Distances are invariant under the rigid map, and the GT side then becomes just the
-    symmetry applied to the model, ``R_s x + t_s``.
-    """
-    return p @ (R_g.T @ R_e).T + R_g.T @ (t_e - t_g)
-
-
 # ----------------------------------------------- min over symmetries of a max over vertices
 #
 # MSSD and MSPD are ``min_s max_x e_s(x)``. Evaluating every (vertex, symmetry) pair costs
-# N x S (20 000 x 630 in the benchmark); branch and bound gets the same minimum from a few
-# hundred probe vertices for every symmetry plus all vertices for a handful of symmetries.
+# N x S (20 000 x 630 in the benchmark); branch and bound finds the few symmetries that can
+# be the minimum from a few hundred probe vertices for every symmetry plus all vertices for
+# a handful, and the metric re-measures just those directly.
 
 _PROBE_DIRECTIONS = 256
-_PROBE_CACHE: dict[tuple, NDArray[np.intp]] = {}
-_PROBE_CACHE_SIZE = 64
 
 
 def _sphere_directions(n: int) -> Array:
@@ -225,7 +398,7 @@ def _sphere_directions(n: int) -> Array:
 
 
 def _probe_vertices(x: Array) -> NDArray[np.intp]:
-    """Indices of the model's extreme vertices along 256 directions (cached by content).
+    """Indices of the model's extreme vertices along 256 directions (once per model).
 
     Each is a vertex of the convex hull, and together they sample the hull evenly by facet
     orientation. The max of a convex per-vertex error (MSSD's) lies on a hull vertex, so the
@@ -233,22 +406,15 @@ def _probe_vertices(x: Array) -> NDArray[np.intp]:
     Unlike a qhull hull this needs no fallback for flat or degenerate models and stays small
     for models whose hull holds most vertices (a finely sampled cylinder).
     """
-    # Python's bytes hash is the fastest content key here (0.1 ms for 20 000 vertices). A
-    # collision would only hand over another model's probe indices, which (shape-checked)
-    # still give a valid bound: values stay exact, only the pruning could weaken.
-    key = (x.shape, hash(x.tobytes()))
-    hit = _PROBE_CACHE.get(key)
-    if hit is None:
-        if len(_PROBE_CACHE) >= _PROBE_CACHE_SIZE:
-            _PROBE_CACHE.clear()
-        hit = np.unique(np.argmax(_sphere_directions(_PROBE_DIRECTIONS) @ x.T, axis=1))
-        _PROBE_CACHE[key] = hit
-    return hit
+    return np.unique(np.argmax(_sphere_directions(_PROBE_DIRECTIONS) @ x.T, axis=1))
 
 
-# max_sq(rows, s[, only]): per symmetry in s the max over the rows of its squared error.
-MaxSq = Callable[..., Array]
+# max_sq(rows, s): per symmetry in s the max over the rows of its squared error.
+MaxSq = Callable[[tuple[Array, ...], NDArray[np.intp]], Array]
 
+
+# Up to this many symmetries MSSD/MSPD measure each directly; the bound costs more than it saves.
+_DIRECT_SYMMETRIES = 16
 
 # OpenBLAS runs a product of fewer multiply-adds than this on one thread; the search keeps
 # its products below it, since a threaded product stalls while the other core is busy.
@@ -257,25 +423,23 @@ _ONE_THREAD_PRODUCT = 1 << 18
 
 def _max_in_row_blocks(max_sq: MaxSq, rows: tuple[Array, ...], s: NDArray[np.intp]) -> Array:
     """``max_sq(rows, s)`` as the max over blocks of rows, each a small (one-thread) product."""
-    block = max(2, _ONE_THREAD_PRODUCT // (16 * len(s)))  # 16 >= columns of the row terms
+    block = max(2, _ONE_THREAD_PRODUCT // (24 * len(s)))  # 24 >= columns of the row terms
     return np.max([max_sq(tuple(r[i:i + block] for r in rows), s)
                    for i in range(0, len(rows[0]), block)], axis=0)
 
 
-def _min_over_symmetries(max_sq: MaxSq, rows: tuple[Array, ...], n_sym: int,
-                         probe: NDArray[np.intp], scale: float,
-                         need_value: bool) -> tuple[float, int]:
-    """``(min_s M_s, first argmin)`` with ``M_s = max_sq(rows, [s])``: the max over all vertices.
+def _candidate_symmetries(max_sq: MaxSq, rows: tuple[Array, ...], n_sym: int,
+                          probe: NDArray[np.intp], scale: float) -> NDArray[np.intp]:
+    """The symmetries that can be ``argmin_s M_s``, ``M_s = max_sq(rows, [s])`` (max over all rows).
 
     ``rows`` are per-vertex arrays; ``max_sq(rows, s)`` gives the max over those rows for each
-    symmetry in s. Exact branch and bound: the max over the probe vertices L_s <= M_s, so a
-    symmetry with L_s > best (the smallest M found so far) cannot be the minimum and is never
-    evaluated on all vertices. Symmetries are tried in increasing L_s, the best first, so
-    usually one or two are. The margin ``1e-9 (best + scale)`` covers round-off between
-    products of other shapes (~1e-14 of the squared operand size ``scale``). The candidates
-    within the margin of the best (usually one) are finally recomputed as in the all-pairs
-    evaluation (``max_sq(rows, all, only)``), so value (if ``need_value``) and index are
-    those of it, bit for bit.
+    symmetry in s, from an expanded square whose round-off is ~1e-14 of the squared operand
+    size ``scale``. Exact branch and bound: the max over the probe vertices L_s <= M_s, so a
+    symmetry with L_s above the best M found so far (plus a margin ``1e-9 (best + scale)``
+    for that round-off) cannot be the minimum and is never evaluated on all vertices.
+    Symmetries are tried in increasing L_s, the best first, so usually one or two are. What
+    is returned is every evaluated symmetry within the margin of the best (usually one): the
+    caller re-measures those directly, so the reported value carries no expansion round-off.
     """
     n_pts = len(rows[0])
     small = n_sym < 4 or 4 * len(probe) >= n_pts  # too small to gain anything
@@ -283,8 +447,8 @@ def _min_over_symmetries(max_sq: MaxSq, rows: tuple[Array, ...], n_sym: int,
                                                   np.arange(n_sym))
     if lower is None or np.isnan(lower).any():  # NaN (0/0 at depth 0) has no order: all pairs
         values = max_sq(rows, np.arange(n_sym))
-        best_s = int(np.argmin(values))
-        return float(values[best_s]), best_s
+        best = np.nanmin(values) if not np.isnan(values).all() else np.inf
+        return np.flatnonzero(values <= best + 1e-9 * (best + scale))
     order = np.argsort(lower, kind="stable")
     max_batch = max(2, _CHUNK_ELEMENTS // n_pts)  # bounds memory like _chunks
     best, done, tried, size = np.inf, 0, [], 1
@@ -293,72 +457,72 @@ def _min_over_symmetries(max_sq: MaxSq, rows: tuple[Array, ...], n_sym: int,
         batch = batch[lower[batch] <= best + 1e-9 * (best + scale)]
         values = _max_in_row_blocks(max_sq, rows, batch)
         tried += zip(values.tolist(), batch.tolist())
-        best = min(best, float(values.min()))
+        if not np.isnan(values).all():
+            best = min(best, float(np.nanmin(values)))
         done, size = done + size, min(2 * size, max_batch)
-    ties = [s for v, s in tried if v <= best + 1e-9 * (best + scale)]
-    if not need_value and len(ties) == 1:
-        return best, ties[0]
-    # BLAS rounds a column differently with its place in the product (tail blocks use other
-    # kernels), so the candidates are recomputed within the chunks of the all-pairs pass.
-    only = np.zeros(n_sym, dtype=bool)
-    only[ties] = True
-    values = max_sq(rows, np.arange(n_sym), only)
-    best_s = int(np.argmin(values))
-    return float(values[best_s]), best_s
+    return np.array(sorted(s for v, s in tried if v <= best + 1e-9 * (best + scale)), dtype=np.intp)
 
 
 # --------------------------------------------------------------------------- MSSD, MSPD
 
 def _sq_dist_rows(P: Array, x: Array) -> tuple[Array, Array]:
-    """Per-vertex terms of ``_max_sq_dist``: F (N, 15) and |P|^2 + |x|^2 (N,)."""
-    F = np.empty((len(x), 15))
-    F[:, :3], F[:, 12:] = x, P
+    """Per-vertex terms of ``_max_sq_dist``: F (N, 21) and |P|^2 (N,)."""
+    F = np.empty((len(x), 21))
+    F[:, :3], F[:, 12:15] = x, P
     np.einsum("ni,nj->nij", P, x, out=F[:, 3:12].reshape(-1, 3, 3))  # P x^T, into a view of F
-    return F, np.sum(P * P, axis=1) + np.sum(x * x, axis=1)
+    F[:, 15:18] = x * x
+    F[:, 18], F[:, 19], F[:, 20] = x[:, 0] * x[:, 1], x[:, 0] * x[:, 2], x[:, 1] * x[:, 2]
+    return F, np.sum(P * P, axis=1)
 
 
-def _max_sq_dist(F: Array, base: Array, Rs: Array, ts: Array,
-                 only: NDArray[np.bool_] | None = None) -> Array:
-    """``max_x |P_x - (R_s x + t_s)|^2`` per symmetry s (S,); with ``only``, those (inf else).
+def _max_sq_dist(F: Array, base: Array, A: Array, c: Array) -> Array:
+    """``max_x |P_x - (A_s x + c_s)|^2`` per map s (S,), A_s any 3x3 matrix (not only rotations).
 
-    Expands the square so one matrix product per chunk gives all (vertex, symmetry) pairs:
-    |P - R_s x - t_s|^2 = |P|^2 + |x|^2 + |t_s|^2 + 2 x.(R_s^T t_s) - 2 vec(P x^T).vec(R_s) - 2 P.t_s
-    Round-off of the expansion is ~1e-12 of the squared model size; mssd() re-measures the
-    winning symmetry directly, so the reported value has no such error. With ``only`` the
-    products still span whole chunks, so the kept columns round exactly as without it.
+    Expands the square so one matrix product per chunk gives all (vertex, map) pairs:
+    |P - A x - c|^2 = |P|^2 + x^T (A^T A) x + |c|^2 + 2 x.(A^T c) - 2 vec(P x^T).vec(A) - 2 P.c
     """
-    out = np.full(len(Rs), np.inf)
-    for c in _chunks(len(Rs), len(F)):
-        want = slice(None) if only is None else np.flatnonzero(only[c])
-        if only is not None and len(want) == 0:
-            continue
-        R, t = Rs[c], ts[c]
-        W = np.concatenate([2.0 * np.einsum("sji,sj->si", R, t), -2.0 * R.reshape(-1, 9),
-                            -2.0 * t], axis=1)  # (c, 15)
-        d2 = (F @ W.T)[:, want]
+    out = np.empty(len(A))
+    for s in _chunks(len(A), len(F)):
+        a, t = A[s], c[s]
+        G = np.einsum("sji,sjk->sik", a, a)  # A^T A: the identity only for an exact rotation
+        W = np.concatenate([2.0 * np.einsum("sji,sj->si", a, t), -2.0 * a.reshape(-1, 9),
+                            -2.0 * t, G[:, [0, 1, 2], [0, 1, 2]],
+                            2.0 * G[:, [0, 0, 1], [1, 2, 2]]], axis=1)  # (c, 21)
+        d2 = F @ W.T
         d2 += base[:, None]
-        d2 += np.sum(t * t, axis=1)[None, want]
-        out[c][want] = d2.max(axis=0)
+        d2 += np.sum(t * t, axis=1)[None, :]
+        out[s] = d2.max(axis=0)
     return out
 
 
 def mssd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
-         pts: ArrayLike, syms: Symmetries) -> float:
-    """MSSD (mm), paper eq. 7: ``min_S max_x |T_est x - T_gt S x|``."""
-    x, (Rs, ts) = _points(pts), _syms(syms)
-    P = _model_frame_estimate(_rot(R_est, "R_est"), _vec(t_est, "t_est"),
-                              _rot(R_gt, "R_gt"), _vec(t_gt, "t_gt"), x)
-    scale = (np.abs(P).max() + np.abs(x).max() + np.abs(ts).max()) ** 2
-    def max_sq(rows: tuple[Array, ...], s: NDArray[np.intp], only: Any = None) -> Array:
-        return _max_sq_dist(*rows, Rs[s], ts[s], only)
-    _, best = _min_over_symmetries(max_sq, _sq_dist_rows(P, x), len(Rs), _probe_vertices(x),
-                                   scale, need_value=False)
-    return float(np.max(np.linalg.norm(P - _transform(Rs[best], ts[best], x), axis=1)))
+         pts: ArrayLike | ModelPoints, syms: Symmetries) -> float:
+    """MSSD (mm), paper eq. 7: ``min_S max_x |T_est x - T_gt S x|``, in the camera frame."""
+    m, (Rs, ts) = model_points(pts).hull, _syms(syms)  # the max is on a hull vertex
+    R_e, t_e = _rot(R_est, "R_est"), _vec(t_est, "t_est")
+    R_g, t_g = _rot(R_gt, "R_gt"), _vec(t_gt, "t_gt")
+    x = m.x
+    A, c = R_g @ Rs, ts @ R_g.T + t_g  # the GT pose under each symmetry: x -> A_s x + c_s
+
+    def direct(s: int) -> float:  # the definition, one compiled pass over the vertices
+        return kernels.max_dist(m.xT, R_e - A[s], t_e - c[s])
+
+    if len(Rs) <= _DIRECT_SYMMETRIES:
+        return min(direct(s) for s in range(len(Rs)))
+    # Both sides shifted by -t_gt (distances unchanged) so the expansion works with
+    # model-sized numbers: P = R_e x + t_e - t_g against A_s x + (c_s - t_g).
+    P = x @ R_e.T + (t_e - t_g)
+    c0 = c - t_g
+    scale = (np.abs(P).max() + 2.0 * m.extent + np.abs(c0).max()) ** 2
+    cand = _candidate_symmetries(lambda rows, s: _max_sq_dist(*rows, A[s], c0[s]),
+                                 _sq_dist_rows(P, x), len(Rs), m.probe, scale)
+    return min(direct(s) for s in cand)
 
 
 def _camera(K: ArrayLike) -> Array:
     K = _finite(K, (3, 3), "camera matrix K")
-    if K[0, 0] <= 0 or K[1, 1] <= 0 or not np.allclose(K[2], [0.0, 0.0, 1.0]):
+    if not (K[0, 0] > 0 and K[1, 1] > 0 and abs(K[2, 0]) <= 1e-8 and abs(K[2, 1]) <= 1e-8
+            and abs(K[2, 2] - 1.0) <= 1e-8):
         raise InputError(f"camera matrix K must have positive focal lengths and last row "
                          f"0 0 1, got {K.tolist()}")
     return K
@@ -376,45 +540,50 @@ def _proj_rows(uv_est: Array, x: Array) -> tuple[Array, Array, Array]:
             np.concatenate([xh, -uv_est[:, 1:] * xh], axis=1))
 
 
-def _max_sq_proj_dist(xh: Array, Au: Array, Av: Array, M: Array,
-                      only: NDArray[np.bool_] | None = None) -> Array:
+def _max_sq_proj_dist(xh: Array, Au: Array, Av: Array, M: Array) -> Array:
     """``max_x |uv_est_x - pi(M_s x)|^2`` for every 3x4 projection M_s = K [R_gt R_s | R_gt t_s + t_gt].
 
     With rows (a, b, c) of M_s and x~ = (x, 1): u_s - u_est = (a.x~ - u_est c.x~) / c.x~, so
     numerators and depths for a chunk of symmetries are three matrix products, no loop.
-    ``only``: as in ``_max_sq_dist``.
     """
-    out = np.full(len(M), np.inf)
-    for c in _chunks(len(M), len(xh)):
-        want = slice(None) if only is None else np.flatnonzero(only[c])
-        if only is not None and len(want) == 0:
-            continue
-        m = M[c]
-        num_u = (Au @ np.concatenate([m[:, 0], m[:, 2]], axis=1).T)[:, want]  # (N, c)
-        num_v = (Av @ np.concatenate([m[:, 1], m[:, 2]], axis=1).T)[:, want]
-        depth = (xh @ m[:, 2].T)[:, want]
+    out = np.empty(len(M))
+    for s in _chunks(len(M), len(xh)):
+        m = M[s]
+        num_u = Au @ np.concatenate([m[:, 0], m[:, 2]], axis=1).T  # (N, c)
+        num_v = Av @ np.concatenate([m[:, 1], m[:, 2]], axis=1).T
+        depth = xh @ m[:, 2].T
         num_u *= num_u
         num_v *= num_v
         num_u += num_v
         num_u /= depth * depth
-        out[c][want] = num_u.max(axis=0)
+        out[s] = num_u.max(axis=0)
     return out
 
 
 def mspd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
-         pts: ArrayLike, syms: Symmetries, K: ArrayLike) -> float:
+         pts: ArrayLike | ModelPoints, syms: Symmetries, K: ArrayLike) -> float:
     """MSPD (px), paper eq. 8: ``min_S max_x |pi(T_est x) - pi(T_gt S x)|`` with intrinsics K."""
-    x, (Rs, ts), K = _points(pts), _syms(syms), _camera(K)
+    m, (Rs, ts), K = model_points(pts), _syms(syms), _camera(K)
     R_e, t_e = _rot(R_est, "R_est"), _vec(t_est, "t_est")
     R_g, t_g = _rot(R_gt, "R_gt"), _vec(t_gt, "t_gt")
-    uv_est = _project(K, _transform(R_e, t_e, x))
+    x = m.x
     # Per symmetry the GT-side projection matrix K [R_g R_s | R_g t_s + t_g], (S, 3, 4).
-    M = K @ np.concatenate([R_g @ Rs, (ts @ R_g.T + t_g)[:, :, None]], axis=2)
-    def max_sq(rows: tuple[Array, ...], s: NDArray[np.intp], only: Any = None) -> Array:
-        return _max_sq_proj_dist(*rows, M[s], only)
-    best, _ = _min_over_symmetries(max_sq, _proj_rows(uv_est, x), len(M), _probe_vertices(x),
-                                   float(np.abs(uv_est).max()) ** 2, need_value=True)
-    return float(np.sqrt(best))
+    A, c = R_g @ Rs, ts @ R_g.T + t_g
+    M = K @ np.concatenate([A, c[:, :, None]], axis=2)
+    P_e = K @ np.concatenate([R_e, t_e[:, None]], axis=1)
+
+    def direct(s: int) -> float:  # the definition, one compiled pass over the vertices
+        return kernels.max_proj_dist(m.xT, P_e, M[s])
+
+    if len(Rs) <= _DIRECT_SYMMETRIES:
+        return min(direct(s) for s in range(len(Rs)))
+    uv_est = _project(K, x @ R_e.T + t_e)
+    cand = _candidate_symmetries(lambda rows, s: _max_sq_proj_dist(*rows, M[s]),
+                                 _proj_rows(uv_est, x), len(M), m.probe,
+                                 float(np.abs(uv_est).max()) ** 2)
+    if len(cand) == 0:  # every symmetry puts a vertex at depth 0: the error is undefined
+        raise InputError("MSPD is undefined: the GT pose puts model points in the camera plane")
+    return min(direct(s) for s in cand)
 
 
 # --------------------------------------------------------------------------- all at once
@@ -423,9 +592,10 @@ METRIC_KEYS = ("re_deg", "te_mm", "te_view_mm", "add_s_mm", "mssd_mm", "mspd_px"
 
 
 def pose_errors(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
-                info: Any, pts: ArrayLike, K: ArrayLike,
+                info: Any, pts: ArrayLike | ModelPoints, K: ArrayLike,
                 syms: Symmetries | None = None) -> dict[str, float]:
     """Every metric of one estimate against its GT instance, keyed as in the trials table."""
+    pts = model_points(pts)  # checked once for all four surface metrics
     if syms is None:
         syms = symmetry_transformations(info)
     return {

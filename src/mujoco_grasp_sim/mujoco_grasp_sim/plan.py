@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from pose_estimate_bridge.errors import InputError
-from pose_estimate_bridge.se3 import inv_T, make_T
+from pose_estimate_bridge.se3 import inv_T, make_T, rigid
 
 from . import config
 
@@ -79,13 +79,20 @@ def load_reference_grasps(dataset: str, tcp_offsets: dict[str, float]) -> dict[t
 # --- the paper's equations 1-4 ----------------------------------------------------------
 
 def delta_world(T_gt: np.ndarray, T_est: np.ndarray) -> np.ndarray:
-    """Eq. 1: the estimate's deviation in the camera frame, T_est @ inv(T_gt)."""
-    return np.asarray(T_est, float) @ inv_T(T_gt)
+    """Eq. 1: the estimate's deviation in the camera frame, T_est @ inv(T_gt).
+
+    Both poses are taken as rigid motions (``se3.rigid``): a GT rotation that is orthonormal
+    only to ~1e-2, as LM-O's are, is replaced by its nearest rotation, so the deviation is a
+    rigid motion and the hand keeps its shape. Exact rotations pass unchanged. The metrics,
+    by contrast, use the poses exactly as given (BOP's definitions).
+    """
+    return rigid(T_est) @ inv_T(rigid(T_gt))
 
 
 def delta_object(T_gt: np.ndarray, T_est: np.ndarray) -> np.ndarray:
     """Eq. 2: the deviation in the GT object frame, inv(T_gt) @ delta_world @ T_gt."""
-    return inv_T(T_gt) @ delta_world(T_gt, T_est) @ np.asarray(T_gt, float)
+    T_gt = rigid(T_gt)
+    return inv_T(T_gt) @ delta_world(T_gt, T_est) @ T_gt
 
 
 def delta_sim(delta_obj: np.ndarray, C: np.ndarray) -> np.ndarray:

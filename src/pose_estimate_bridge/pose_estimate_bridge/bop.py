@@ -282,9 +282,13 @@ class BopDataset:
         return self._meshes[key]
 
     def model_points(self, obj_id: int) -> np.ndarray:
-        """(N, 3) model vertices in mm for the metrics (models_eval/ when present)."""
+        """(N, 3) model vertices in mm for the metrics (models_eval/ when present).
+
+        Every vertex as the PLY stores it, like the BOP toolkit's metrics: duplicates (seams)
+        and unreferenced vertices count, since ADD and ADI average over them.
+        """
         if obj_id not in self._points:
-            pts = np.asarray(self.model_mesh(obj_id, eval_model=True).vertices, dtype=float)
+            pts = load_model_vertices(self.model_path(obj_id, eval_model=True))
             pts.setflags(write=False)
             self._points[obj_id] = pts
         return self._points[obj_id]
@@ -430,6 +434,20 @@ class BopDataset:
 
 
 # ---------------------------------------------------------------------------- PLY models
+
+
+def load_model_vertices(path: Path) -> np.ndarray:
+    """The vertices of a BOP model PLY exactly as stored (mm, (N, 3)), nothing merged."""
+    import trimesh
+
+    try:
+        raw = trimesh.load(str(path), file_type="ply", force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many types for a corrupt file
+        raise InputError(f"cannot read PLY model: {exc}", source=path) from None
+    pts = np.array(getattr(raw, "vertices", ()), dtype=float).reshape(-1, 3)
+    if len(pts) == 0 or not np.all(np.isfinite(pts)):
+        raise InputError("PLY model has no vertices or non-finite ones", source=path)
+    return pts
 
 
 def load_model_mesh(path: Path, info: ModelInfo | None = None):

@@ -26,23 +26,36 @@ def pose_estimate_msg(row: TrialRow, K: np.ndarray, *, run_id: str, seq: int,
     msg.grippers = list(grippers)
     msg.estimator, msg.dataset = row.estimator, row.dataset
     msg.scene_id, msg.im_id, msg.obj_id, msg.gt_id = row.scene_id, row.im_id, row.obj_id, row.gt_id
-    msg.score = -1.0 if row.score is None else float(row.score)
+    msg.score = np.nan if row.score is None else float(row.score)  # NaN: not given; may be < 0
     msg.visib_fract = -1.0 if row.visib_fract is None else float(row.visib_fract)
     msg.camera_k = [float(v) for v in np.asarray(K, dtype=float).reshape(9)]
     msg.estimate = T_to_pose(make_T(row.est_R, np.asarray(row.est_t) * MM))
     msg.ground_truth = T_to_pose(make_T(row.gt_R, np.asarray(row.gt_t) * MM))
+    # As given, for the metrics: a non-orthonormal GT rotation survives the trip unchanged.
+    msg.estimate_r_as_given = [float(v) for v in np.asarray(row.est_R, float).reshape(9)]
+    msg.estimate_t_as_given_mm = [float(v) for v in np.asarray(row.est_t, float).reshape(3)]
+    msg.ground_truth_r_as_given = [float(v) for v in np.asarray(row.gt_R, float).reshape(9)]
+    msg.ground_truth_t_as_given_mm = [float(v) for v in np.asarray(row.gt_t, float).reshape(3)]
     return msg
 
 
 def pose_pair_from_msg(msg: PoseEstimate) -> TrialRow:
-    """The pose pair (gripper "") carried by a PoseEstimate, back in the table's mm."""
-    T_est, T_gt = pose_to_T(msg.estimate), pose_to_T(msg.ground_truth)
+    """The pose pair (gripper "") carried by a PoseEstimate, back in the table's mm.
+
+    The poses as the inputs gave them; from a message recorded before those fields existed
+    (all zeros), the Pose fields.
+    """
+    est_R, est_t, gt_R, gt_t = (np.asarray(v, dtype=float) for v in (
+        msg.estimate_r_as_given, msg.estimate_t_as_given_mm,
+        msg.ground_truth_r_as_given, msg.ground_truth_t_as_given_mm))
+    if not (est_R.any() and gt_R.any()):
+        T_est, T_gt = pose_to_T(msg.estimate), pose_to_T(msg.ground_truth)
+        est_R, est_t, gt_R, gt_t = T_est[:3, :3], T_est[:3, 3] / MM, T_gt[:3, :3], T_gt[:3, 3] / MM
     return TrialRow(estimator=msg.estimator, dataset=msg.dataset, scene_id=int(msg.scene_id),
                     im_id=int(msg.im_id), obj_id=int(msg.obj_id), gt_id=int(msg.gt_id),
-                    gripper="", score=None if msg.score < 0 else float(msg.score),
+                    gripper="", score=None if np.isnan(msg.score) else float(msg.score),
                     visib_fract=None if msg.visib_fract < 0 else float(msg.visib_fract),
-                    gt_R=T_gt[:3, :3], gt_t=T_gt[:3, 3] / MM,
-                    est_R=T_est[:3, :3], est_t=T_est[:3, 3] / MM)
+                    gt_R=gt_R.reshape(3, 3), gt_t=gt_t, est_R=est_R.reshape(3, 3), est_t=est_t)
 
 
 def camera_k_from_msg(msg: PoseEstimate) -> np.ndarray:

@@ -21,7 +21,10 @@ def make_T(R: ArrayLike, t: ArrayLike) -> Mat4:
 
 
 def inv_T(T: ArrayLike) -> Mat4:
-    """Inverse of a rigid transform (no general matrix inverse: R^T, -R^T t)."""
+    """Inverse of a rigid transform (no general matrix inverse: R^T, -R^T t).
+
+    Only for exact rotations; a pose read from a file goes through :func:`rigid` first.
+    """
     T = np.asarray(T, dtype=float)
     R, t = T[:3, :3], T[:3, 3]
     return make_T(R.T, -R.T @ t)
@@ -49,3 +52,17 @@ def orthonormalize(R: ArrayLike) -> NDArray[np.float64]:
     U, _, Vt = np.linalg.svd(np.asarray(R, dtype=float).reshape(3, 3))
     D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
     return U @ D @ Vt
+
+
+def rigid(T: ArrayLike, tol: float = 1e-9) -> Mat4:
+    """``T`` with its rotation block projected onto SO(3) when it is off by more than ``tol``.
+
+    Real GT annotations store rotations orthonormal only to ~1e-2 (LM-O); a grasp plan is a
+    rigid motion, so the simulator takes the nearest rotation of such a pose. Exact
+    rotations (within ``tol``) come back unchanged, bit for bit.
+    """
+    T = np.asarray(T, dtype=float)
+    R = T[:3, :3]
+    if np.abs(R @ R.T - np.eye(3)).max() <= tol:
+        return T
+    return make_T(orthonormalize(R), T[:3, 3])

@@ -1,0 +1,160 @@
+"""Compiled inner loops of the surface-distance metrics (numba): ADD, ADI, MSSD and MSPD per symmetry.
+
+Both visit every model vertex once per pose; written as plain loops they run at memory
+speed, where the same in numpy needs several (N, 3) temporaries per call. Pure functions of
+arrays; the callers in :mod:`metrics_node.pose_error` check the inputs and own the maths.
+Compiled on first use and cached on disk (``NUMBA_CACHE_DIR``, inside the checkout).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+# IEEE arithmetic except that sums may be reordered (vectorised) and a*b+c fused; the inputs
+# are checked finite by the callers. No approximate functions: sqrt stays correctly rounded.
+_FAST = {"reassoc", "contract", "nnan", "ninf", "nsz"}
+
+
+@njit(cache=True, nogil=True, fastmath=_FAST)
+def add_sum(xT: np.ndarray, D: np.ndarray, d: np.ndarray) -> float:
+    """``sum_i |D x_i + d|`` over the columns of ``xT`` (3, N).
+
+    With ``D = R_est - R_gt`` and ``d = t_est - t_gt`` this is N times ADD: the difference
+    of the two posed points computed directly, so no camera-distance round-off enters it.
+    """
+    x0, x1, x2 = xT[0], xT[1], xT[2]
+    total = 0.0
+    for i in range(xT.shape[1]):
+        a = D[0, 0] * x0[i] + D[0, 1] * x1[i] + D[0, 2] * x2[i] + d[0]
+        b = D[1, 0] * x0[i] + D[1, 1] * x1[i] + D[1, 2] * x2[i] + d[1]
+        c = D[2, 0] * x0[i] + D[2, 1] * x1[i] + D[2, 2] * x2[i] + d[2]
+        total += math.sqrt(a * a + b * b + c * c)
+    return total
+
+
+@njit(cache=True, nogil=True, fastmath=_FAST)
+def max_dist(xT: np.ndarray, D: np.ndarray, d: np.ndarray) -> float:
+    """``max_i |D x_i + d|``: MSSD of one symmetry with ``D = R_e - R_g R_s``, ``d = t_e - R_g t_s - t_g``."""
+    x0, x1, x2 = xT[0], xT[1], xT[2]
+    worst = 0.0
+    for i in range(xT.shape[1]):
+        a = D[0, 0] * x0[i] + D[0, 1] * x1[i] + D[0, 2] * x2[i] + d[0]
+        b = D[1, 0] * x0[i] + D[1, 1] * x1[i] + D[1, 2] * x2[i] + d[1]
+        c = D[2, 0] * x0[i] + D[2, 1] * x1[i] + D[2, 2] * x2[i] + d[2]
+        worst = max(worst, a * a + b * b + c * c)
+    return math.sqrt(worst)
+
+
+@njit(cache=True, nogil=True, fastmath=_FAST)
+def max_proj_dist(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray) -> float:
+    """``max_i |pi(P_e x~_i) - pi(P_g x~_i)|`` (px) for 3x4 projections ``K [R | t]``: MSPD of one symmetry."""
+    x0, x1, x2 = xT[0], xT[1], xT[2]
+    # Matrix entries as locals: numba reloads array elements inside the loop otherwise.
+    a00, a01, a02, a03 = P_e[0, 0], P_e[0, 1], P_e[0, 2], P_e[0, 3]
+    a10, a11, a12, a13 = P_e[1, 0], P_e[1, 1], P_e[1, 2], P_e[1, 3]
+    a20, a21, a22, a23 = P_e[2, 0], P_e[2, 1], P_e[2, 2], P_e[2, 3]
+    b00, b01, b02, b03 = P_g[0, 0], P_g[0, 1], P_g[0, 2], P_g[0, 3]
+    b10, b11, b12, b13 = P_g[1, 0], P_g[1, 1], P_g[1, 2], P_g[1, 3]
+    b20, b21, b22, b23 = P_g[2, 0], P_g[2, 1], P_g[2, 2], P_g[2, 3]
+    worst = 0.0
+    for i in range(xT.shape[1]):
+        p, q, r = x0[i], x1[i], x2[i]
+        we = a20 * p + a21 * q + a22 * r + a23
+        wg = b20 * p + b21 * q + b22 * r + b23
+        du = (a00 * p + a01 * q + a02 * r + a03) / we - (b00 * p + b01 * q + b02 * r + b03) / wg
+        dv = (a10 * p + a11 * q + a12 * r + a13) / we - (b10 * p + b11 * q + b12 * r + b13) / wg
+        worst = max(worst, du * du + dv * dv)
+    return math.sqrt(worst)
+
+
+@njit(cache=True, nogil=True)
+def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.ndarray,
+            indices: np.ndarray, length2: np.ndarray, grid: np.ndarray, lo: np.ndarray,
+            inv_h: float, M: np.ndarray, b: np.ndarray, R_e: np.ndarray, t_e: np.ndarray,
+            R_g: np.ndarray, t_g: np.ndarray, kappa: float, slack: float
+            ) -> tuple[float, np.ndarray, np.ndarray]:
+    """``sum_i min_j |R_e s_j + t_e - (R_g x_i + t_g)|``: N times ADI, by walking a Delaunay graph.
+
+    ``x`` (N, 3) are the model's vertices, ``sites`` (U, 3) its distinct vertices
+    (``site_of[i]`` the site of vertex i), ``indptr``/``indices`` their Delaunay neighbours
+    sorted by squared edge length ``length2``, ``grid`` the nearest site of each cell centre of a box
+    ``lo + (k + 1/2) / inv_h``. The GT-posed vertex i is first taken into the estimate's
+    model frame, ``y = M x_i + b`` (``M = R_e^-1 R_g``), where the metric is Euclidean up to
+    the singular values of R_e (ratio ``kappa``).
+
+    The nearest site of y is exact: a site none of whose Delaunay neighbours is closer is the
+    nearest (its Voronoi cell is bounded by exactly those bisectors), so a greedy walk from a
+    close start (vertex i's own site, or the grid cell's) ends on it. A neighbour n of the
+    current site c at edge length L is at least L - |y - c| from y, so the scan of c's neighbours stops at the first ``L >= (1 + kappa) |y - c| + slack``:
+    none beyond can be closer, nor within ``kappa`` of c (near the surface a few are read,
+    not the whole list). The second-nearest site is a Delaunay neighbour of the nearest, so
+    the last scan also tells whether another site is within ``kappa`` (plus ``slack``) of the
+    nearest: then the camera-frame nearest could be that one, and the vertex is returned as
+    unsure for the caller to settle. Returns the sum of camera-frame distances to the chosen
+    sites, the unsure vertices and the site counted for each of them.
+    """
+    n = x.shape[0]
+    gx, gy, gz = grid.shape
+    total = 0.0
+    unsure = np.empty(n, np.int64)
+    nearest = np.empty(n, np.int64)
+    n_unsure = 0
+    far = 1.0 / (inv_h * inv_h)  # (grid cell size)^2
+    # Squared forms without square roots: (a d + s)^2 <= (1 + 1e-6) a^2 d^2 + (1 + 1e6) s^2.
+    stop_a, stop_b = (1.0 + kappa) ** 2 * (1.0 + 1e-6), slack * slack * (1.0 + 1e6)
+    tie_a = kappa * kappa * (1.0 + 1e-6)
+    # Matrix entries as locals: numba reloads array elements inside the loop otherwise.
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = M.ravel()
+    b0, b1, b2 = b
+    e00, e01, e02, e10, e11, e12, e20, e21, e22 = R_e.ravel()
+    g00, g01, g02, g10, g11, g12, g20, g21, g22 = R_g.ravel()
+    # Both translations enter as their difference: R_e s + t_e - (R_g x + t_g).
+    d0, d1_, d2 = t_e[0] - t_g[0], t_e[1] - t_g[1], t_e[2] - t_g[2]
+    for i in range(n):
+        x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
+        y0 = m00 * x0 + m01 * x1 + m02 * x2 + b0
+        y1 = m10 * x0 + m11 * x1 + m12 * x2 + b1
+        y2 = m20 * x0 + m21 * x1 + m22 * x2 + b2
+        # Start: the vertex's own site (small errors), else the grid cell's nearest site.
+        cur = site_of[i]
+        p, q, r = sites[cur, 0] - y0, sites[cur, 1] - y1, sites[cur, 2] - y2
+        dc = p * p + q * q + r * r
+        if dc > far:
+            gi = min(max(int((y0 - lo[0]) * inv_h), 0), gx - 1)
+            gj = min(max(int((y1 - lo[1]) * inv_h), 0), gy - 1)
+            gk = min(max(int((y2 - lo[2]) * inv_h), 0), gz - 1)
+            g = grid[gi, gj, gk]
+            p, q, r = sites[g, 0] - y0, sites[g, 1] - y1, sites[g, 2] - y2
+            dg = p * p + q * q + r * r
+            if dg < dc:
+                cur, dc = g, dg
+        while True:
+            limit2 = stop_a * dc + stop_b  # >= ((1 + kappa) |y - c| + slack)^2
+            best, db, second = cur, dc, np.inf
+            for e in range(indptr[cur], indptr[cur + 1]):
+                if length2[e] >= limit2:
+                    break
+                j = indices[e]
+                p, q, r = sites[j, 0] - y0, sites[j, 1] - y1, sites[j, 2] - y2
+                dj = p * p + q * q + r * r
+                if dj < db:
+                    second, db, best = db, dj, j
+                elif dj < second:
+                    second = dj
+            if best == cur:
+                break
+            cur, dc = best, db
+        # The camera-frame distance, computed as the metric defines it.
+        s0, s1, s2 = sites[cur, 0], sites[cur, 1], sites[cur, 2]
+        p = (e00 * s0 + e01 * s1 + e02 * s2) - (g00 * x0 + g01 * x1 + g02 * x2) + d0
+        q = (e10 * s0 + e11 * s1 + e12 * s2) - (g10 * x0 + g11 * x1 + g12 * x2) + d1_
+        r = (e20 * s0 + e21 * s1 + e22 * s2) - (g20 * x0 + g21 * x1 + g22 * x2) + d2
+        total += math.sqrt(p * p + q * q + r * r)
+        if second <= tie_a * dc + stop_b:  # another site within kappa (+ slack): settle later
+            unsure[n_unsure] = i
+            nearest[n_unsure] = cur
+            n_unsure += 1
+    return total, unsure[:n_unsure], nearest[:n_unsure]
