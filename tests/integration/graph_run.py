@@ -1,7 +1,10 @@
 """Shared by the graph tests: a tiny dataset with a noisy results file, and helpers that
-start `./grasp-eval run` and look at what it left behind."""
+start `./grasp-eval run`, hold its bridge at a moment of the run's end (BridgeHold), and look
+at what it left behind."""
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import time
 from pathlib import Path
@@ -12,6 +15,7 @@ from scipy.spatial.transform import Rotation
 from conftest import REPO_ROOT
 from pose_estimate_bridge.bop import BopDataset
 from pose_estimate_bridge.demo_dataset import make_demo_dataset
+from pose_estimate_bridge.node import HOLD_DONE, HOLD_EXIT, TEST_HOLD_ENV
 
 GRASP_EVAL = str(REPO_ROOT / "grasp-eval")
 
@@ -73,3 +77,61 @@ def wait_rows(csv: Path, n: int, proc: subprocess.Popen, timeout: float = 120) -
         assert proc.poll() is None, f"the run ended before {csv} had {n} rows"
         time.sleep(0.1)
     raise AssertionError(f"{csv} never reached {n} rows")
+
+
+def proc_state(pid: int) -> str:
+    """The state letter in /proc/PID/stat ("T": stopped), "" once the process is gone."""
+    try:  # the state follows the ")" that closes the command name
+        return Path(f"/proc/{pid}/stat").read_bytes().rpartition(b")")[2].split()[0].decode()
+    except (OSError, IndexError):
+        return ""
+
+
+class BridgeHold:
+    """The bridge's one-shot test hook (pose_estimate_bridge.node.hold_for_test), armed at
+    `point`: HOLD_DONE (every trial is in the table, the end not announced yet) or HOLD_EXIT
+    (the end announced and acknowledged, the bridge about to exit). The bridge that gets
+    there stops itself with SIGSTOP, so the run cannot end before `release()`: a test makes
+    its moment instead of racing for it. Start the run script with `env()`."""
+
+    def __init__(self, path: Path, point: str) -> None:
+        assert point in (HOLD_DONE, HOLD_EXIT), point
+        self.path, self.point = path, point
+        path.write_text(point)
+
+    def env(self, base: dict[str, str] | None = None) -> dict[str, str]:
+        """The run script's environment: it hands it on to every node (grasp_eval.graph)."""
+        return {**(os.environ if base is None else base), TEST_HOLD_ENV: str(self.path)}
+
+    @property
+    def taken(self) -> bool:
+        """A bridge has got to the point (it is stopped there, or stopping)."""
+        return not self.path.exists()
+
+    def disarm(self) -> bool:
+        """No bridge holds from now on; False if one has taken the hold already."""
+        try:
+            self.path.unlink()  # the bridge claims the hold by the same unlink: one of us wins
+            return True
+        except FileNotFoundError:
+            return False
+
+    def wait_held(self, run_dir: Path, proc: subprocess.Popen | None = None,
+                  timeout: float = 120) -> int:
+        """The pid of the run's bridge once it has stopped itself at the point."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.taken:
+                held = [p for p in node_pids(run_dir, "grasp_eval_bridge") if proc_state(p) == "T"]
+                if held:
+                    return held[0]
+            assert proc is None or proc.poll() is None, (
+                f"the run ended before its bridge held at {self.point!r} "
+                f"(did {TEST_HOLD_ENV} reach the bridge?)")
+            time.sleep(0.02)
+        raise AssertionError(f"the bridge of {run_dir} did not hold at {self.point!r} in {timeout:.0f} s")
+
+    def release(self, run_dir: Path) -> None:
+        """Let the run end: disarm the hook, or continue (SIGCONT) the bridge that holds."""
+        if not self.disarm():
+            os.kill(self.wait_held(run_dir), signal.SIGCONT)

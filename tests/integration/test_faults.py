@@ -5,7 +5,8 @@ Afterwards the run completes by itself (a killed bridge or recorder is restarted
 with a clear message, and `--resume` finishes it: no trial finished before the fault is run
 again, none is in the table twice, and the final tables equal those of an uninterrupted run
 of the same inputs. The moment is drawn from GRASP_EVAL_FAULT_SEED (default: the clock) and
-printed with every failure, so a failing moment can be replayed.
+printed with every failure, so a failing moment can be replayed. No moment is raced for: the
+bridge's test hook (graph_run.BridgeHold) holds the run's end until the kill is done.
 """
 from __future__ import annotations
 
@@ -15,11 +16,13 @@ import signal
 import subprocess
 import time
 from collections import Counter
+from collections.abc import Sequence
 from pathlib import Path
 
 import pytest
 
-from graph_run import exactly_once, make_tiny, node_pids, run_cmd, run_pids, wait_rows
+from graph_run import (HOLD_DONE, HOLD_EXIT, BridgeHold, exactly_once, make_tiny, node_pids,
+                       run_cmd, run_pids, wait_rows)
 from pose_estimate_bridge.trials import read_trials
 
 pytestmark = pytest.mark.ros
@@ -90,38 +93,75 @@ def _cmdline(pid: int) -> bytes:
         return b""
 
 
+def _wait_pids(run_dir: Path, victim: str, proc: subprocess.Popen, exclude: Sequence[int] = (),
+               timeout: float = 120) -> list[int]:
+    """The victim's pids (but `exclude`): waits for it to be started, or restarted."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        pids = [p for p in _victim_pids(run_dir, victim) if p not in exclude]
+        if pids:
+            return pids
+        assert proc.poll() is None, f"the run ended while {victim} was not running"
+        time.sleep(0.02)
+    raise AssertionError(f"{victim} did not {'re' if exclude else ''}start in {timeout:.0f} s")
+
+
+def _wait_gone(run_dir: Path, node: str, proc: subprocess.Popen, timeout: float = 120) -> None:
+    deadline = time.monotonic() + timeout
+    while node_pids(run_dir, node):
+        assert proc.poll() is None, f"the run ended before {node} exited"
+        assert time.monotonic() < deadline, f"{node} did not exit in {timeout:.0f} s"
+        time.sleep(0.02)
+
+
 def _start_and_kill(tiny: dict, victim: str, moment: str) -> tuple[Path, subprocess.Popen, str]:
     """Start a run and SIGKILL `victim` at the moment: "random" (after a random number of
     trials) or "end" (every trial done, and the other one of bridge and metrics node has
-    exited: the last instants a fault can hit). A run that ends before the moment comes is
-    tried again."""
-    for attempt in range(8):
-        run_dir = tiny["bags"] / f"kill-{victim}-{moment}-{attempt}"
-        proc = subprocess.Popen(run_cmd(tiny, run_dir.name, "--gripper", "parallel", "--workers", "2"),
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        if moment == "random":
-            rows, delay, where = _moment(tiny, victim, last=tiny["pairs"] - 1)
-            wait_rows(run_dir / "trials.csv", rows, proc)
-            time.sleep(delay if attempt == 0 else 0.0)
-        elif victim == "grasp_eval_bridge":  # the metrics node has finished, the bridge not yet
-            where = "(at the end of the run, after the metrics node exited)"
-            wait_rows(run_dir / "trials.csv", tiny["pairs"], proc)
-            while proc.poll() is None and node_pids(run_dir, "grasp_eval_metrics"):
-                time.sleep(0.01)
-        else:  # the metrics node hangs at the end, the bridge finishes, the hung node is killed
-            where = "(metrics node hung at the end of the run, killed after the bridge exited)"
-            wait_rows(run_dir / "trials.csv", tiny["pairs"], proc)
-            for pid in _victim_pids(run_dir, victim):
+    exited: the last instants a fault can hit).
+
+    The moment is made, never waited for: the bridge's test hook (BridgeHold) stops the
+    bridge at the run's end, so the run cannot end before the kill, on any machine."""
+    run_dir = tiny["bags"] / f"kill-{victim}-{moment}"
+    bridge = "grasp_eval_bridge"
+    bridge_end = (victim, moment) == (bridge, "end")
+    hold = BridgeHold(tiny["bags"].parent / f"{run_dir.name}.hold", HOLD_EXIT if bridge_end else HOLD_DONE)
+    proc = subprocess.Popen(run_cmd(tiny, run_dir.name, "--gripper", "parallel", "--workers", "2"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=hold.env())
+    if moment == "random":
+        rows, delay, where = _moment(tiny, victim, last=tiny["pairs"] - 1)
+        wait_rows(run_dir / "trials.csv", rows, proc)
+        time.sleep(delay)
+        if hold.taken:  # every trial was done first: the kill comes before the end is announced
+            where += " (the bridge was holding at the end of the run)"
+        pids = _wait_pids(run_dir, victim, proc)
+        if victim == bridge:
+            for pid in pids:  # frozen first: it cannot take the hold between here and the kill
                 os.kill(pid, signal.SIGSTOP)
-            while proc.poll() is None and node_pids(run_dir, "grasp_eval_bridge"):
-                time.sleep(0.01)
-        pids = _victim_pids(run_dir, victim) if proc.poll() is None else []
-        for pid in pids:
-            os.kill(pid, signal.SIGKILL)
-        if pids:
-            return run_dir, proc, where
-        proc.communicate(timeout=300)  # too late: the run (or the victim) had finished
-    pytest.fail(f"could not kill {victim} {moment} in 8 runs {where}")
+            hold.disarm()  # the restarted bridge must not hold
+            for pid in pids:
+                os.kill(pid, signal.SIGKILL)
+        else:
+            for pid in pids:
+                os.kill(pid, signal.SIGKILL)
+            # The run script has seen the death (and restarted the node) before the run may end.
+            _wait_pids(run_dir, victim, proc, exclude=pids)
+            hold.release(run_dir)
+    elif bridge_end:  # the metrics node has finished, the bridge not yet
+        where = "(at the end of the run, after the metrics node exited)"
+        pid = hold.wait_held(run_dir, proc)  # DONE is out and acknowledged: the metrics node leaves
+        _wait_gone(run_dir, "grasp_eval_metrics", proc)
+        os.kill(pid, signal.SIGKILL)
+    else:  # the metrics node hangs at the end, the bridge finishes, the hung node is killed
+        where = "(metrics node hung at the end of the run, killed after the bridge exited)"
+        pid = hold.wait_held(run_dir, proc)  # every trial is in the table, DONE not sent yet
+        pids = _wait_pids(run_dir, victim, proc)
+        for p in pids:
+            os.kill(p, signal.SIGSTOP)
+        os.kill(pid, signal.SIGCONT)
+        _wait_gone(run_dir, bridge, proc)
+        for p in pids:
+            os.kill(p, signal.SIGKILL)
+    return run_dir, proc, where
 
 
 @pytest.mark.parametrize("victim,moment", [
@@ -164,7 +204,10 @@ def test_killed_run_script_leaves_no_node_behind_and_resume_finishes_it(tiny: di
                                                                         reference: dict) -> None:
     bags = tiny["bags"] / "own"  # --resume without --bag picks the newest matching run in here
     cmd = run_cmd(tiny, None, "--gripper", "parallel", "--workers", "2", bags=bags)
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # The run script cannot finish before the kill: its bridge holds just before it exits.
+    hold = BridgeHold(tiny["bags"].parent / "own.hold", HOLD_EXIT)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=hold.env())
     deadline = time.monotonic() + 60
     while not list(bags.glob("run-*/trials.csv")) and time.monotonic() < deadline:
         time.sleep(0.1)
@@ -172,8 +215,11 @@ def test_killed_run_script_leaves_no_node_behind_and_resume_finishes_it(tiny: di
     rows, delay, where = _moment(tiny, "run-script", last=tiny["pairs"])  # up to the report
     wait_rows(run_dir / "trials.csv", rows, proc)
     time.sleep(delay)
+    if hold.taken:
+        where += " (the bridge was holding just before its exit)"
     proc.kill()
     proc.communicate(timeout=30)
+    hold.release(run_dir)  # a bridge stopped at the hold goes on, and sees its parent has died
     # Every node learns that its parent died (PR_SET_PDEATHSIG) and stops by itself.
     deadline = time.monotonic() + 30
     while run_pids(run_dir) and time.monotonic() < deadline:
@@ -199,7 +245,10 @@ def test_killed_run_script_leaves_no_node_behind_and_resume_finishes_it(tiny: di
 
 def test_a_second_run_script_on_the_same_run_is_refused(tiny: dict) -> None:
     cmd = run_cmd(tiny, "locked", "--gripper", "parallel", "--workers", "1")
-    first = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # The first run cannot end while the second one starts: its bridge holds at the end.
+    hold = BridgeHold(tiny["bags"].parent / "locked.hold", HOLD_DONE)
+    first = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             env=hold.env())
     try:
         wait_rows(tiny["bags"] / "locked" / "trials.csv", 0, first, timeout=60)
         second = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
@@ -207,4 +256,5 @@ def test_a_second_run_script_on_the_same_run_is_refused(tiny: dict) -> None:
         assert "locked: is in use by grasp-eval pid" in second.stderr, second.stderr
     finally:
         first.send_signal(signal.SIGINT)
+        hold.release(tiny["bags"] / "locked")
         first.communicate(timeout=120)

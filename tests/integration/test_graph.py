@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from graph_run import GRASP_EVAL, exactly_once, make_tiny, run_cmd, wait_rows
+from graph_run import GRASP_EVAL, HOLD_DONE, BridgeHold, exactly_once, make_tiny, run_cmd, wait_rows
 from pose_estimate_bridge.trials import read_trials
 
 pytestmark = pytest.mark.ros
@@ -138,10 +138,12 @@ def test_foxglove_client_sees_a_running_graph(tiny: dict) -> None:
     with _socket.socket() as s:  # a free port on loopback
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    # Both grippers on one worker: the run lasts long enough for the client to look around.
+    # The run cannot end before the client has looked around: its bridge holds at the end
+    # until released.
+    hold = BridgeHold(tiny["bags"].parent / "foxglove.hold", HOLD_DONE)
     proc = subprocess.Popen(run_cmd(tiny, "foxglove", "--workers", "1",
                                      "--foxglove", "--foxglove-port", str(port)),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=hold.env())
     topics: set[str] = set()
     try:
         deadline = time.monotonic() + 90
@@ -165,6 +167,7 @@ def test_foxglove_client_sees_a_running_graph(tiny: dict) -> None:
                     if msg.get("op") == "advertise":
                         topics |= {ch["topic"] for ch in msg["channels"]}
     finally:
+        hold.release(tiny["bags"] / "foxglove")
         _, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 0, stderr[-2000:]
     assert {"/grasp_eval/estimates", "/grasp_eval/trial_results"} <= topics, topics

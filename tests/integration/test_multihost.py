@@ -20,7 +20,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from graph_run import GRASP_EVAL, make_tiny, run_cmd
+from graph_run import GRASP_EVAL, HOLD_DONE, BridgeHold, make_tiny, run_cmd
 from grasp_eval.netns import HostsUnavailable, TestHosts
 from pose_estimate_bridge.trials import read_trials
 
@@ -98,7 +98,8 @@ def _multi_host_run(tiny: dict, hosts: TestHosts, bag: str, logs_dir,
                     kill_after_rows: int = 0) -> tuple[dict[str, str], dict[str, int]]:
     """One `grasp-eval worker` on each of hosts A and B, then the run on the head with
     `--workers 0 --remote-workers 2`; workers get SIGTERM once the run has ended (or, with
-    `kill_after_rows`, remote-a gets SIGKILL once that many trials are in the table).
+    `kill_after_rows`, remote-a gets SIGKILL once that many trials are in the table: the
+    head's bridge holds at the end of the run until then, so the kill never comes too late).
     Returns every log's text and each worker's exit code."""
     head, a, b = hosts.addresses
     worker_cmd = [GRASP_EVAL, "worker", "--dataset", str(tiny["dataset"]), "--gripper", "parallel",
@@ -107,15 +108,21 @@ def _multi_host_run(tiny: dict, hosts: TestHosts, bag: str, logs_dir,
     workers = {name: _popen_logged(hosts, host, [*worker_cmd, "--name", name], _env(None), logs[name])
                for name, host in (("remote-a", HOST_A), ("remote-b", HOST_B))}
     trials_csv = tiny["bags"] / bag / "trials.csv"
+    head_env = _env(f"{a};{b}")
+    hold = None
+    if kill_after_rows:
+        hold = BridgeHold(logs_dir / f"{bag}.hold", HOLD_DONE)
+        head_env = hold.env(head_env)
     try:
         run = _popen_logged(hosts, HEAD, _run_cmd(tiny, bag, "--workers", "0", "--remote-workers", "2"),
-                            _env(f"{a};{b}"), logs["head"])
+                            head_env, logs["head"])
         deadline = time.monotonic() + 200
         while run.poll() is None:
-            if kill_after_rows and trials_csv.exists() \
-                    and len(trials_csv.read_text().splitlines()) - 1 >= kill_after_rows:
+            if hold is not None and (hold.taken or trials_csv.exists() and len(
+                    trials_csv.read_text().splitlines()) - 1 >= kill_after_rows):
                 hosts.send_signal(workers["remote-a"], signal.SIGKILL)
-                kill_after_rows = 0
+                hold.release(tiny["bags"] / bag)
+                hold = None
             # A worker that dies unasked would leave the run waiting for it.
             ended = {n: p.returncode for n, p in workers.items()
                      if p.poll() is not None and p.returncode != -signal.SIGKILL}

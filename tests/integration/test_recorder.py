@@ -10,6 +10,7 @@ readable bag holding a prefix of what was sent.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import random
 import shutil
@@ -298,8 +299,18 @@ def test_killed_recorder_leaves_a_repairable_bag(tmp_path: Path) -> None:
     bag = tmp_path / "bag"
     rec = _start_recorder(bag, None)
     sent = _publish(tmp_path, rate=800.0)
-    # The publisher is done (all acknowledged); after a few flush periods it is on disk.
-    time.sleep(1.0)
+    # The publisher is done (all acknowledged by DDS). Kill once the recorder's flush timer
+    # has put every message on disk (without it, nothing would get there), however long a
+    # busy machine makes that take.
+    want = {t: len(v) for t, v in sent.items()}
+    deadline = time.monotonic() + 60
+    for k in itertools.count():
+        on_disk = repair(bag, out_dir=tmp_path / f"probe{k}")["topics"]
+        if on_disk == want or time.monotonic() > deadline:
+            break
+        assert rec.poll() is None, rec.communicate()[0]
+        time.sleep(0.2)
+    assert on_disk == want, (on_disk, want)
     rec.kill()
     rec.communicate(timeout=30)
     assert not (bag / "metadata.yaml").exists()

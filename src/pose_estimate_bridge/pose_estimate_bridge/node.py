@@ -10,6 +10,8 @@ Run: python -m pose_estimate_bridge.node --ros-args -p dataset:=DIR -p results:=
 """
 from __future__ import annotations
 
+import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -33,6 +35,30 @@ from .ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_MARKE
                          TOPIC_POSE_ESTIMATED, TOPIC_POSE_GROUND_TRUTH, TOPIC_RUN_STATUS,
                          TOPIC_TF, TOPIC_TRIAL_RESULTS, TOPIC_WORKERS, run_node)
 from .trials import TrialRow, read_trials, trial_keys
+
+# Test hook, for the integration tests only (tests/integration/graph_run.py, BridgeHold).
+# When this variable names a file that holds one of the points below, the bridge that
+# reaches that point removes the file and stops itself with SIGSTOP: the run cannot end
+# until the test sends SIGCONT, so a test acts at that exact moment instead of racing for
+# it. Removing the file is what claims it: it holds once (a restarted bridge finds nothing),
+# and a test that removes it first has disarmed it.
+TEST_HOLD_ENV = "GRASP_EVAL_TEST_HOLD_BRIDGE"
+HOLD_DONE = "done"   # every trial is in the table; RunStatus DONE is not published yet
+HOLD_EXIT = "exit"   # DONE was published and acknowledged; the bridge is about to exit
+
+
+def hold_for_test(point: str) -> None:
+    """Stop this process here if the test hook is armed at `point` (see TEST_HOLD_ENV)."""
+    path = os.environ.get(TEST_HOLD_ENV)
+    if not path:
+        return
+    try:
+        if Path(path).read_text().strip() != point:
+            return
+        os.unlink(path)
+    except OSError:  # not armed, or the test disarmed it first
+        return
+    os.kill(os.getpid(), signal.SIGSTOP)
 
 
 class BridgeNode(Node):
@@ -180,6 +206,7 @@ class BridgeNode(Node):
                     self._show(msg)
             self.pub_estimates.publish(msg)
         if self.input_done and self.dispatcher.finished and self._all_recorded(now):
+            hold_for_test(HOLD_DONE)
             self.state = RunStatus.STATE_DONE
             self._publish_status("every pose pair has its results")
 
@@ -266,6 +293,7 @@ def main(argv: list[str] | None = None, node_class: type[BridgeNode] = BridgeNod
         # An exiting publisher loses what was not acknowledged yet.
         for pub in (node.pub_estimates, node.pub_status):
             pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
+        hold_for_test(HOLD_EXIT)
 
     def aborted(node: BridgeNode) -> None:
         node.state = RunStatus.STATE_ABORTED

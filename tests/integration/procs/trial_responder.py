@@ -42,8 +42,14 @@ def main() -> int:
         reply.final_object_pose = msg.ground_truth
         pub.publish(reply)
 
-    node.create_subscription(PoseEstimate, ESTIMATES, on_estimate, QOS_RELIABLE)
     spin = lambda dt: ex.spin_once(timeout_sec=dt)  # noqa: E731
+    # The replies' way must be matched before the first estimate can come: the publisher
+    # sends once it sees this subscription, and a reply sent before this publisher matched
+    # the publisher's subscription would be lost (volatile).
+    if not wait_until(lambda: pub.get_subscription_count() > 0, 30, spin):
+        print("no subscriber for the replies matched", file=sys.stderr)
+        return 1
+    node.create_subscription(PoseEstimate, ESTIMATES, on_estimate, QOS_RELIABLE)
     ok = wait_until(lambda: len(received) >= n, 90, spin)
     pub.wait_for_all_acked()
     # Keep spinning until the publisher process has gone, so late duplicates would be seen.
