@@ -30,6 +30,7 @@ import math
 import pytest
 
 from metrics_node.aggregate import summarize
+from pose_estimate_bridge import published
 
 pytestmark = pytest.mark.shared_data
 
@@ -98,8 +99,6 @@ AUC_TOL_LATER = 5.0       # largest gap 4.64
 
 @pytest.fixture(scope="module")
 def cells(shared_data):
-    published = pytest.importorskip("pose_estimate_bridge.published",
-                                    reason="pose_estimate_bridge.published not available yet")
     rows = published.read_published(shared_data / "joyce2025")
     return {(s.dataset, s.estimator, s.obj_id, s.gripper): s for s in summarize(rows)}
 
@@ -169,8 +168,6 @@ def test_rotation_and_translation_errors_of_every_published_pose_pair(shared_dat
     from metrics_node.pose_error import rotation_error_deg, translation_error_mm
     from pose_estimate_bridge.bop import ModelInfo
 
-    published = pytest.importorskip("pose_estimate_bridge.published",
-                                    reason="pose_estimate_bridge.published not available yet")
     raw = json.loads((shared_data / "derived" / "lmo_models_info_reconstructed.json").read_text())
     lmo = {int(k): ModelInfo(obj_id=int(k), diameter_mm=float(v["diameter"]),
                              min_mm=np.zeros(3), size_mm=np.zeros(3),

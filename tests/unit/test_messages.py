@@ -1,4 +1,4 @@
-"""The interface packages: documented fields, and tf2_msgs identical to upstream's."""
+"""The interface packages: documented fields, and tf2_msgs with upstream Jazzy's type hash."""
 from __future__ import annotations
 
 import json
@@ -33,10 +33,17 @@ def test_required_messages_exist() -> None:
     assert EvalSummary().rows == []
 
 
-def test_tf2_msgs_type_hash_is_built_from_the_real_geometry_msgs() -> None:
-    """Our TFMessage has upstream's definition; its RIHS01 hash embeds the wheel's
-    geometry_msgs/TransformStamped description, so both must agree."""
+# RIHS01 hash of upstream ROS 2 Jazzy's tf2_msgs/msg/TFMessage. The test also has rosbags'
+# Jazzy type store (upstream's definitions, independent of our package and of rosidl)
+# compute it, so a wrong constant fails as well.
+JAZZY_TFMESSAGE_RIHS01 = "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087"
+
+
+def test_tf2_msgs_type_hash_is_upstream_jazzys() -> None:
+    """Our built TFMessage has upstream Jazzy's type hash (so /tf from other ROS 2 nodes and
+    tools matches it), and embeds the wheel's geometry_msgs/TransformStamped hash."""
     from ament_index_python.packages import get_package_share_directory
+    from rosbags.typesys import Stores, get_typestore
 
     ours = json.loads((Path(get_package_share_directory("tf2_msgs")) / "msg" / "TFMessage.json").read_text())
     geo = json.loads((Path(get_package_share_directory("geometry_msgs")) / "msg" /
@@ -45,5 +52,5 @@ def test_tf2_msgs_type_hash_is_built_from_the_real_geometry_msgs() -> None:
     geo_hashes = {h["type_name"]: h["hash_string"] for h in geo["type_hashes"]}
     assert ours_hashes["geometry_msgs/msg/TransformStamped"] == geo_hashes["geometry_msgs/msg/TransformStamped"]
     assert ours["type_description_msg"]["type_description"]["fields"][0]["name"] == "transforms"
-    # The hash of tf2_msgs/msg/TFMessage in ROS 2 Jazzy.
-    assert ours_hashes["tf2_msgs/msg/TFMessage"].startswith("RIHS01_")
+    assert get_typestore(Stores.ROS2_JAZZY).hash_rihs01("tf2_msgs/msg/TFMessage") == JAZZY_TFMESSAGE_RIHS01
+    assert ours_hashes["tf2_msgs/msg/TFMessage"] == JAZZY_TFMESSAGE_RIHS01

@@ -1,7 +1,12 @@
 """Reading (and repairing) grasp_eval bags: rosbag2 directories with MCAP storage.
 
-A bag is what `grasp_eval.recorder` writes: `<dir>/<dir>.mcap`, `metadata.yaml` (rosbag2
-version 9), `run.json` (the run's parameters and seeds) and `recorder_stats.json`.
+A bag is what `grasp_eval.recorder --bag <dir>` writes: `<dir>/<dir>.mcap` (rosbags names
+the file after its directory), `metadata.yaml` (rosbag2 version 9), `run.json` (the run's
+parameters and seed, given by `--metadata-json`) and `recorder_stats.json`. In a run the
+recorder writes such a bag per (re)start into `bags/<run>/.segment_<k>/`, and run_bag.py
+merges it into the run directory, itself a bag: `<run>_<k>.mcap` files listed in one
+`metadata.yaml`, beside the run's `run.json`; the segment's stats go to
+`logs/recorder_stats_<k>.json` (dropped when the run has no `logs/`).
 
 The typestore knows Jazzy's standard messages plus the interface packages of this
 workspace (grasp_eval_msgs, tf2_msgs), read from their `.msg` files, so every recorded

@@ -1,9 +1,11 @@
 """The trials table of a recorded run, rebuilt from its bag alone (no trials.csv needed).
 
 A run directory ``bags/<run>/`` is itself the bag (run_bag.py); a recorder still running or
-cut off leaves a ``.segment_<k>/`` beside it, read as well when it has its metadata. Pose pairs come from /grasp_eval/estimates (first dispatch of each), outcomes from
-/grasp_eval/trial_results and pose errors from /grasp_eval/trial_metrics; each trial is
-counted once, whatever re-dispatches or duplicates the bag holds.
+cut off leaves a ``.segment_<k>/`` beside it, read as well when it has its metadata. Pose
+pairs come from /grasp_eval/estimates (first dispatch of each), else from the pose pair
+each result carries; outcomes from /grasp_eval/trial_results and pose errors from
+/grasp_eval/trial_metrics; each trial is counted once, whatever re-dispatches or duplicates
+the bag holds.
 """
 from __future__ import annotations
 
@@ -62,9 +64,14 @@ def trials_from_bag(run_dir: Path) -> list[TrialRow]:
             results.setdefault(msg.trial_id, msg)
     rows, order = [], []
     for trial_id, res in results.items():
-        pair = pairs.get(res.pose_pair_id)
-        if pair is None:
-            continue  # its estimate is not in the bag (cut off): nothing to report it with
+        if res.pose_pair_id not in pairs:
+            if res.pose_pair.trial_id != res.pose_pair_id:
+                continue  # neither its estimate nor its own pose pair: nothing to report it with
+            # Its estimate is not in the bag (recorder started late or cut off), but every
+            # result carries the pose pair it ran.
+            pairs[res.pose_pair_id] = pose_pair_from_msg(res.pose_pair)
+            seq[res.pose_pair_id] = int(res.seq)
+        pair = pairs[res.pose_pair_id]
         rows.append(pair.with_outcome(gripper=res.gripper, success=bool(res.success),
                                       fail_stage=res.fail_stage or None,
                                       final_dev_mm=res.final_deviation / MM,

@@ -135,10 +135,6 @@ class Graph:
                 proc.popen.kill()
                 proc.popen.wait()
 
-    def stop_all(self, order: list[str] | None = None) -> None:
-        names = order or list(self.procs)
-        self.stop([n for n in names if n in self.procs])
-
 
 def _die_with_parent(parent_pid: int) -> Callable[[], None]:
     """preexec_fn: have the kernel send SIGTERM to the child when the run script dies."""

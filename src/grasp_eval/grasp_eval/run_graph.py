@@ -12,7 +12,6 @@ import argparse
 import json
 import math
 import os
-import random
 import signal
 import sys
 import time
@@ -205,7 +204,6 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
         info["resumed_at"] = info.pop("created")
         info = {**previous, **{k: info[k] for k in ("resumed_at", "command", "workers")}}
     (run_dir / "run.json").write_text(json.dumps(info, indent=2))
-    random.seed(args.seed)
 
     window = args.window or 2 * (args.workers + remote)
     graph = Graph(run_dir)

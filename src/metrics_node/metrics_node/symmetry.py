@@ -7,9 +7,19 @@ error minimise over: the identity, the discrete symmetries listed in ``models_in
 and every continuous symmetry discretised into ``ceil(pi / max_sym_disc_step)`` rotations
 about its axis (through its offset), combined as ``R = Rc Rd``, ``t = Rc td + tc``.
 
-One deliberate difference from the BOP toolkit: the toolkit's discretisation starts at the
-first non-zero step and so leaves the identity out of the continuous set; we keep the zero
-step so a perfect estimate of a continuously symmetric object scores exactly zero.
+As in the BOP toolkit (``misc.get_symmetry_transformations``): the discrete set is the
+identity followed by the listed symmetries; a continuous symmetry gets ``n = ceil(pi /
+max_sym_disc_step)`` steps of ``2 pi / n``; the composition is the one above. Without a
+continuous symmetry the two sets are the same.
+
+One deliberate difference: the toolkit discretises a continuous symmetry into steps
+``1 .. n-1`` only (no zero rotation), and composes every discrete element, its identity
+included, with one of those non-zero steps; so for a continuously symmetric object its set
+has ``(1 + K)(n - 1)`` members and neither the identity nor any bare discrete symmetry is
+among them. We keep step 0 as well (``(1 + K) n`` members, identity first), so a perfect
+estimate of a continuously symmetric object scores exactly zero rather than the error of a
+``360 / n`` deg turn (1.14 deg at the default step).
+
 Translations are in mm, like models_info.json (this module never converts units).
 """
 from __future__ import annotations

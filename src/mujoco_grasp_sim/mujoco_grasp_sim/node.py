@@ -49,7 +49,7 @@ class SimWorkerNode(Node):
         self.incarnation = uuid.uuid4().hex[:12]
         self.dataset = BopDataset(self.dataset_dir) if self.dataset_dir else None
         self.runners: dict[str, TrialRunner] = {}
-        self.jobs: queue.Queue[PoseEstimate | None] = queue.Queue()
+        self.jobs: queue.Queue[PoseEstimate] = queue.Queue()
         self.holding: dict[str, int] = {}  # pose-pair id -> attempt, queued or running
         self.lock = threading.Lock()
         self.trials_run = 0
@@ -94,8 +94,6 @@ class SimWorkerNode(Node):
     def _work(self) -> None:
         while True:
             msg = self.jobs.get()
-            if msg is None:
-                return
             for gripper in msg.grippers:
                 result = self._run_trial(msg, gripper)
                 self._wait_for_subscribers()
@@ -155,10 +153,6 @@ class SimWorkerNode(Node):
         if self.motion is not None:
             self.motion.publish_trial(out, outcome, self._runner(gripper), int(msg.obj_id))
         return out
-
-    def stop(self) -> None:
-        self.jobs.put(None)
-        self.thread.join(timeout=30)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,7 +1,8 @@
 # Physics options and trial settings shared by every object and gripper.
-# Sources: /work/shared/ENVIRONMENT.md (measured: MuJoCo's default pyramidal cone with
-# impratio 1 lets a held object creep out of the pads in ~11 s; elliptic cones with
-# impratio 10-100 reduce the creep below 1 mm; noslip iterations remove it).
+# Why these physics options (measured while building this project): MuJoCo's default
+# pyramidal cone with impratio 1 lets a held object creep out of the pads in ~11 s;
+# elliptic cones with impratio 10-100 reduce the creep below 1 mm; noslip iterations
+# remove it.
 physics:
   timestep: 0.002          # s; see bench.py (dt vs dt/2 agreement) and the report
   integrator: implicitfast # stable with stiff actuator damping; cheap

@@ -11,8 +11,10 @@ half the lift).
 
 Failure stages (the first one that explains the failure):
 - ``approach_collision``: before Stage II the object was pushed (shifted or turned beyond
-  sim.yaml's thresholds) or the hand pressed on it or on the table (> 30 N); the trial still runs to the end
-  (deterministically), only the label is decided here;
+  sim.yaml's thresholds) or the hand pressed on it or on the table harder than sim.yaml's
+  ``approach_push_force_n``; with ``approach_collision_is_failure`` (sim.yaml: true) the
+  trial fails and stops at the end of Stage I, otherwise it runs on and this is only the
+  label;
 - ``nothing_grasped``: no finger touches the object after Stage II, or the lift left it on
   the table;
 - ``slipped_on_lift``: held at first but out of tolerance at the end of Stage III;
@@ -25,7 +27,6 @@ from __future__ import annotations
 import time
 from collections import deque
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any, Callable
 
 import mujoco
@@ -33,7 +34,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from pose_estimate_bridge.errors import InputError
-from pose_estimate_bridge.se3 import make_T, rotation_angle
+from pose_estimate_bridge.se3 import make_T, rigid, rotation_angle
 
 from . import config as cfg
 from .config import GRIPPERS
@@ -46,7 +47,6 @@ __all__ = ["GRIPPERS", "TrialOutcome", "TrialRunner", "FAIL_STAGES"]
 FAIL_STAGES = ("approach_collision", "nothing_grasped", "slipped_on_lift", "dropped_during_hold")
 MOTION_CHUNK_S = 0.01  # mocap target update interval while the hand moves
 HOLD_CHUNK_S = 0.25  # check interval during the hold
-PUSH_FORCE_N = 30.0  # hand-on-object/table normal force before closing: an approach collision
 
 
 @dataclass
@@ -256,7 +256,7 @@ class TrialRunner:
     """
 
     def __init__(self, dataset: Any | None, gripper: str, *, config: dict[str, Any] | None = None) -> None:
-        self.gripper = config_check(gripper)
+        self.gripper = cfg.check_gripper(gripper)
         self.dataset = dataset
         self.config = dict(config or {})
         self.params_name = param_set_name(self.config.get("dataset") or getattr(dataset, "name", None))
@@ -336,7 +336,8 @@ class TrialRunner:
         T_obj0 = sim.object_pose()
         shift_max, turn_max = float(tr["approach_object_shift_m"]), np.radians(float(tr["approach_object_turn_deg"]))
         collided = [False]
-        push_max = float(tr.get("approach_push_force_n", PUSH_FORCE_N))
+        # sim.yaml is the one source of the thresholds (no code default to drift from it).
+        push_max = float(tr["approach_push_force_n"])
 
         def check_approach() -> None:
             if collided[0]:
@@ -451,10 +452,6 @@ class TrialRunner:
         mujoco.mj_forward(model, data)
 
 
-def config_check(gripper: str) -> str:
-    return cfg.check_gripper(gripper)
-
-
 def param_set_name(name: str | None) -> str:
     """Which parameter set (objects/ and reference_grasps/ YAML) a dataset name uses."""
     if not name:
@@ -469,7 +466,11 @@ def param_set_name(name: str | None) -> str:
 
 
 def check_pose(T: Any, what: str) -> np.ndarray:
-    """A finite 4x4 rigid transform (rotation orthonormal within 1e-3), else InputError."""
+    """A finite 4x4 transform as a rigid one, else InputError.
+
+    The rotation may be off orthonormal by up to 2e-2, as real GT annotations are (LM-O 9.6e-3,
+    the dataset reader's limit too); the trial uses its nearest rotation (``se3.rigid``).
+    """
     try:
         T = np.asarray(T, dtype=float)
     except (TypeError, ValueError):
@@ -477,11 +478,8 @@ def check_pose(T: Any, what: str) -> np.ndarray:
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise InputError(f"{what}: expected a finite 4x4 matrix, got shape {T.shape}")
     R = T[:3, :3]
-    if np.abs(R @ R.T - np.eye(3)).max() > 1e-3 or np.linalg.det(R) < 0:
-        raise InputError(f"{what}: the rotation part is not a rotation matrix")
-    return T
-
-
-def load_config_file(path: Path) -> dict[str, Any]:
-    """Optional YAML file of TrialRunner config overrides (sim/gripper/objects)."""
-    return cfg.load_yaml(path)
+    dev = float(np.abs(R @ R.T - np.eye(3)).max())
+    if dev > 2e-2 or np.linalg.det(R) < 0:
+        raise InputError(f"{what}: the rotation part is not a rotation matrix "
+                         f"(max |R R^T - I| = {dev:.3g}, det = {np.linalg.det(R):.3f})")
+    return rigid(T)

@@ -1,7 +1,8 @@
 """ROS-side conventions shared by every grasp_eval node: topic names, QoS, conversions.
 
 The one place for them; node modules of all packages import from here. Importing this
-module needs the ROS message packages (not rclpy itself), so pure cores never import it.
+module needs rclpy (its QoS classes, imported at the top) and the ROS message packages, so
+pure cores never import it.
 """
 from __future__ import annotations
 
