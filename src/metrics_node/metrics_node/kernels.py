@@ -87,7 +87,8 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
 
     The nearest site of y is exact: a site none of whose Delaunay neighbours is closer is the
     nearest (its Voronoi cell is bounded by exactly those bisectors), so a greedy walk from a
-    close start (vertex i's own site, or the grid cell's) ends on it. A neighbour n of the
+    close start (vertex i's own site, the previous vertex's nearest, or the grid cell's) ends
+    on it. A neighbour n of the
     current site c at edge length L is at least L - |y - c| from y, so the scan of c's neighbours stops at the first ``L >= (1 + kappa) |y - c| + slack``:
     none beyond can be closer, nor within ``kappa`` of c (near the surface a few are read,
     not the whole list). The second-nearest site is a Delaunay neighbour of the nearest, so
@@ -103,6 +104,7 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
     nearest = np.empty(n, np.int64)
     n_unsure = 0
     far = 1.0 / (inv_h * inv_h)  # (grid cell size)^2
+    prev = site_of[0]
     # Squared forms without square roots: (a d + s)^2 <= (1 + 1e-6) a^2 d^2 + (1 + 1e6) s^2.
     stop_a, stop_b = (1.0 + kappa) ** 2 * (1.0 + 1e-6), slack * slack * (1.0 + 1e6)
     tie_a = kappa * kappa * (1.0 + 1e-6)
@@ -118,10 +120,15 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
         y0 = m00 * x0 + m01 * x1 + m02 * x2 + b0
         y1 = m10 * x0 + m11 * x1 + m12 * x2 + b1
         y2 = m20 * x0 + m21 * x1 + m22 * x2 + b2
-        # Start: the vertex's own site (small errors), else the grid cell's nearest site.
+        # Start: the vertex's own site (small errors) or the previous vertex's nearest site
+        # (consecutive vertices are neighbours), else the grid cell's nearest site.
         cur = site_of[i]
         p, q, r = sites[cur, 0] - y0, sites[cur, 1] - y1, sites[cur, 2] - y2
         dc = p * p + q * q + r * r
+        p, q, r = sites[prev, 0] - y0, sites[prev, 1] - y1, sites[prev, 2] - y2
+        dp = p * p + q * q + r * r
+        cur = prev if dp < dc else cur
+        dc = min(dc, dp)
         if dc > far:
             gi = min(max(int((y0 - lo[0]) * inv_h), 0), gx - 1)
             gj = min(max(int((y1 - lo[1]) * inv_h), 0), gy - 1)
@@ -140,13 +147,14 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
                 j = indices[e]
                 p, q, r = sites[j, 0] - y0, sites[j, 1] - y1, sites[j, 2] - y2
                 dj = p * p + q * q + r * r
-                if dj < db:
-                    second, db, best = db, dj, j
-                elif dj < second:
-                    second = dj
+                # Branch-free (selects): which of these wins is unpredictable.
+                second = min(second, max(dj, db))
+                best = j if dj < db else best
+                db = min(db, dj)
             if best == cur:
                 break
             cur, dc = best, db
+        prev = cur
         # The camera-frame distance, computed as the metric defines it.
         s0, s1, s2 = sites[cur, 0], sites[cur, 1], sites[cur, 2]
         p = (e00 * s0 + e01 * s1 + e02 * s2) - (g00 * x0 + g01 * x1 + g02 * x2) + d0
