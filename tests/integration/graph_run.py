@@ -7,9 +7,11 @@ import os
 import signal
 import subprocess
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from conftest import REPO_ROOT
@@ -92,7 +94,8 @@ class BridgeHold:
     `point`: HOLD_DONE (every trial is in the table, the end not announced yet) or HOLD_EXIT
     (the end announced and acknowledged, the bridge about to exit). The bridge that gets
     there stops itself with SIGSTOP, so the run cannot end before `release()`: a test makes
-    its moment instead of racing for it. Start the run script with `env()`."""
+    its moment instead of racing for it. Start the run script with `env()`; arm holds
+    through the `bridge_hold` fixture, which releases any left holding when the test ends."""
 
     def __init__(self, path: Path, point: str) -> None:
         assert point in (HOLD_DONE, HOLD_EXIT), point
@@ -116,22 +119,58 @@ class BridgeHold:
         except FileNotFoundError:
             return False
 
-    def wait_held(self, run_dir: Path, proc: subprocess.Popen | None = None,
-                  timeout: float = 120) -> int:
-        """The pid of the run's bridge once it has stopped itself at the point."""
+    def bridges(self) -> list[int]:
+        """Pids of the bridges started with this hook in their environment (any run, and in
+        any of test_multihost's host namespaces: their processes are visible here)."""
+        marker = f"{TEST_HOLD_ENV}={self.path}".encode()
+        pids = []
+        for entry in Path("/proc").glob("[0-9]*"):
+            try:
+                if (b"__node:=grasp_eval_bridge" in (entry / "cmdline").read_bytes()
+                        and marker in (entry / "environ").read_bytes().split(b"\0")):
+                    pids.append(int(entry.name))
+            except (OSError, ValueError):
+                continue  # gone meanwhile
+        return pids
+
+    def wait_held(self, proc: subprocess.Popen | None = None, timeout: float = 120) -> int:
+        """The pid of the bridge once it has stopped itself at the point; fails at once if
+        `proc` (the run script) ends first."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.taken:
-                held = [p for p in node_pids(run_dir, "grasp_eval_bridge") if proc_state(p) == "T"]
+                held = [p for p in self.bridges() if proc_state(p) == "T"]
                 if held:
                     return held[0]
             assert proc is None or proc.poll() is None, (
                 f"the run ended before its bridge held at {self.point!r} "
                 f"(did {TEST_HOLD_ENV} reach the bridge?)")
-            time.sleep(0.02)
-        raise AssertionError(f"the bridge of {run_dir} did not hold at {self.point!r} in {timeout:.0f} s")
+            time.sleep(0.05)
+        raise AssertionError(f"no bridge held at {self.point!r} within {timeout:.0f} s")
 
-    def release(self, run_dir: Path) -> None:
+    def release(self) -> None:
         """Let the run end: disarm the hook, or continue (SIGCONT) the bridge that holds."""
         if not self.disarm():
-            os.kill(self.wait_held(run_dir), signal.SIGCONT)
+            os.kill(self.wait_held(), signal.SIGCONT)
+
+    def close(self) -> None:
+        """After the test, passed or failed: no bridge of this hook stays stopped."""
+        self.disarm()
+        for pid in self.bridges():
+            if proc_state(pid) == "T":
+                os.kill(pid, signal.SIGCONT)
+
+
+@pytest.fixture
+def bridge_hold(tmp_path: Path) -> Iterator[Callable[[str], BridgeHold]]:
+    """`bridge_hold(point)` arms a BridgeHold; at the test's end, whatever its outcome, none
+    is left holding a run (a failed test's run then ends by itself, as without the hook)."""
+    holds: list[BridgeHold] = []
+
+    def arm(point: str) -> BridgeHold:
+        holds.append(BridgeHold(tmp_path / f"bridge-{len(holds)}.hold", point))
+        return holds[-1]
+
+    yield arm
+    for hold in holds:
+        hold.close()

@@ -16,13 +16,14 @@ import signal
 import subprocess
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import pytest
 
 from graph_run import (HOLD_DONE, HOLD_EXIT, BridgeHold, exactly_once, make_tiny, node_pids,
                        run_cmd, run_pids, wait_rows)
+from graph_run import bridge_hold  # noqa: F401 - a fixture, used by its name
 from pose_estimate_bridge.trials import read_trials
 
 pytestmark = pytest.mark.ros
@@ -114,7 +115,8 @@ def _wait_gone(run_dir: Path, node: str, proc: subprocess.Popen, timeout: float 
         time.sleep(0.02)
 
 
-def _start_and_kill(tiny: dict, victim: str, moment: str) -> tuple[Path, subprocess.Popen, str]:
+def _start_and_kill(tiny: dict, victim: str, moment: str,
+                    arm: Callable[[str], BridgeHold]) -> tuple[Path, subprocess.Popen, str]:
     """Start a run and SIGKILL `victim` at the moment: "random" (after a random number of
     trials) or "end" (every trial done, and the other one of bridge and metrics node has
     exited: the last instants a fault can hit).
@@ -124,7 +126,7 @@ def _start_and_kill(tiny: dict, victim: str, moment: str) -> tuple[Path, subproc
     run_dir = tiny["bags"] / f"kill-{victim}-{moment}"
     bridge = "grasp_eval_bridge"
     bridge_end = (victim, moment) == (bridge, "end")
-    hold = BridgeHold(tiny["bags"].parent / f"{run_dir.name}.hold", HOLD_EXIT if bridge_end else HOLD_DONE)
+    hold = arm(HOLD_EXIT if bridge_end else HOLD_DONE)
     proc = subprocess.Popen(run_cmd(tiny, run_dir.name, "--gripper", "parallel", "--workers", "2"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=hold.env())
     if moment == "random":
@@ -145,22 +147,24 @@ def _start_and_kill(tiny: dict, victim: str, moment: str) -> tuple[Path, subproc
                 os.kill(pid, signal.SIGKILL)
             # The run script has seen the death (and restarted the node) before the run may end.
             _wait_pids(run_dir, victim, proc, exclude=pids)
-            hold.release(run_dir)
+            hold.release()
     elif bridge_end:  # the metrics node has finished, the bridge not yet
         where = "(at the end of the run, after the metrics node exited)"
-        pid = hold.wait_held(run_dir, proc)  # DONE is out and acknowledged: the metrics node leaves
+        pid = hold.wait_held(proc)  # DONE is out and acknowledged: the metrics node leaves
         _wait_gone(run_dir, "grasp_eval_metrics", proc)
         os.kill(pid, signal.SIGKILL)
     else:  # the metrics node hangs at the end, the bridge finishes, the hung node is killed
         where = "(metrics node hung at the end of the run, killed after the bridge exited)"
-        pid = hold.wait_held(run_dir, proc)  # every trial is in the table, DONE not sent yet
+        pid = hold.wait_held(proc)  # every trial is in the table, DONE not sent yet
         pids = _wait_pids(run_dir, victim, proc)
         for p in pids:
             os.kill(p, signal.SIGSTOP)
-        os.kill(pid, signal.SIGCONT)
-        _wait_gone(run_dir, bridge, proc)
-        for p in pids:
-            os.kill(p, signal.SIGKILL)
+        try:
+            os.kill(pid, signal.SIGCONT)
+            _wait_gone(run_dir, bridge, proc)
+        finally:  # killed also if the wait failed: a stopped metrics node would hang the run
+            for p in pids:
+                os.kill(p, signal.SIGKILL)
     return run_dir, proc, where
 
 
@@ -169,13 +173,14 @@ def _start_and_kill(tiny: dict, victim: str, moment: str) -> tuple[Path, subproc
     ("grasp_eval_recorder", "random"), ("grasp_eval_bridge", "random"),
     ("grasp_eval_bridge", "end"), ("grasp_eval_metrics", "end")])
 def test_killed_node_is_restarted_and_the_run_completes(tiny: dict, reference: dict, victim: str,
-                                                        moment: str) -> None:
+                                                        moment: str,
+                                                        bridge_hold: Callable[[str], BridgeHold]) -> None:
     """A worker's pose pairs go to the other worker; results published while the metrics
     node is down reach the bridge but not the table, so the bridge has exactly those run
     again; a restarted bridge adopts what the workers hold, and one killed after the run was
     done does not wait for a metrics node that has left (nor does a metrics node restarted
     after the bridge left wait for it); a restarted recorder writes a new segment. Each time every trial ends up in the table once, as in the reference."""
-    run_dir, proc, where = _start_and_kill(tiny, victim, moment)
+    run_dir, proc, where = _start_and_kill(tiny, victim, moment, bridge_hold)
     _, stderr = proc.communicate(timeout=300)
     if proc.returncode != 0:  # allowed: a clear stop, then --resume finishes the run
         assert "grasp-eval:" in stderr, stderr[-3000:]
@@ -200,12 +205,12 @@ def test_killed_node_is_restarted_and_the_run_completes(tiny: dict, reference: d
         assert "repaired .segment_" in stderr, f"{where}\n{stderr[-3000:]}\n{recorder_log}"
 
 
-def test_killed_run_script_leaves_no_node_behind_and_resume_finishes_it(tiny: dict,
-                                                                        reference: dict) -> None:
+def test_killed_run_script_leaves_no_node_behind_and_resume_finishes_it(
+        tiny: dict, reference: dict, bridge_hold: Callable[[str], BridgeHold]) -> None:
     bags = tiny["bags"] / "own"  # --resume without --bag picks the newest matching run in here
     cmd = run_cmd(tiny, None, "--gripper", "parallel", "--workers", "2", bags=bags)
     # The run script cannot finish before the kill: its bridge holds just before it exits.
-    hold = BridgeHold(tiny["bags"].parent / "own.hold", HOLD_EXIT)
+    hold = bridge_hold(HOLD_EXIT)
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=hold.env())
     deadline = time.monotonic() + 60
@@ -219,7 +224,7 @@ def test_killed_run_script_leaves_no_node_behind_and_resume_finishes_it(tiny: di
         where += " (the bridge was holding just before its exit)"
     proc.kill()
     proc.communicate(timeout=30)
-    hold.release(run_dir)  # a bridge stopped at the hold goes on, and sees its parent has died
+    hold.release()  # a bridge stopped at the hold goes on, and sees its parent has died
     # Every node learns that its parent died (PR_SET_PDEATHSIG) and stops by itself.
     deadline = time.monotonic() + 30
     while run_pids(run_dir) and time.monotonic() < deadline:
@@ -243,10 +248,11 @@ def test_killed_run_script_leaves_no_node_behind_and_resume_finishes_it(tiny: di
     assert not redone, f"finished trials were run again: {sorted(redone)} {where}"
 
 
-def test_a_second_run_script_on_the_same_run_is_refused(tiny: dict) -> None:
+def test_a_second_run_script_on_the_same_run_is_refused(tiny: dict,
+                                                        bridge_hold: Callable[[str], BridgeHold]) -> None:
     cmd = run_cmd(tiny, "locked", "--gripper", "parallel", "--workers", "1")
     # The first run cannot end while the second one starts: its bridge holds at the end.
-    hold = BridgeHold(tiny["bags"].parent / "locked.hold", HOLD_DONE)
+    hold = bridge_hold(HOLD_DONE)
     first = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                              env=hold.env())
     try:
@@ -256,5 +262,5 @@ def test_a_second_run_script_on_the_same_run_is_refused(tiny: dict) -> None:
         assert "locked: is in use by grasp-eval pid" in second.stderr, second.stderr
     finally:
         first.send_signal(signal.SIGINT)
-        hold.release(tiny["bags"] / "locked")
+        hold.release()
         first.communicate(timeout=120)

@@ -10,10 +10,12 @@ from __future__ import annotations
 import signal
 import subprocess
 import time
+from collections.abc import Callable
 
 import pytest
 
 from graph_run import GRASP_EVAL, HOLD_DONE, BridgeHold, exactly_once, make_tiny, run_cmd, wait_rows
+from graph_run import bridge_hold  # noqa: F401 - a fixture, used by its name
 from pose_estimate_bridge.trials import read_trials
 
 pytestmark = pytest.mark.ros
@@ -127,7 +129,7 @@ def test_sigint_leaves_a_readable_bag_and_the_same_command_resumes(tiny: dict) -
     assert set(results.values()) == {1} and len(results) == tiny["pairs"]
 
 
-def test_foxglove_client_sees_a_running_graph(tiny: dict) -> None:
+def test_foxglove_client_sees_a_running_graph(tiny: dict, bridge_hold: Callable[[str], BridgeHold]) -> None:
     """`run --foxglove`: a WebSocket client (offering both Foxglove subprotocols) connected to
     127.0.0.1 is advertised the graph's topics while the run goes on."""
     import json as _json
@@ -140,7 +142,7 @@ def test_foxglove_client_sees_a_running_graph(tiny: dict) -> None:
         port = s.getsockname()[1]
     # The run cannot end before the client has looked around: its bridge holds at the end
     # until released.
-    hold = BridgeHold(tiny["bags"].parent / "foxglove.hold", HOLD_DONE)
+    hold = bridge_hold(HOLD_DONE)
     proc = subprocess.Popen(run_cmd(tiny, "foxglove", "--workers", "1",
                                      "--foxglove", "--foxglove-port", str(port)),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=hold.env())
@@ -167,7 +169,7 @@ def test_foxglove_client_sees_a_running_graph(tiny: dict) -> None:
                     if msg.get("op") == "advertise":
                         topics |= {ch["topic"] for ch in msg["channels"]}
     finally:
-        hold.release(tiny["bags"] / "foxglove")
+        hold.release()
         _, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 0, stderr[-2000:]
     assert {"/grasp_eval/estimates", "/grasp_eval/trial_results"} <= topics, topics

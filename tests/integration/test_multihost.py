@@ -16,11 +16,12 @@ import subprocess
 import sys
 import time
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import pytest
 
 from graph_run import GRASP_EVAL, HOLD_DONE, BridgeHold, make_tiny, run_cmd
+from graph_run import bridge_hold  # noqa: F401 - a fixture, used by its name
 from grasp_eval.netns import HostsUnavailable, TestHosts
 from pose_estimate_bridge.trials import read_trials
 
@@ -95,11 +96,12 @@ def single(tiny: dict) -> dict:
 
 
 def _multi_host_run(tiny: dict, hosts: TestHosts, bag: str, logs_dir,
-                    kill_after_rows: int = 0) -> tuple[dict[str, str], dict[str, int]]:
+                    kill_after_rows: int = 0, hold: BridgeHold | None = None
+                    ) -> tuple[dict[str, str], dict[str, int]]:
     """One `grasp-eval worker` on each of hosts A and B, then the run on the head with
     `--workers 0 --remote-workers 2`; workers get SIGTERM once the run has ended (or, with
-    `kill_after_rows`, remote-a gets SIGKILL once that many trials are in the table: the
-    head's bridge holds at the end of the run until then, so the kill never comes too late).
+    `kill_after_rows`, remote-a gets SIGKILL once that many trials are in the table, or once
+    the head's bridge holds at the end of the run (`hold`): the kill never comes too late).
     Returns every log's text and each worker's exit code."""
     head, a, b = hosts.addresses
     worker_cmd = [GRASP_EVAL, "worker", "--dataset", str(tiny["dataset"]), "--gripper", "parallel",
@@ -108,21 +110,19 @@ def _multi_host_run(tiny: dict, hosts: TestHosts, bag: str, logs_dir,
     workers = {name: _popen_logged(hosts, host, [*worker_cmd, "--name", name], _env(None), logs[name])
                for name, host in (("remote-a", HOST_A), ("remote-b", HOST_B))}
     trials_csv = tiny["bags"] / bag / "trials.csv"
-    head_env = _env(f"{a};{b}")
-    hold = None
-    if kill_after_rows:
-        hold = BridgeHold(logs_dir / f"{bag}.hold", HOLD_DONE)
-        head_env = hold.env(head_env)
+    head_env = _env(f"{a};{b}") if hold is None else hold.env(_env(f"{a};{b}"))
     try:
         run = _popen_logged(hosts, HEAD, _run_cmd(tiny, bag, "--workers", "0", "--remote-workers", "2"),
                             head_env, logs["head"])
         deadline = time.monotonic() + 200
         while run.poll() is None:
-            if hold is not None and (hold.taken or trials_csv.exists() and len(
-                    trials_csv.read_text().splitlines()) - 1 >= kill_after_rows):
-                hosts.send_signal(workers["remote-a"], signal.SIGKILL)
-                hold.release(tiny["bags"] / bag)
-                hold = None
+            if kill_after_rows:
+                rows = len(trials_csv.read_text().splitlines()) - 1 if trials_csv.exists() else 0
+                if rows >= kill_after_rows or (hold is not None and hold.taken):
+                    hosts.send_signal(workers["remote-a"], signal.SIGKILL)
+                    kill_after_rows = 0
+                    if hold is not None:
+                        hold.release()
             # A worker that dies unasked would leave the run waiting for it.
             ended = {n: p.returncode for n, p in workers.items()
                      if p.poll() is not None and p.returncode != -signal.SIGKILL}
@@ -179,11 +179,12 @@ def test_remote_workers_on_two_hosts_give_the_single_host_results(tiny: dict, ho
     assert not list((run_dir / "logs").glob("grasp_eval_sim_worker_*.log"))
 
 
-def test_a_remote_worker_that_disappears_loses_nothing(tiny: dict, hosts: TestHosts,
-                                                       single: dict, tmp_path) -> None:
+def test_a_remote_worker_that_disappears_loses_nothing(tiny: dict, hosts: TestHosts, single: dict, tmp_path,
+                                                       bridge_hold: Callable[[str], BridgeHold]) -> None:
     """remote-a is SIGKILLed mid-run (as a machine that drops off the network): the bridge
     re-dispatches what it held once its heartbeat is missing, remote-b finishes the run."""
-    _, codes = _multi_host_run(tiny, hosts, "multi-kill", tmp_path, kill_after_rows=2)
+    _, codes = _multi_host_run(tiny, hosts, "multi-kill", tmp_path, kill_after_rows=2,
+                               hold=bridge_hold(HOLD_DONE))
     assert codes["remote-a"] == -signal.SIGKILL and codes["remote-b"] == 0
     run_dir = tiny["bags"] / "multi-kill"
     assert _outcomes(run_dir) == single  # every trial exactly once, the same outcomes
