@@ -423,3 +423,36 @@ def test_adi_settles_near_ties_in_the_camera_frame():
     for R_g, t_g in ((np.eye(3), T_GT), (np.diag([1.0, 1.0, 1.0 + 5e-3]), T_GT + 1.0)):
         assert pe.adi(R_e, T_GT, R_g, t_g, x) == pytest.approx(ref.adi(R_e, T_GT, R_g, t_g, x),
                                                                 rel=1e-12)
+
+
+# --------------------------------------------------------------------------- many poses
+
+@pytest.mark.parametrize("model", sorted(SYM_MODELS))
+def test_many_poses_at_once_equal_one_at_a_time(model):
+    rng = np.random.default_rng(len(model))
+    info_ = SYM_MODELS[model]
+    syms = symmetry_transformations(info_)
+    pts = pe.ModelPoints(MESHES["torus"])
+    n = 7
+    R_g = np.stack([_skewed(Rotation.random(random_state=rng).as_matrix(), rng, 5e-3)
+                    for _ in range(n)])
+    R_e = np.stack([Rotation.from_rotvec(rng.normal(size=3) * 0.3).as_matrix() @ r for r in R_g])
+    t_g = T_GT + rng.normal(size=(n, 3)) * 50
+    t_e = t_g + rng.normal(size=(n, 3)) * 10
+    Ks = np.stack([K * [[1 + 0.01 * k], [1], [1]] for k in range(n)])
+    Ks[:, 2] = [0.0, 0.0, 1.0]
+    for cams in (K, Ks):
+        got = pe.surface_errors(R_e, t_e, R_g, t_g, pts, info_, cams, syms)
+        for k in range(n):
+            Kk = cams if cams.ndim == 2 else cams[k]
+            one = pe.pose_errors(R_e[k], t_e[k], R_g[k], t_g[k], info_, pts, Kk, syms)
+            for key in ("add_s_mm", "mssd_mm", "mspd_px"):
+                assert got[key][k] == pytest.approx(one[key], rel=1e-12, abs=1e-12), (key, k)
+            assert got["mssd_mm"][k] == pytest.approx(
+                ref.mssd(R_e[k], t_e[k], R_g[k], t_g[k], pts.x, syms), rel=1e-9)
+            assert got["mspd_px"][k] == pytest.approx(
+                ref.mspd(R_e[k], t_e[k], R_g[k], t_g[k], pts.x, syms, Kk), rel=1e-9)
+    with pytest.raises(InputError, match="disagree in length"):
+        pe.surface_errors(R_e, t_e[:3], R_g, t_g, pts, info_, K, syms)
+    with pytest.raises(InputError, match="camera matrices"):
+        pe.surface_errors(R_e, t_e, R_g, t_g, pts, info_, Ks[:2], syms)

@@ -9,7 +9,9 @@ Models: a capped cylinder of 20 000 vertices with a continuous symmetry about it
 an end-for-end flip (315 x 2 = 630 symmetry transforms), and with ``--dataset DIR`` every
 model of a BOP dataset (or ``--obj-id``) with its own symmetries. GT rotations are skewed by
 ``--gt-skew`` (a real annotation's non-orthonormality, LM-O's is ~1e-2). Poses at two error
-levels; the table shows medians per pose and the speed-up, measured in this run.
+levels; the table shows medians per pose and the speed-up, measured in this run: one call
+per pose, and (rows "x210") a batch of 210 poses (those of a level, ten times) in one call per metric
+(``surface_errors``, the way ``metrics`` evaluates a submission: per object), per pose.
 
 With ``--results FILE`` (and ``--dataset``) it also times ``metrics`` on a whole submission:
 read, match and all six metrics of every matched instance, wall time and rows per second.
@@ -67,9 +69,9 @@ def _bench_model(name: str, pts: np.ndarray, info, K: np.ndarray, args, rng) -> 
     t_g = np.array([20.0, -15.0, 750.0])
     print(f"\n{name}: {len(pts)} vertices, {len(syms[0])} symmetry transforms, GT |R R^T - I| "
           f"{np.abs(R_g @ R_g.T - np.eye(3)).max():.1e}; prepared once in {prep:.2f} s")
-    print(f"  {'metric':<9}{'errors':<9}{'ours ms':>9}{'reference ms':>14}{'speed-up':>10}"
+    print(f"  {'metric':<10}{'errors':<9}{'ours ms':>9}{'reference ms':>14}{'speed-up':>10}"
           f"{'max rel diff':>14}")
-    ok = True
+    ok, ref_ms = True, {}
     for level, (rot, shift) in ERROR_LEVELS.items():
         poses = [(Rotation.from_rotvec(rng.normal(size=3) * rot).as_matrix() @ R_true,
                   t_g + rng.normal(size=3) * shift) for _ in range(args.repeats)]
@@ -90,7 +92,26 @@ def _bench_model(name: str, pts: np.ndarray, info, K: np.ndarray, args, rng) -> 
             b, b_ms = _median_ms(lambda: theirs(*next(it)), n_ref)
             diff = max(abs(x - y) / max(abs(y), 1e-12) for x, y in zip(a, b))
             ok &= diff <= 1e-9
-            print(f"  {metric:<9}{level:<9}{a_ms:>9.3f}{b_ms:>14.3f}{b_ms / a_ms:>9.1f}x{diff:>14.1e}")
+            print(f"  {metric:<10}{level:<9}{a_ms:>9.3f}{b_ms:>14.3f}{b_ms / a_ms:>9.1f}x{diff:>14.1e}")
+            ref_ms[(level, metric)] = b_ms
+        # All poses in one call (what `metrics` does per object), per pose.
+        # A submission has ~100-200 instances per object: the batch is the poses 10 times.
+        stack = [np.concatenate([np.stack(v)] * 10) for v in zip(*poses)]
+        Rg, tg = np.broadcast_to(R_g, stack[0].shape), np.broadcast_to(t_g, stack[1].shape)
+        first = "ADI" if pe.is_symmetric(info) else "ADD"
+        for metric, key in ((first, "add_s_mm"), ("MSSD", "mssd_mm"), ("MSPD", "mspd_px")):
+            def batch() -> np.ndarray:
+                return pe.surface_errors(stack[0], stack[1], Rg, tg, pts, info, K, syms,
+                                         keys=(key,))[key]
+            values, all_ms = _median_ms(batch, 5)
+            per_pose = all_ms / len(stack[0])
+            theirs = cases[metric][1]
+            diff = max(abs(values[-1][k] - theirs(*poses[k])) / max(abs(theirs(*poses[k])), 1e-12)
+                       for k in range(min(3, len(poses))))
+            ok &= diff <= 1e-9
+            b_ms = ref_ms[(level, metric)]
+            print(f"  {metric + ' x' + str(len(stack[0])):<10}{level:<9}{per_pose:>9.3f}{b_ms:>14.3f}"
+                  f"{b_ms / per_pose:>9.1f}x{diff:>14.1e}")
     return ok
 
 

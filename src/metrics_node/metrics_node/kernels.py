@@ -1,5 +1,8 @@
 """Compiled inner loops of the surface-distance metrics (numba): ADD, ADI, MSSD and MSPD per symmetry.
 
+``error_model="numpy"``: no Python ZeroDivisionError check per division, which would keep
+the loops from being vectorised (a zero depth gives inf, as in numpy).
+
 Both visit every model vertex once per pose; written as plain loops they run at memory
 speed, where the same in numpy needs several (N, 3) temporaries per call. Pure functions of
 arrays; the callers in :mod:`metrics_node.pose_error` check the inputs and own the maths.
@@ -18,7 +21,7 @@ from numba import njit
 _FAST = {"reassoc", "contract", "nnan", "ninf", "nsz"}
 
 
-@njit(cache=True, nogil=True, fastmath=_FAST)
+@njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
 def add_sum(xT: np.ndarray, D: np.ndarray, d: np.ndarray) -> float:
     """``sum_i |D x_i + d|`` over the columns of ``xT`` (3, N).
 
@@ -35,39 +38,54 @@ def add_sum(xT: np.ndarray, D: np.ndarray, d: np.ndarray) -> float:
     return total
 
 
-@njit(cache=True, nogil=True, fastmath=_FAST)
-def max_dist(xT: np.ndarray, D: np.ndarray, d: np.ndarray) -> float:
-    """``max_i |D x_i + d|``: MSSD of one symmetry with ``D = R_e - R_g R_s``, ``d = t_e - R_g t_s - t_g``."""
+@njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
+def sq_dists(xT: np.ndarray, D: np.ndarray, d: np.ndarray, out: np.ndarray) -> None:
+    """``out[i] = |D x_i + d|^2``: MSSD of one symmetry is the root of its max, with
+    ``D = R_e - R_g R_s``, ``d = t_e - R_g t_s - t_g``. (No max inside: numba would not
+    vectorise the loop; numpy's max of ``out`` is vectorised too.)"""
     x0, x1, x2 = xT[0], xT[1], xT[2]
-    worst = 0.0
+    d00, d01, d02, d10, d11, d12, d20, d21, d22 = D.ravel()
+    e0, e1, e2 = d
     for i in range(xT.shape[1]):
-        a = D[0, 0] * x0[i] + D[0, 1] * x1[i] + D[0, 2] * x2[i] + d[0]
-        b = D[1, 0] * x0[i] + D[1, 1] * x1[i] + D[1, 2] * x2[i] + d[1]
-        c = D[2, 0] * x0[i] + D[2, 1] * x1[i] + D[2, 2] * x2[i] + d[2]
-        worst = max(worst, a * a + b * b + c * c)
-    return math.sqrt(worst)
+        a = d00 * x0[i] + d01 * x1[i] + d02 * x2[i] + e0
+        b = d10 * x0[i] + d11 * x1[i] + d12 * x2[i] + e1
+        c = d20 * x0[i] + d21 * x1[i] + d22 * x2[i] + e2
+        out[i] = a * a + b * b + c * c
 
 
-@njit(cache=True, nogil=True, fastmath=_FAST)
-def max_proj_dist(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray) -> float:
-    """``max_i |pi(P_e x~_i) - pi(P_g x~_i)|`` (px) for 3x4 projections ``K [R | t]``: MSPD of one symmetry."""
+@njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
+def proj_sq_dists(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray, out: np.ndarray) -> None:
+    """``out[i] ~ |pi(P_e x~_i) - pi(P_g x~_i)|^2`` (px^2) for 3x4 projections ``K [R | t]``.
+
+    One division per vertex (the two projections over a common denominator), so the loop
+    vectorises; the relative round-off (~1e-13) only matters for picking the worst vertex,
+    whose distance :func:`proj_dist_at` then measures as the definition does.
+    """
     x0, x1, x2 = xT[0], xT[1], xT[2]
     # Matrix entries as locals: numba reloads array elements inside the loop otherwise.
-    a00, a01, a02, a03 = P_e[0, 0], P_e[0, 1], P_e[0, 2], P_e[0, 3]
-    a10, a11, a12, a13 = P_e[1, 0], P_e[1, 1], P_e[1, 2], P_e[1, 3]
-    a20, a21, a22, a23 = P_e[2, 0], P_e[2, 1], P_e[2, 2], P_e[2, 3]
-    b00, b01, b02, b03 = P_g[0, 0], P_g[0, 1], P_g[0, 2], P_g[0, 3]
-    b10, b11, b12, b13 = P_g[1, 0], P_g[1, 1], P_g[1, 2], P_g[1, 3]
-    b20, b21, b22, b23 = P_g[2, 0], P_g[2, 1], P_g[2, 2], P_g[2, 3]
-    worst = 0.0
+    a00, a01, a02, a03, a10, a11, a12, a13, a20, a21, a22, a23 = P_e.ravel()
+    b00, b01, b02, b03, b10, b11, b12, b13, b20, b21, b22, b23 = P_g.ravel()
     for i in range(xT.shape[1]):
         p, q, r = x0[i], x1[i], x2[i]
         we = a20 * p + a21 * q + a22 * r + a23
         wg = b20 * p + b21 * q + b22 * r + b23
-        du = (a00 * p + a01 * q + a02 * r + a03) / we - (b00 * p + b01 * q + b02 * r + b03) / wg
-        dv = (a10 * p + a11 * q + a12 * r + a13) / we - (b10 * p + b11 * q + b12 * r + b13) / wg
-        worst = max(worst, du * du + dv * dv)
-    return math.sqrt(worst)
+        du = (a00 * p + a01 * q + a02 * r + a03) * wg - (b00 * p + b01 * q + b02 * r + b03) * we
+        dv = (a10 * p + a11 * q + a12 * r + a13) * wg - (b10 * p + b11 * q + b12 * r + b13) * we
+        den = we * wg
+        out[i] = (du * du + dv * dv) / (den * den)
+
+
+@njit(cache=True, nogil=True)
+def proj_dist_at(xT: np.ndarray, i: int, P_e: np.ndarray, P_g: np.ndarray) -> float:
+    """``|pi(P_e x~_i) - pi(P_g x~_i)|`` (px) of vertex i: each point projected, then subtracted."""
+    p, q, r = xT[0, i], xT[1, i], xT[2, i]
+    we = P_e[2, 0] * p + P_e[2, 1] * q + P_e[2, 2] * r + P_e[2, 3]
+    wg = P_g[2, 0] * p + P_g[2, 1] * q + P_g[2, 2] * r + P_g[2, 3]
+    du = (P_e[0, 0] * p + P_e[0, 1] * q + P_e[0, 2] * r + P_e[0, 3]) / we \
+        - (P_g[0, 0] * p + P_g[0, 1] * q + P_g[0, 2] * r + P_g[0, 3]) / wg
+    dv = (P_e[1, 0] * p + P_e[1, 1] * q + P_e[1, 2] * r + P_e[1, 3]) / we \
+        - (P_g[1, 0] * p + P_g[1, 1] * q + P_g[1, 2] * r + P_g[1, 3]) / wg
+    return math.sqrt(du * du + dv * dv)
 
 
 @njit(cache=True, nogil=True)
@@ -166,3 +184,55 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
             nearest[n_unsure] = cur
             n_unsure += 1
     return total, unsure[:n_unsure], nearest[:n_unsure]
+
+
+# --------------------------------------------------------------------------- many poses
+# One call for all the poses of one object: the per-call costs of Python (checks, dispatch)
+# are paid once per batch instead of once per pose and metric.
+
+@njit(cache=True, nogil=True)
+def argmax_nonneg(buf: np.ndarray) -> int:
+    """Index of the largest of non-negative doubles (NaN and inf count as largest).
+
+    On their bit patterns as int64, which order like the values when non-negative: an
+    integer max that vectorises, where a float max with its NaN rules does not."""
+    iv = buf.view(np.int64)
+    m = iv[0]
+    for i in range(1, iv.shape[0]):
+        v = iv[i]
+        m = v if v > m else m
+    for i in range(iv.shape[0]):
+        if iv[i] == m:
+            return i
+    return 0
+
+
+@njit(cache=True, nogil=True)
+def add_sums(xT: np.ndarray, D: np.ndarray, d: np.ndarray, out: np.ndarray) -> None:
+    """``out[k] = add_sum(xT, D[k], d[k])`` for every pose k."""
+    for k in range(D.shape[0]):
+        out[k] = add_sum(xT, D[k], d[k])
+
+
+@njit(cache=True, nogil=True)
+def mssd_many(xT: np.ndarray, D: np.ndarray, d: np.ndarray, buf: np.ndarray,
+              out: np.ndarray) -> None:
+    """``out[k] = min_s max_i |D[k, s] x_i + d[k, s]|``: MSSD of pose k over S symmetries."""
+    for k in range(D.shape[0]):
+        best = np.inf
+        for s in range(D.shape[1]):
+            sq_dists(xT, D[k, s], d[k, s], buf)
+            best = min(best, buf[argmax_nonneg(buf)])
+        out[k] = math.sqrt(best)
+
+
+@njit(cache=True, nogil=True)
+def mspd_many(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray, buf: np.ndarray,
+              out: np.ndarray) -> None:
+    """``out[k] = min_s max_i |pi(P_e[k] x~_i) - pi(P_g[k, s] x~_i)|``: MSPD of pose k."""
+    for k in range(P_e.shape[0]):
+        best = np.inf
+        for s in range(P_g.shape[1]):
+            proj_sq_dists(xT, P_e[k], P_g[k, s], buf)
+            best = min(best, proj_dist_at(xT, argmax_nonneg(buf), P_e[k], P_g[k, s]))
+        out[k] = best

@@ -50,8 +50,9 @@ _CHUNK_ELEMENTS = 1 << 20
 
 def _finite(a: ArrayLike, shape: tuple[int | None, ...], name: str) -> Array:
     """``a`` as a float array of the given shape (None = any length), finite, else InputError."""
-    if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == shape \
-            and math.isfinite(a.sum()):
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == len(shape) \
+            and all(w is None or s == w for s, w in zip(a.shape, shape)) \
+            and (a.size == 0 or math.isfinite(a.sum())):
         return a  # the common case, in a few microseconds (every pose of every metric)
     try:
         arr = np.asarray(a, dtype=float)
@@ -504,8 +505,11 @@ def mssd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
     x = m.x
     A, c = R_g @ Rs, ts @ R_g.T + t_g  # the GT pose under each symmetry: x -> A_s x + c_s
 
+    out = np.empty(len(x))
+
     def direct(s: int) -> float:  # the definition, one compiled pass over the vertices
-        return kernels.max_dist(m.xT, R_e - A[s], t_e - c[s])
+        kernels.sq_dists(m.xT, R_e - A[s], t_e - c[s], out)
+        return math.sqrt(out[kernels.argmax_nonneg(out)])
 
     if len(Rs) <= _DIRECT_SYMMETRIES:
         return min(direct(s) for s in range(len(Rs)))
@@ -572,8 +576,11 @@ def mspd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
     M = K @ np.concatenate([A, c[:, :, None]], axis=2)
     P_e = K @ np.concatenate([R_e, t_e[:, None]], axis=1)
 
-    def direct(s: int) -> float:  # the definition, one compiled pass over the vertices
-        return kernels.max_proj_dist(m.xT, P_e, M[s])
+    out = np.empty(len(x))
+
+    def direct(s: int) -> float:  # one compiled pass finds the worst vertex, measured exactly
+        kernels.proj_sq_dists(m.xT, P_e, M[s], out)
+        return kernels.proj_dist_at(m.xT, kernels.argmax_nonneg(out), P_e, M[s])
 
     if len(Rs) <= _DIRECT_SYMMETRIES:
         return min(direct(s) for s in range(len(Rs)))
@@ -584,6 +591,69 @@ def mspd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
     if len(cand) == 0:  # every symmetry puts a vertex at depth 0: the error is undefined
         raise InputError("MSPD is undefined: the GT pose puts model points in the camera plane")
     return min(direct(s) for s in cand)
+
+
+# --------------------------------------------------------------------------- many poses
+
+def surface_errors(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
+                   pts: ArrayLike | ModelPoints, info: Any, K: ArrayLike,
+                   syms: Symmetries | None = None,
+                   keys: tuple[str, ...] = ("add_s_mm", "mssd_mm", "mspd_px")) -> dict[str, Array]:
+    """ADD(-S), MSSD and MSPD (or those in ``keys``) of P poses of one object at once: (P, 3, 3)
+    rotations, (P, 3) translations, K (3, 3) or one per pose (P, 3, 3); arrays (P,) keyed as
+    in the table.
+
+    The same values as the one-pose functions, with the checks done once for the batch and,
+    up to 16 symmetries, every pose in one compiled call per metric (what a whole submission
+    needs: the per-call costs would otherwise dominate a small model's metrics).
+    """
+    m = model_points(pts)
+    R_e, t_e = _finite(R_est, (None, 3, 3), "R_est"), _finite(t_est, (None, 3), "t_est")
+    R_g, t_g = _finite(R_gt, (None, 3, 3), "R_gt"), _finite(t_gt, (None, 3), "t_gt")
+    n = len(R_e)
+    if not (len(t_e) == len(R_g) == len(t_g) == n):
+        raise InputError(f"pose arrays disagree in length: {len(R_e)}, {len(t_e)}, {len(R_g)}, "
+                         f"{len(t_g)}")
+    if np.shape(K) == (3, 3):
+        Ks = np.broadcast_to(_camera(K), (n, 3, 3))
+    else:
+        Ks = _finite(K, (None, 3, 3), "camera matrices K")
+        if len(Ks) != n:
+            raise InputError(f"{len(Ks)} camera matrices for {n} poses")
+        for k in Ks:
+            _camera(k)
+    Rs, ts = _syms(syms if syms is not None else symmetry_transformations(info))
+    out: dict[str, Array] = {}
+    if "add_s_mm" in keys and is_symmetric(info):
+        out["add_s_mm"] = np.array([adi(R_e[k], t_e[k], R_g[k], t_g[k], m) for k in range(n)])
+    elif "add_s_mm" in keys:
+        out["add_s_mm"] = np.empty(n)
+        kernels.add_sums(m.xT, np.ascontiguousarray(R_e - R_g), np.ascontiguousarray(t_e - t_g),
+                         out["add_s_mm"])
+        out["add_s_mm"] /= len(m)
+    if len(Rs) > _DIRECT_SYMMETRIES or n == 0:  # the branch and bound, pose by pose
+        if "mssd_mm" in keys:
+            out["mssd_mm"] = np.array([mssd(R_e[k], t_e[k], R_g[k], t_g[k], m, (Rs, ts))
+                                       for k in range(n)])
+        if "mspd_px" in keys:
+            out["mspd_px"] = np.array([mspd(R_e[k], t_e[k], R_g[k], t_g[k], m, (Rs, ts), Ks[k])
+                                       for k in range(n)])
+        return out
+    A = np.einsum("pij,sjk->psik", R_g, Rs)  # GT pose k under symmetry s: A x + c
+    c = np.einsum("pij,sj->psi", R_g, ts) + t_g[:, None, :]
+    if "mssd_mm" in keys:
+        h = m.hull
+        out["mssd_mm"] = np.empty(n)
+        kernels.mssd_many(h.xT, np.ascontiguousarray(R_e[:, None] - A),
+                          np.ascontiguousarray(t_e[:, None] - c), np.empty(len(h)),
+                          out["mssd_mm"])
+    if "mspd_px" in keys:
+        P_e = np.ascontiguousarray(Ks @ np.concatenate([R_e, t_e[:, :, None]], axis=2))
+        P_g = np.ascontiguousarray(np.einsum("pij,psjk->psik", Ks,
+                                             np.concatenate([A, c[..., None]], axis=3)))
+        out["mspd_px"] = np.empty(n)
+        kernels.mspd_many(m.xT, P_e, P_g, np.empty(len(m)), out["mspd_px"])
+    return out
 
 
 # --------------------------------------------------------------------------- all at once

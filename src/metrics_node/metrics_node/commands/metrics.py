@@ -39,7 +39,10 @@ def _fmt(v: float) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from metrics_node.pose_error import pose_errors
+    import numpy as np
+
+    from metrics_node.pose_error import (pose_errors, rotation_error_deg, surface_errors,
+                                         translation_error_mm, translation_error_view_mm)
     from metrics_node.symmetry import symmetry_transformations
     from pose_estimate_bridge.bop import BopDataset
     from pose_estimate_bridge.errors import InputError
@@ -53,24 +56,47 @@ def run(args: argparse.Namespace) -> int:
                                        ortho_tol=args.ortho_tol)
     report = match_estimates(dataset, estimates, min_visib=args.min_visib)
 
+    # All matches of one object at once (pose_error.surface_errors): the same values as one
+    # at a time, without paying the per-call costs for every instance.
+    by_obj: dict[int, list[int]] = {}
+    for i, m in enumerate(report.matches):
+        by_obj.setdefault(m.gt.obj_id, []).append(i)
+    errors: list[dict[str, float]] = [{} for _ in report.matches]
+    for obj_id, idx in by_obj.items():
+        info = dataset.models_info[obj_id]
+        pts, syms = dataset.model_points(obj_id), symmetry_transformations(info)
+        group = [report.matches[i] for i in idx]
+        try:
+            cams = np.stack([dataset.camera(m.gt.scene_id, m.gt.im_id).K for m in group])
+            surface = surface_errors(np.stack([m.estimate.R for m in group]),
+                                     np.stack([m.estimate.t_mm for m in group]),
+                                     np.stack([m.gt.R for m in group]),
+                                     np.stack([m.gt.t_mm for m in group]), pts, info, cams, syms)
+        except InputError:
+            surface = None  # found again below, one instance at a time, with its row
+        for k, (i, m) in enumerate(zip(idx, group)):
+            est, gt = m.estimate, m.gt
+            try:
+                if surface is None:
+                    errors[i] = pose_errors(est.R, est.t_mm, gt.R, gt.t_mm, info, pts,
+                                            dataset.camera(gt.scene_id, gt.im_id).K, syms)
+                else:
+                    errors[i] = {"re_deg": rotation_error_deg(est.R, gt.R, info),
+                                 "te_mm": translation_error_mm(est.t_mm, gt.t_mm),
+                                 "te_view_mm": translation_error_view_mm(est.t_mm, gt.t_mm),
+                                 **{key: float(v[k]) for key, v in surface.items()}}
+            except InputError as exc:
+                raise InputError(f"scene {gt.scene_id} image {gt.im_id} object {gt.obj_id}: "
+                                 f"{exc}", source=args.results, line=est.line) from None
+
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_name(args.out.name + ".part")  # no half-written output on error
     with tmp.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(OUTPUT_COLUMNS)
-        for m in report.matches:
-            est, gt = m.estimate, m.gt
-            info = dataset.models_info[gt.obj_id]
-            try:
-                errs = pose_errors(est.R, est.t_mm, gt.R, gt.t_mm, info,
-                                   dataset.model_points(gt.obj_id),
-                                   dataset.camera(gt.scene_id, gt.im_id).K,
-                                   symmetry_transformations(info))
-            except InputError as exc:
-                tmp.unlink(missing_ok=True)
-                raise InputError(f"scene {gt.scene_id} image {gt.im_id} object {gt.obj_id}: "
-                                 f"{exc}", source=args.results, line=est.line) from None
-            w.writerow([gt.scene_id, gt.im_id, gt.obj_id, gt.gt_id, _fmt(est.score)]
+        for m, errs in zip(report.matches, errors):
+            gt = m.gt
+            w.writerow([gt.scene_id, gt.im_id, gt.obj_id, gt.gt_id, _fmt(m.estimate.score)]
                        + [_fmt(errs[k]) for k in OUTPUT_COLUMNS[5:]])
     tmp.replace(args.out)
 
