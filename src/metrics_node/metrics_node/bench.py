@@ -7,7 +7,8 @@ estimate-posed points each call), on the same poses, whose values must agree to 
 
 Models: a capped cylinder of 20 000 vertices with a continuous symmetry about its axis and
 an end-for-end flip (315 x 2 = 630 symmetry transforms), and with ``--dataset DIR`` every
-model of a BOP dataset (or ``--obj-id``) with its own symmetries. GT rotations are skewed by
+model of a BOP dataset (``--models DIR``: of a BOP models folder; or ``--obj-id``) with its
+own symmetries. GT rotations are skewed by
 ``--gt-skew`` (a real annotation's non-orthonormality, LM-O's is ~1e-2). Poses at two error
 levels; the table shows medians per pose and the speed-up, measured in this run: one call
 per pose, and (rows "x210") a batch of 210 poses (those of a level, ten times) in one call per metric
@@ -163,6 +164,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--gt-skew", type=float, default=5e-3,
                    help="GT rotation times (I + E), |E_ij| <= this (0: an exact rotation)")
     p.add_argument("--dataset", type=Path, help="also every model of this BOP dataset")
+    p.add_argument("--models", type=Path,
+                   help="also every model of a BOP models folder (obj_*.ply + models_info.json)")
     p.add_argument("--obj-id", type=int, nargs="*", help="only these objects of --dataset")
     p.add_argument("--results", type=Path, help="time `metrics` on this submission (--dataset)")
     p.add_argument("--no-cylinder", action="store_true", help="skip the synthetic cylinder")
@@ -189,6 +192,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                                ds.models_info[obj], K, args, rng)
         if args.results is not None:
             _bench_submission(args.dataset, args.results)
+    if args.models is not None:
+        from pose_estimate_bridge.bop import load_model_vertices, load_models_info
+
+        infos = load_models_info(args.models / "models_info.json")
+        for obj in args.obj_id or sorted(infos):
+            ok &= _bench_model(f"{args.models.name} object {obj}",
+                               load_model_vertices(args.models / f"obj_{obj:06d}.ply"),
+                               infos[obj], K_YCBV, args, rng)
     print("\nvalues: ours == reference to 1e-9 relative on every pose" if ok
           else "\nvalues DIFFER from the reference (see max rel diff)")
     return 0 if ok else 1
