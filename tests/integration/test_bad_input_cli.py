@@ -113,3 +113,19 @@ def test_run_bad_results_stops_with_the_bridge_error(case, tmp_path):
     assert lines[i + 1] == (f"grasp_eval_bridge: error: {case['bad']}:3: "
                             "t contains NaN or infinity (nan)")
     assert f"run directory: {tmp_path / 'b'}" in p.stderr
+
+
+def test_run_that_cannot_simulate_says_so_before_starting(case, tmp_path):
+    # Object 1 of YCB-V (master chef can) has no physical parameters and no reference grasp.
+    R = " ".join(["1", "0", "0", "0", "1", "0", "0", "0", "1"])
+    results = tmp_path / "can_ycbv-test.csv"
+    results.write_text(f"{HEAD}\n48,1,{case['obj']},0.9,{R},0 0 800,0.1\n48,1,1,0.9,{R},0 0 800,0.1\n")
+    p = _ge("run", "--dataset", str(case["dataset"]), "--results", str(results),
+            "--bag", "nosim", "--bags-dir", str(tmp_path), "--quiet", "--gripper", "parallel")
+    assert p.returncode == 2, p.stderr
+    line = _one_error_line(p.stderr)
+    assert line == ("grasp-eval run: error: cannot simulate dataset 'ycbv' (parameter set 'ycbv'): "
+                    "object 1 has no physical parameters (objects/ycbv.yaml); object 1 has no "
+                    "reference grasp for the parallel gripper (reference_grasps/ycbv.yaml); add "
+                    "them there in mujoco_grasp_sim/ or leave those objects out of the inputs")
+    assert not (tmp_path / "nosim").exists()  # nothing was started

@@ -146,6 +146,12 @@ def run(args: argparse.Namespace) -> int:
             raise InputError("results file not found", source=r)
     if args.live:
         return run_live(args, grippers)[0]
+    from mujoco_grasp_sim.readiness import check_can_simulate
+    from pose_estimate_bridge.results import results_obj_ids
+
+    # Before anything starts: every object the inputs name must be one the simulator can run.
+    check_can_simulate(args.dataset.resolve().name,
+                       set().union(*(results_obj_ids(r) for r in args.results)), grippers)
     bridge = {"dataset": str(args.dataset.resolve()),
               "results": [str(r.resolve()) for r in args.results],
               "min_visib": args.min_visib, "on_bad_row": args.on_bad_row,
@@ -164,7 +170,10 @@ def run_live(args: argparse.Namespace, grippers: list[str], extra_procs: list[Pr
 
     if not args.estimate_topic:
         raise InputError("give at least one --estimate-topic TOPIC=OBJ_ID", source="--live")
-    parse_estimate_topics(args.estimate_topic, BopDataset(args.dataset))  # clear errors up front
+    from mujoco_grasp_sim.readiness import check_can_simulate
+
+    wanted = parse_estimate_topics(args.estimate_topic, BopDataset(args.dataset))  # errors up front
+    check_can_simulate(args.dataset.resolve().name, [obj for _, obj in wanted], grippers)
     bridge = {"dataset": str(args.dataset.resolve()), "estimate_topics": list(args.estimate_topic),
               "fps": float(args.fps), "estimator": args.estimator, "min_visib": float(args.min_visib),
               "frames": args.frames, "max_frames": int(args.max_frames),

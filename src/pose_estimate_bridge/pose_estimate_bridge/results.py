@@ -267,3 +267,21 @@ def estimator_name_from_path(path: Path | str) -> str:
     stem = Path(path).stem
     m = _BOP_NAME.match(stem)
     return m.group(1) if m else stem
+
+
+def results_obj_ids(path: Path | str) -> set[int]:
+    """The object ids a results file names (its third column), in one light pass.
+
+    For checks before a run starts (can every object be simulated?); rows that do not parse
+    are left to :func:`iter_bop_results`, which reports them with their line.
+    """
+    ids: set[int] = set()
+    try:
+        with open(path, "rb") as f:
+            for line in f:
+                fields = line.split(b",", 3)
+                if len(fields) == 4 and fields[2].strip().isdigit():
+                    ids.add(int(fields[2]))
+    except OSError as exc:
+        raise InputError(f"cannot open results file: {exc.strerror or exc}", source=path) from None
+    return ids

@@ -1,0 +1,45 @@
+"""The up-front check of a run: can the simulator run these objects of this dataset?"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from mujoco_grasp_sim.readiness import check_can_simulate
+from pose_estimate_bridge.errors import InputError
+from pose_estimate_bridge.results import results_obj_ids
+
+
+def test_the_study_objects_of_ycbv_can_be_simulated_with_both_grippers() -> None:
+    assert check_can_simulate("ycbv", [2, 3, 4, 5, 8, 9, 12], ["parallel", "underactuated"]) == "ycbv"
+    assert check_can_simulate("ycbv_demo", [2], ["parallel"]) == "ycbv"  # a copy's name
+
+
+def test_a_dataset_without_parameters_is_named_with_how_to_add_it() -> None:
+    with pytest.raises(InputError, match=r"cannot simulate dataset 'lmo': no simulator parameters "
+                                         r"for dataset 'lmo' \(known: ycbv\); to add it, write "
+                                         r"objects/<name>.yaml and reference_grasps/<name>.yaml"):
+        check_can_simulate("lmo", [1], ["parallel"])
+
+
+def test_objects_without_parameters_or_grasps_are_listed() -> None:
+    with pytest.raises(InputError) as err:
+        check_can_simulate("ycbv", [1, 2, 21], ["underactuated"])
+    msg = str(err.value)
+    assert "objects 1, 21 have no physical parameters (objects/ycbv.yaml)" in msg
+    assert "objects 1, 21 have no reference grasp for the underactuated gripper" in msg
+    assert " 2," not in msg and "object 2 " not in msg
+
+
+def test_an_unknown_gripper_is_refused_first() -> None:
+    with pytest.raises(InputError, match="gripper"):
+        check_can_simulate("ycbv", [2], ["suction"])
+
+
+def test_results_obj_ids_reads_the_third_column(tmp_path: Path) -> None:
+    p = tmp_path / "r.csv"
+    p.write_text("scene_id,im_id,obj_id,score,R,t,time\n48,1,5,0.9,x,y,1\n48,2,12,0.1,x,y,1\n"
+                 "garbage\n48,3,5,0.2,x,y,1\n")
+    assert results_obj_ids(p) == {5, 12}
+    with pytest.raises(InputError, match="cannot open results file"):
+        results_obj_ids(tmp_path / "missing.csv")
