@@ -91,6 +91,8 @@ class BurstPublisher:
                                  QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
                                             history=HistoryPolicy.KEEP_LAST))
         self.pubs: dict[str, Any] = {}
+        self._held: list[Any] = []  # CameraInfo not answered yet (readers still matching)
+        node.create_timer(0.02, self._release)
         self.kinds: Counter[str] = Counter()
         self.published = 0
         self.retries = 0
@@ -110,6 +112,20 @@ class BurstPublisher:
         return self.schedule.finished
 
     def _on_camera_info(self, info: Any) -> None:
+        # Frames that come before every reader of the burst topics (the bridge, the recorder,
+        # which subscribes once it sees a publisher) has matched wait for them: a burst sent
+        # earlier would miss the bag, by a race the test must not run.
+        self._held.append(info)
+        self._release()
+
+    def _release(self) -> None:
+        if self._held and self.pubs and all(p.get_subscription_count() >= self.args.wait_readers
+                                            for p in self.pubs.values()):
+            held, self._held = self._held, []
+            for info in held:
+                self._on_frame(info)
+
+    def _on_frame(self, info: Any) -> None:
         from pose_estimate_bridge.live import stamp_ns
 
         stamp = stamp_ns(info.header.stamp.sec, info.header.stamp.nanosec)
@@ -225,6 +241,9 @@ def burst_publisher_main(argv: list[str] | None = None) -> int:
                     help="KEEP_LAST depth of the publishers (default 0: KEEP_ALL)")
     ap.add_argument("--idle-exit-s", type=float, default=20.0,
                     help="give up when no CameraInfo came for this long (default 20)")
+    ap.add_argument("--wait-readers", type=int, default=2,
+                    help="readers each burst topic needs before the burst starts (default 2: "
+                         "the bridge and the recorder)")
     ap.add_argument("--out", type=Path, required=True, help="JSON of what was published")
     args = ap.parse_args(argv)
 

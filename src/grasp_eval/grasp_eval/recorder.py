@@ -22,6 +22,7 @@ import json
 import signal
 import sys
 import time
+from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -254,18 +255,25 @@ class Recorder:
         return stats
 
 
-def drain(executor: Any, bag: BagWriter, quiet_s: float = 0.2, limit_s: float = 3.0) -> None:
-    """Handle what is still queued (messages acknowledged by DDS but not yet written):
-    spin until no message arrived for `quiet_s`, at most `limit_s`."""
+def drain(executor: Any, bag: BagWriter, quiet_s: float = 0.2, limit_s: float = 30.0) -> None:
+    """Handle what is still queued (messages acknowledged by DDS but not yet written).
+
+    Spins until the queues are empty: no message for ``quiet_s``, or a backlog gone (3 of
+    the last 10 spins found nothing, as between the messages of a topic that goes on
+    publishing); at most ``limit_s``. Not a fixed time: on a busy machine a burst of
+    thousands of messages can take the recorder several seconds to write.
+    """
     end = time.monotonic() + limit_s
-    last_total, last_change = -1, time.monotonic()
+    last_total, last_change = sum(bag.counts.values()), time.monotonic()
+    recent: deque[bool] = deque(maxlen=10)  # did each of the last spins find a message?
     while time.monotonic() < end:
         executor.spin_once(timeout_sec=0.02)
         total = sum(bag.counts.values())
         now = time.monotonic()
+        recent.append(total != last_total)
         if total != last_total:
             last_total, last_change = total, now
-        elif now - last_change >= quiet_s:
+        if now - last_change >= quiet_s or recent.count(False) >= 3:
             return
 
 
