@@ -20,10 +20,14 @@ built lazily), then per pose
 - ADI finds each GT-posed vertex's nearest estimate-posed vertex by walking a Delaunay graph
   of the model built once per model (exact, see ``kernels.adi_sum``), not by building a
   KD-tree per pose;
-- MSSD and MSPD are ``min_s max_x e_s(x)`` over up to ``315 x (1 + K)`` symmetries: an exact
-  branch and bound bounds every symmetry from a few hundred extreme vertices, evaluates the
-  few that can still win on all vertices with matrix products (one number per (vertex,
-  symmetry) pair, a chunk of symmetries at a time), and re-measures the candidates directly.
+- MSSD and MSPD are ``min_s max_x e_s(x)`` over up to ``315 x (1 + K)`` symmetries. MSSD's
+  per-vertex error is convex, so only the hull's vertices count. Up to 16 symmetries each is
+  one compiled pass; beyond, an exact branch and bound bounds every symmetry from a few
+  hundred extreme vertices, evaluates the few that can still win on all vertices with
+  matrix products (one number per (vertex, symmetry) pair, a chunk of symmetries at a time),
+  and re-measures those candidates directly.
+:func:`surface_errors` does ADD(-S), MSSD and MSPD for many poses of one object in one call
+each, which is how ``metrics`` evaluates a submission.
 """
 from __future__ import annotations
 
