@@ -76,5 +76,9 @@ def test_validate_grasps_zero_error(dataset_dir, capsys) -> None:
     args = parse(validate_grasps, ["--dataset", str(dataset_dir), "--no-margins",
                                    "--gripper", "parallel"])
     assert validate_grasps.run(args) == 0
-    out = capsys.readouterr().out
-    assert out.count(" ok ") == 7
+    captured = capsys.readouterr()
+    assert captured.out.count(" ok ") == 7
+    # Each line as it is done, with the count so far (a long run with margins shows progress).
+    assert [line.split("(")[-1].split(",")[0] for line in captured.out.splitlines()] == \
+        [f"{k}/7" for k in range(1, 8)]
+    assert "validate-grasps: 7 reference grasps, 1 job(s)" in captured.err

@@ -4,14 +4,17 @@ Prints, per (object, gripper), the outcome at zero error and its margins: the la
 offset of the planned hand along each hand axis (x, y, z; both signs) and turn about each
 axis (through the grasp centre) that still succeeds, found by bounded bisection.
 Hand axes: z is the approach direction, y the finger closing axis, x = y cross z.
+Each result is printed as soon as it is known, with how many are done and the time so far.
 Exit 1 if any reference grasp fails at zero error.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import multiprocessing as mp
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +52,20 @@ def _check(task: tuple[str, str, int, bool, float, float, int]) -> dict[str, Any
     return result
 
 
+def _line(r: dict[str, Any]) -> str:
+    """One result: outcome at zero error and, when measured, the margins."""
+    status = "ok  " if r["success"] else f"FAIL ({r['fail_stage']})"
+    line = f"{r['gripper']:13s} obj {r['obj_id']:3d}  {status}  dev {r['final_dev_mm']:5.1f} mm"
+    if "margins" in r:
+        m = r["margins"]
+        off = " ".join(f"{a}:-{1000 * m[f'offset_-{a}_m']:.0f}/+{1000 * m[f'offset_+{a}_m']:.0f}"
+                       for a in "xyz")
+        turn = " ".join(f"{a}:-{np.degrees(m[f'turn_-{a}_rad']):.0f}/+{np.degrees(m[f'turn_+{a}_rad']):.0f}"
+                        for a in "xyz")
+        line += f"  offset mm [{off}]  turn deg [{turn}]"
+    return line
+
+
 def run(args: argparse.Namespace) -> int:
     from pose_estimate_bridge.bop import BopDataset
 
@@ -71,24 +88,21 @@ def run(args: argparse.Namespace) -> int:
              for (o, g) in sorted(refs, key=lambda k: (k[1], k[0])) if o in objs]
     if not tasks:
         raise InputError(f"no reference grasps for the objects of {args.dataset}")
-    if args.jobs > 1:
-        with mp.get_context("spawn").Pool(args.jobs) as pool:
-            results = pool.map(_check, tasks, chunksize=1)
-    else:
-        results = [_check(t) for t in tasks]
-    failed = 0
-    for r in results:
-        status = "ok  " if r["success"] else f"FAIL ({r['fail_stage']})"
-        line = f"{r['gripper']:13s} obj {r['obj_id']:3d}  {status}  dev {r['final_dev_mm']:5.1f} mm"
-        if "margins" in r:
-            m = r["margins"]
-            off = " ".join(f"{a}:-{1000 * m[f'offset_-{a}_m']:.0f}/+{1000 * m[f'offset_+{a}_m']:.0f}"
-                           for a in "xyz")
-            turn = " ".join(f"{a}:-{np.degrees(m[f'turn_-{a}_rad']):.0f}/+{np.degrees(m[f'turn_+{a}_rad']):.0f}"
-                            for a in "xyz")
-            line += f"  offset mm [{off}]  turn deg [{turn}]"
-        print(line)
-        failed += not r["success"]
+    print(f"validate-grasps: {len(tasks)} reference grasps"
+          + ("" if args.no_margins else ", each with its 12 margins (bisection)")
+          + f", {args.jobs} job(s)", file=sys.stderr, flush=True)
+    t0 = time.monotonic()
+    results, failed = [], 0
+    with contextlib.ExitStack() as stack:
+        if args.jobs > 1:
+            pool = stack.enter_context(mp.get_context("spawn").Pool(args.jobs))
+            done = pool.imap(_check, tasks, chunksize=1)  # in order, each as soon as it is done
+        else:
+            done = map(_check, tasks)
+        for k, r in enumerate(done, 1):
+            results.append(r)
+            print(_line(r) + f"  ({k}/{len(tasks)}, {time.monotonic() - t0:.0f} s)", flush=True)
+            failed += not r["success"]
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     if failed:
