@@ -508,15 +508,8 @@ def mssd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
     R_g, t_g = _rot(R_gt, "R_gt"), _vec(t_gt, "t_gt")
     x = m.x
     A, c = R_g @ Rs, ts @ R_g.T + t_g  # the GT pose under each symmetry: x -> A_s x + c_s
-
-    out = np.empty(len(x))
-
-    def direct(s: int) -> float:  # the definition, one compiled pass over the vertices
-        kernels.sq_dists(m.xT, R_e - A[s], t_e - c[s], out)
-        return math.sqrt(out[kernels.argmax_nonneg(out)])
-
     if len(Rs) <= _DIRECT_SYMMETRIES:
-        return min(direct(s) for s in range(len(Rs)))
+        return _mssd_direct(m, R_e, t_e, A, c)
     # Both sides shifted by -t_gt (distances unchanged) so the expansion works with
     # model-sized numbers: P = R_e x + t_e - t_g against A_s x + (c_s - t_g).
     P = x @ R_e.T + (t_e - t_g)
@@ -524,7 +517,16 @@ def mssd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
     scale = (np.abs(P).max() + 2.0 * m.extent + np.abs(c0).max()) ** 2
     cand = _candidate_symmetries(lambda rows, s: _max_sq_dist(*rows, A[s], c0[s]),
                                  _sq_dist_rows(P, x), len(Rs), m.probe, scale)
-    return min(direct(s) for s in cand)
+    return _mssd_direct(m, R_e, t_e, A[cand], c[cand])
+
+
+def _mssd_direct(m: ModelPoints, R_e: Array, t_e: Array, A: Array, c: Array) -> float:
+    """``min_s max_x |R_e x + t_e - (A_s x + c_s)|`` over the given maps, as defined: one
+    compiled pass per map (the same kernel as for a batch of poses)."""
+    out = np.empty(1)
+    kernels.mssd_many(m.xT, np.ascontiguousarray((R_e - A)[None]),
+                      np.ascontiguousarray((t_e - c)[None]), np.empty(len(m)), out)
+    return float(out[0])
 
 
 def _camera(K: ArrayLike) -> Array:
@@ -579,22 +581,24 @@ def mspd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
     A, c = R_g @ Rs, ts @ R_g.T + t_g
     M = K @ np.concatenate([A, c[:, :, None]], axis=2)
     P_e = K @ np.concatenate([R_e, t_e[:, None]], axis=1)
-
-    out = np.empty(len(x))
-
-    def direct(s: int) -> float:  # one compiled pass finds the worst vertex, measured exactly
-        kernels.proj_sq_dists(m.xT, P_e, M[s], out)
-        return kernels.proj_dist_at(m.xT, kernels.argmax_nonneg(out), P_e, M[s])
-
     if len(Rs) <= _DIRECT_SYMMETRIES:
-        return min(direct(s) for s in range(len(Rs)))
+        return _mspd_direct(m, P_e, M)
     uv_est = _project(K, x @ R_e.T + t_e)
     cand = _candidate_symmetries(lambda rows, s: _max_sq_proj_dist(*rows, M[s]),
                                  _proj_rows(uv_est, x), len(M), m.probe,
                                  float(np.abs(uv_est).max()) ** 2)
     if len(cand) == 0:  # every symmetry puts a vertex at depth 0: the error is undefined
         raise InputError("MSPD is undefined: the GT pose puts model points in the camera plane")
-    return min(direct(s) for s in cand)
+    return _mspd_direct(m, P_e, M[cand])
+
+
+def _mspd_direct(m: ModelPoints, P_e: Array, M: Array) -> float:
+    """``min_s max_x |pi(P_e x~) - pi(M_s x~)|`` over the given 3x4 projections, as defined
+    (the worst vertex found in one compiled pass, then measured by projecting)."""
+    out = np.empty(1)
+    kernels.mspd_many(m.xT, np.ascontiguousarray(P_e[None]), np.ascontiguousarray(M[None]),
+                      np.empty(len(m)), out)
+    return float(out[0])
 
 
 # --------------------------------------------------------------------------- many poses
