@@ -34,7 +34,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from pose_estimate_bridge.errors import InputError
-from pose_estimate_bridge.se3 import make_T, rigid, rotation_angle
+from pose_estimate_bridge.se3 import make_T, rotation_angle
 
 from . import config as cfg
 from .config import GRIPPERS
@@ -466,10 +466,10 @@ def param_set_name(name: str | None) -> str:
 
 
 def check_pose(T: Any, what: str) -> np.ndarray:
-    """A finite 4x4 transform as a rigid one, else InputError.
+    """A finite 4x4 transform whose rotation part is a rotation up to 2e-2, else InputError.
 
-    The rotation may be off orthonormal by up to 2e-2, as real GT annotations are (LM-O 9.6e-3,
-    the dataset reader's limit too); the trial uses its nearest rotation (``se3.rigid``).
+    Real GT annotations are off orthonormal by that much (LM-O 9.6e-3; the dataset reader's
+    limit too); the plan takes the nearest rotation (``plan.delta_world``, ``se3.rigid``).
     """
     try:
         T = np.asarray(T, dtype=float)
@@ -482,4 +482,4 @@ def check_pose(T: Any, what: str) -> np.ndarray:
     if dev > 2e-2 or np.linalg.det(R) < 0:
         raise InputError(f"{what}: the rotation part is not a rotation matrix "
                          f"(max |R R^T - I| = {dev:.3g}, det = {np.linalg.det(R):.3f})")
-    return rigid(T)
+    return T
