@@ -140,7 +140,14 @@ def run_node(make_node: Callable[[], object], name: str, argv: list[str] | None 
     executor.add_node(node)
     try:
         while rclpy.ok() and not done(node):
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except Exception:  # noqa: BLE001 - see below
+                # A signal's shutdown landing between the ok() check and the wait set makes
+                # rclpy raise RCLError ("context is not valid"): that is the shutdown, too.
+                if rclpy.ok():
+                    raise
+                raise ExternalShutdownException() from None
         if rclpy.ok() and on_done is not None:
             on_done(node)
         return 0 if rclpy.ok() else 130
