@@ -56,3 +56,26 @@ def test_objects_without_a_proxy_model_are_refused(tmp_path) -> None:
         write_bop_inputs(rows + bad, tmp_path)
     with pytest.raises(InputError, match="no published pose pairs of dataset 'lmo'"):
         write_bop_inputs(rows, tmp_path, dataset="lmo")
+
+
+def test_lmo_pose_pairs_with_a_models_folder(tmp_path) -> None:
+    from pose_estimate_bridge.demo_dataset import write_proxy_models
+    from pose_estimate_bridge.published_bop import LMO_K
+
+    models = tmp_path / "some_models"
+    write_proxy_models(models)  # any BOP models folder holding the objects will do
+    rows = [TrialRow(**{**r.__dict__, "dataset": "lmo"}) for r in _rows(np.random.default_rng(2))]
+    with pytest.raises(InputError, match="have no proxy model.*--models"):
+        write_bop_inputs(rows, tmp_path / "out", dataset="lmo")
+    root, results = write_bop_inputs(rows, tmp_path / "out", dataset="lmo", models=models)
+    assert root.name == "lmo" and [p.name for p in results] == ["gdrnpp_lmo-test.csv",
+                                                                "zebrapose_lmo-test.csv"]
+    assert sorted(p.name for p in (root / "models").iterdir()) == [
+        "models_info.json", "obj_000002.ply", "obj_000005.ply", "obj_000012.ply"]
+    ds = BopDataset(root)
+    pairs, _ = pose_pairs_from_results(ds, results, min_visib=0.5)
+    assert len(pairs) == 23
+    np.testing.assert_allclose(ds.camera(49, 1).K, LMO_K)
+    (models / "obj_000012.ply").unlink()
+    with pytest.raises(InputError, match=r"some_models: objects \[12\] .* no mesh"):
+        write_bop_inputs(rows, tmp_path / "out2", dataset="lmo", models=models)

@@ -16,10 +16,10 @@ def test_the_study_objects_of_ycbv_can_be_simulated_with_both_grippers() -> None
 
 
 def test_a_dataset_without_parameters_is_named_with_how_to_add_it() -> None:
-    with pytest.raises(InputError, match=r"cannot simulate dataset 'lmo': no simulator parameters "
-                                         r"for dataset 'lmo' \(known: ycbv\); to add it, write "
-                                         r"objects/<name>.yaml and reference_grasps/<name>.yaml"):
-        check_can_simulate("lmo", [1], ["parallel"])
+    with pytest.raises(InputError, match=r"cannot simulate dataset 'tless': no simulator parameters "
+                                         r"for dataset 'tless' \(known: lmo, ycbv\); to add it, "
+                                         r"write objects/<name>.yaml and reference_grasps/<name>.yaml"):
+        check_can_simulate("tless", [1], ["parallel"])
 
 
 def test_objects_without_parameters_or_grasps_are_listed() -> None:

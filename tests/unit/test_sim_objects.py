@@ -89,3 +89,38 @@ def test_ycbv_parameters() -> None:
         object_params("ycbv", 99)
     with pytest.raises(InputError, match="dataset 'nope'"):
         object_params("nope", 2)
+
+
+def dented_box_mm(depth: float) -> trimesh.Trimesh:
+    """A 50 x 90 x 170 mm box whose +x face is pushed in by ``depth`` mm at its centre (a
+    scanned box's dent): non-convex, its hull farther than ``depth`` - a little from it."""
+    box = trimesh.creation.box([50, 90, 170])
+    box = box.subdivide().subdivide().subdivide()
+    v = np.array(box.vertices)
+    on_face = np.isclose(v[:, 0], 25.0)
+    r = np.hypot(v[:, 1] / 45.0, v[:, 2] / 85.0)
+    v[on_face, 0] -= depth * np.clip(1.0 - r[on_face], 0.0, None)
+    mesh = trimesh.Trimesh(v, box.faces, process=True)
+    assert mesh.is_watertight and not objects.is_convex(mesh)
+    return mesh
+
+
+def test_a_box_dented_less_than_the_tolerance_is_its_hull(tmp_path, monkeypatch) -> None:
+    monkeypatch.setattr(objects, "run_coacd", lambda *a: pytest.fail("coacd called for a dented box"))
+    model = build_object_model(dented_box_mm(2.0), 3, {"mass_kg": 0.5, "convex_hull_within_mm": 3.0},
+                               cache=tmp_path)
+    assert len(model.hulls) == 1
+    np.testing.assert_allclose(np.ptp(model.hulls[0][0], axis=0), [0.05, 0.09, 0.17], atol=1e-9)
+
+
+def test_deeper_dents_and_true_concavities_are_still_decomposed(tmp_path, monkeypatch) -> None:
+    calls = []
+    monkeypatch.setattr(objects, "run_coacd", lambda mesh, params: calls.append(1) or [
+        (np.asarray(mesh.convex_hull.vertices), np.asarray(mesh.convex_hull.faces))] * 2)
+    params = {"mass_kg": 0.5, "convex_hull_within_mm": 3.0}
+    assert len(build_object_model(dented_box_mm(8.0), 3, params, cache=tmp_path).hulls) == 2
+    assert len(build_object_model(l_shape_mm(), 1, params, cache=tmp_path).hulls) == 2
+    assert calls == [1, 1]
+    # without the tolerance even a slight dent is decomposed (the old rule, volume only)
+    build_object_model(dented_box_mm(2.0), 3, {"mass_kg": 0.5}, cache=tmp_path)
+    assert calls == [1, 1, 1]

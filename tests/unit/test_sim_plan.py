@@ -90,3 +90,23 @@ def test_hand_frame_axes() -> None:
     np.testing.assert_allclose(R[:, 2], [0, 0, -1])
     np.testing.assert_allclose(R[:, 1], [1, 0, 0])
     assert np.isclose(np.linalg.det(R), 1.0)
+
+
+def test_an_infeasible_cell_is_read_with_its_reason(tmp_path, monkeypatch) -> None:
+    import pytest
+
+    from mujoco_grasp_sim import config, plan
+    from pose_estimate_bridge.errors import InputError
+
+    path = tmp_path / "toy.yaml"
+    monkeypatch.setattr(config, "dataset_file", lambda kind, dataset: path)
+    path.write_text("grasps:\n  10:\n    parallel: {infeasible: 'wider than the stroke'}\n"
+                    "    underactuated: {tcp_mm: [0, 0, 10], approach: [0, 0, -1], "
+                    "closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}\n")
+    refs = plan.load_reference_grasps("toy", {"parallel": 0.1, "underactuated": 0.085})
+    assert refs[(10, "parallel")].infeasible == "wider than the stroke"
+    assert refs[(10, "underactuated")].infeasible is None
+    for bad in ("{infeasible: ''}", "{infeasible: 'x', tcp_mm: [0, 0, 0]}", "{infeasible: 3}"):
+        path.write_text(f"grasps:\n  10:\n    parallel: {bad}\n")
+        with pytest.raises(InputError, match="object 10, gripper parallel: 'infeasible'"):
+            plan.load_reference_grasps("toy", {"parallel": 0.1})

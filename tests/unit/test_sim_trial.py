@@ -114,3 +114,30 @@ def test_settled_hold_stop_keeps_the_outcome_of_the_full_hold(dataset, runners, 
         assert (a.success, a.fail_stage) == (b.success, b.fail_stage), (obj_id, a, b)
         assert abs(a.final_dev_m - b.final_dev_m) < 5e-4, (obj_id, a.final_dev_m, b.final_dev_m)
         assert a.sim_time_s <= b.sim_time_s
+
+
+def test_an_infeasible_grasp_fails_without_simulating(dataset, tmp_path) -> None:
+    from dataclasses import replace
+
+    base = TrialRunner(dataset, "parallel", config={"cache_dir": tmp_path})
+    ref = replace(base.reference_grasp(3), infeasible="wider than the stroke")
+    runner = TrialRunner(dataset, "parallel", config={"cache_dir": tmp_path,
+                                                      "reference_grasps": {(3, "parallel"): ref}})
+    out = runner.run(3, T_GT, T_GT)
+    assert (out.success, out.fail_stage, out.sim_time_s) == (False, "infeasible_grasp", 0.0)
+    assert not runner._scenes, "no model is built for an infeasible cell"
+    from pose_estimate_bridge.trials import final_dev_mm_from_m
+    assert final_dev_mm_from_m(out.final_dev_m) is None
+
+
+def test_a_models_only_folder_is_enough_to_simulate(dataset, tmp_path) -> None:
+    import shutil
+
+    root = tmp_path / "ycbv"
+    shutil.copytree(Path(dataset.root) / "models", root / "models")
+    with pytest.raises(InputError, match="no split directory"):
+        BopDataset(root)
+    models = BopDataset(root, models_only=True)
+    assert models.name == "ycbv" and models.split is None
+    runner = TrialRunner(models, "parallel", config={"cache_dir": tmp_path / "cache"})
+    assert runner.run(3, T_GT, T_GT).success

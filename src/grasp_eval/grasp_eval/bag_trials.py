@@ -15,7 +15,7 @@ from typing import Any, Iterator
 
 from pose_estimate_bridge.errors import InputError
 from pose_estimate_bridge.ros_common import TOPIC_ESTIMATES, TOPIC_TRIAL_METRICS, TOPIC_TRIAL_RESULTS
-from pose_estimate_bridge.trials import TrialRow
+from pose_estimate_bridge.trials import TrialRow, final_dev_mm_from_m
 
 from .bag import read_ros_messages
 
@@ -74,7 +74,7 @@ def trials_from_bag(run_dir: Path) -> list[TrialRow]:
         pair = pairs[res.pose_pair_id]
         rows.append(pair.with_outcome(gripper=res.gripper, success=bool(res.success),
                                       fail_stage=res.fail_stage or None,
-                                      final_dev_mm=res.final_deviation / MM,
+                                      final_dev_mm=final_dev_mm_from_m(res.final_deviation),
                                       **metrics.get(res.pose_pair_id, {})))
         order.append((seq[res.pose_pair_id], res.gripper))
     # The run's own order: pose pairs by sequence number, then grippers.

@@ -34,7 +34,7 @@ def _inputs(published: Path | None) -> tuple[Path, list[Path], str]:
         from pose_estimate_bridge.published_bop import write_bop_inputs
 
         out = CACHE / "published_bop"
-        if not (out / "README.txt").exists():
+        if not (out / "README_ycbv.txt").exists():
             root, results = write_bop_inputs(read_published(published), out)
         else:
             root, results = out / "ycbv", sorted(out.glob("*_ycbv-test.csv"))

@@ -29,7 +29,7 @@ from pose_estimate_bridge.messages import camera_k_from_msg, pose_pair_from_msg
 from pose_estimate_bridge.ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES,
                                              TOPIC_RUN_STATUS, TOPIC_SUMMARY, TOPIC_TRIAL_METRICS,
                                              TOPIC_TRIAL_RESULTS, run_node)
-from pose_estimate_bridge.trials import TrialRow, TrialsWriter, read_trials
+from pose_estimate_bridge.trials import TrialRow, TrialsWriter, final_dev_mm_from_m, read_trials
 
 from .aggregate import SummaryRow, summarize
 from .pose_error import METRIC_KEYS, pose_errors
@@ -127,7 +127,7 @@ class MetricsNode(Node):
             return
         row = pair.with_outcome(gripper=msg.gripper, success=bool(msg.success),
                                 fail_stage=msg.fail_stage or None,
-                                final_dev_mm=float(msg.final_deviation) / MM,
+                                final_dev_mm=final_dev_mm_from_m(msg.final_deviation),
                                 **{k: errors.get(k) for k in METRIC_KEYS})
         if row.key() in self.rows:
             return  # duplicate result (a worker presumed lost finished after all)

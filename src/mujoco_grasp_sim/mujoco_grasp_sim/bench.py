@@ -2,6 +2,9 @@
 
     python -m mujoco_grasp_sim.bench [--quick] [--dataset DIR] [--out FILE.json]
 
+With ``--dataset`` (e.g. real meshes), 1 and 2 also run on the demo proxies in the same run
+and are printed side by side, with the ratio of trials per second.
+
 1. Overhead: a trial's wall time against the time spent in its own ``mj_step`` calls (the
    same model, steps and contacts; goal: < 10%); bare stepping of the same step count from
    the rest state (no contacts) is shown for scale.
@@ -32,14 +35,65 @@ from . import config as cfg
 OBJECTS = (2, 3, 4, 5, 8, 9, 12)
 
 
-def perturbations(n: int, seed: int, t_sigma: float = 0.012,
-                  r_sigma_deg: float = 6.0) -> list[tuple[int, np.ndarray]]:
+def perturbations(n: int, seed: int, t_sigma: float = 0.012, r_sigma_deg: float = 6.0,
+                  objects: tuple[int, ...] = OBJECTS) -> list[tuple[int, np.ndarray]]:
     """(obj_id, object-frame error transform) pairs: Gaussian translation and rotation."""
     rng = np.random.default_rng(seed)
     out = []
     for k in range(n):
         R = Rotation.from_rotvec(np.radians(r_sigma_deg) * rng.normal(size=3)).as_matrix()
-        out.append((OBJECTS[k % len(OBJECTS)], make_T(R, t_sigma * rng.normal(size=3))))
+        out.append((objects[k % len(objects)], make_T(R, t_sigma * rng.normal(size=3))))
+    return out
+
+
+def simulated_objects(runner: Any, dataset: Any) -> tuple[int, ...]:
+    """The dataset's objects that have a reference grasp to simulate with this runner."""
+    from pose_estimate_bridge.errors import InputError
+
+    objs = []
+    for o in dataset.obj_ids():
+        try:
+            if not runner.reference_grasp(o).infeasible:
+                objs.append(o)
+        except InputError:  # no grasp for it: not simulated, not timed
+            continue
+    return tuple(objs)
+
+
+def throughput(runner: Any, cases: list[tuple[int, np.ndarray]]) -> dict[str, float]:
+    """Trials per second on one core over the cases (models built beforehand), and the
+    overhead of the trials over their own mj_step calls, summed over all of them."""
+    for o, _ in cases:
+        runner.scene(o)
+    t0 = time.perf_counter()
+    outs = [runner.run(o, np.eye(4), E) for o, E in cases]
+    wall = time.perf_counter() - t0
+    step = sum(out.step_wall_s for out in outs)
+    return {"n": len(cases), "trials_per_s_per_core": len(cases) / wall,
+            "overhead": sum(out.wall_time_s for out in outs) / step - 1.0,
+            "success_rate": float(np.mean([out.success for out in outs]))}
+
+
+def side_by_side(dataset: Any, proxies: Any, n: int, seed: int) -> dict[str, Any]:
+    """Throughput and overhead on the given meshes and on the demo proxies, in one run."""
+    from .trial import TrialRunner
+
+    out: dict[str, Any] = {}
+    for gripper in cfg.GRIPPERS:
+        row = {}
+        for name, ds in (("dataset", dataset), ("proxies", proxies)):
+            runner = TrialRunner(ds, gripper)
+            cases = perturbations(n, seed, objects=simulated_objects(runner, ds))
+            row[name] = throughput(runner, cases)
+        row["proxies_over_dataset_speed"] = (row["proxies"]["trials_per_s_per_core"]
+                                             / row["dataset"]["trials_per_s_per_core"])
+        out[gripper] = row
+        d, p = row["dataset"], row["proxies"]
+        print(f"{gripper:13s} {dataset.name} meshes {d['trials_per_s_per_core']:.2f} trials/s/core "
+              f"(overhead {100 * d['overhead']:.1f}%, success {d['success_rate']:.2f}) | proxies "
+              f"{p['trials_per_s_per_core']:.2f} trials/s/core (overhead {100 * p['overhead']:.1f}%, "
+              f"success {p['success_rate']:.2f}) | proxies / meshes {row['proxies_over_dataset_speed']:.2f}x "
+              f"({n} perturbed trials each)", flush=True)
     return out
 
 
@@ -91,25 +145,29 @@ def main(argv: list[str] | None = None) -> int:
     from .calibration import demo_dataset_dir
     from .trial import TrialRunner
 
-    dataset = BopDataset(args.dataset or demo_dataset_dir())
+    dataset = BopDataset(args.dataset or demo_dataset_dir(), models_only=True)
     n_dt = args.trials or (40 if args.quick else 200)
     dt = float(cfg.sim_config()["physics"]["timestep"])
     report: dict[str, Any] = {"timestep_s": dt, "grippers": {}}
+    if args.dataset:
+        report["side_by_side"] = side_by_side(dataset, BopDataset(demo_dataset_dir(), models_only=True),
+                                              n_dt // len(cfg.GRIPPERS), args.seed)
     for gripper in cfg.GRIPPERS:
         runner = TrialRunner(dataset, gripper)
         fine = TrialRunner(dataset, gripper, config={"sim": {"physics": {"timestep": dt / 2}}})
-        for o in OBJECTS:
+        objects = simulated_objects(runner, dataset)
+        for o in objects:
             runner.scene(o)
             fine.scene(o)
-        ov = overhead(runner, 5, 2 if args.quick else 5)
-        cases = perturbations(n_dt // len(cfg.GRIPPERS), args.seed)
+        ov = overhead(runner, 5 if 5 in objects else objects[0], 2 if args.quick else 5)
+        cases = perturbations(n_dt // len(cfg.GRIPPERS), args.seed, objects=objects)
         t0 = time.perf_counter()
         coarse_out = [runner.run(o, np.eye(4), E) for o, E in cases]
         t_coarse = time.perf_counter() - t0
         fine_out = [fine.run(o, np.eye(4), E) for o, E in cases]
         agree = [a.success == b.success for a, b in zip(coarse_out, fine_out)]
         full = TrialRunner(dataset, gripper, config={"sim": {"trial": {"hold_settled_window_s": 0.0}}})
-        for o in OBJECTS:
+        for o in objects:
             full.scene(o)
         t0 = time.perf_counter()
         full_out = [full.run(o, np.eye(4), E) for o, E in cases]

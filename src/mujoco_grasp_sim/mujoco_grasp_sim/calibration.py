@@ -1,16 +1,30 @@
-"""Calibration against reality: our trials on the authors' published YCB-V pose pairs.
+"""Calibration against reality, held out: our trials on the authors' published pose pairs.
 
 The authors (Joyce et al.) published, per estimator and object, the GT and estimated poses
 of every true-positive detection (``pose_data_*.npz``, metres) and the outcome of their
 own MuJoCo trial with each gripper (``*-results.txt``). This runs our simulator on the same
-pose pairs, with the demo dataset's proxy solids as the object models, and reports per-trial
-agreement and each (estimator, object, gripper) success rate beside theirs.
+pose pairs and compares outcome by outcome.
 
-    python -m mujoco_grasp_sim.calibration --published DIR --out FILE.json
-        [--per-cell N] [--seed S] [--jobs J] [--config OVERRIDES.yaml] [--gripper G,...]
+The protocol cannot flatter itself:
+- a cell is (dataset, object, gripper); the published data has two estimators per cell,
+  ZebraPose and GDRNPP: one is the tuning part, the other the held-out part, then the
+  other way round (two folds);
+- the only thing tuned is per cell: which of a few reference-grasp placements
+  (``CANDIDATES``: the grasp as in the YAML, or moved 5 mm deeper or shallower along its
+  approach) agrees best with the tuning part; the held-out part is then scored with that
+  choice, never seen by it;
+- beside it, on the same held-out trials, two baselines fitted on the tuning part: the
+  constant predictor (the tuning part's majority outcome in the cell) and a threshold rule
+  (success iff translation error <= a and rotation error <= b, the (a, b) that agrees best
+  with the tuning part). The simulator is worth running only where it beats them.
 
-Only physical parameters that apply to every trial may be tuned with it (grip force,
-friction, density, reference grasp placement), through --config; never per trial.
+    python -m mujoco_grasp_sim.calibration --published DIR --dataset ycbv|lmo --out FILE.json
+        [--dataset-dir BOP_DIR] [--per-cell N] [--seed S] [--jobs J] [--gripper G,...]
+        [--objects 1,5,...] [--no-candidates]
+    python -m mujoco_grasp_sim.calibration --markdown FILE.json ...   # tables for docs/
+
+Simulated trials are appended to ``FILE.json.trials.jsonl`` as they finish; a run that is
+interrupted resumes from it without redoing a trial.
 """
 from __future__ import annotations
 
@@ -22,13 +36,21 @@ import time
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from pose_estimate_bridge.se3 import make_T
+
 from . import config as cfg
 
-STUDY_OBJECTS = (2, 3, 4, 5, 8, 9, 12)
+# The paper's study objects (Sec. IV): the seven YCB-V objects of DOPE's selection and the
+# eight LM-O objects.
+STUDY_OBJECTS: dict[str, tuple[int, ...]] = {"ycbv": (2, 3, 4, 5, 8, 9, 12),
+                                             "lmo": (1, 5, 6, 8, 9, 10, 11, 12)}
+# Reference-grasp placements a cell may choose from on its tuning part: the grasp centre
+# moved this far (mm) along the approach (+: deeper into the object).
+CANDIDATES: dict[str, float] = {"reference": 0.0, "deeper_5mm": 5.0, "shallower_5mm": -5.0}
 
 
 @dataclass
@@ -37,9 +59,11 @@ class PublishedTrial:
     obj_id: int
     gripper: str
     index: int  # 0-based row in the npz
-    T_gt: np.ndarray
+    T_gt: np.ndarray  # camera-from-model, metres
     T_est: np.ndarray
     success: int
+    te_mm: float  # the authors' errors (symmetry-aware), for the threshold baseline
+    re_deg: float
 
 
 def read_published(root: Path, dataset: str = "ycbv",
@@ -51,10 +75,11 @@ def read_published(root: Path, dataset: str = "ycbv",
     """
     from pose_estimate_bridge.published import read_published as read_rows
 
+    study = STUDY_OBJECTS[dataset]
     trials: list[PublishedTrial] = []
     seen: dict[tuple[str, int, str], int] = defaultdict(int)
     for row in read_rows(root):
-        if row.dataset != dataset or row.obj_id not in STUDY_OBJECTS or row.gripper not in grippers:
+        if row.dataset != dataset or row.obj_id not in study or row.gripper not in grippers:
             continue
         k = seen[(row.estimator, row.obj_id, row.gripper)]
         seen[(row.estimator, row.obj_id, row.gripper)] += 1
@@ -62,7 +87,7 @@ def read_published(root: Path, dataset: str = "ycbv",
         T_gt[:3, 3] *= 1e-3
         T_est[:3, 3] *= 1e-3
         trials.append(PublishedTrial(row.estimator, row.obj_id, row.gripper, k, T_gt, T_est,
-                                     int(bool(row.success))))
+                                     int(bool(row.success)), float(row.te_mm), float(row.re_deg)))
     return trials
 
 
@@ -85,7 +110,97 @@ def subsample(trials: list[PublishedTrial], per_cell: int, seed: int) -> list[Pu
     return out
 
 
-_RUNNERS: dict[str, Any] = {}
+# --- agreement statistics (pure) ------------------------------------------------------
+
+def cohen_kappa(a: Sequence[int], b: Sequence[int]) -> float:
+    """Cohen's kappa of two binary labelings; NaN where chance agreement is 1 (one class)."""
+    a, b = np.asarray(a, dtype=bool), np.asarray(b, dtype=bool)
+    if len(a) == 0:
+        return float("nan")
+    p_o = float(np.mean(a == b))
+    pa, pb = float(a.mean()), float(b.mean())
+    p_e = pa * pb + (1 - pa) * (1 - pb)
+    return float("nan") if p_e >= 1.0 else (p_o - p_e) / (1.0 - p_e)
+
+
+def fit_threshold_rule(te_mm: Sequence[float], re_deg: Sequence[float],
+                       success: Sequence[int]) -> tuple[float, float]:
+    """(a, b) maximising agreement of "success iff te <= a and re <= b" with ``success``.
+
+    Thresholds range over the observed errors and infinity (ties: the larger thresholds,
+    so an all-success part gives the rule "always success").
+    """
+    te, re = np.asarray(te_mm, float), np.asarray(re_deg, float)
+    y = np.asarray(success, dtype=bool)
+    best, best_ab = -1.0, (float("inf"), float("inf"))
+    for a in np.append(np.unique(te), np.inf)[::-1]:
+        ok_t = te <= a
+        for b in np.append(np.unique(re), np.inf)[::-1]:
+            agree = float(np.mean((ok_t & (re <= b)) == y)) if len(y) else 0.0
+            if agree > best + 1e-12:
+                best, best_ab = agree, (float(a), float(b))
+    return best_ab
+
+
+def _scores(pred: np.ndarray, truth: np.ndarray) -> dict[str, float]:
+    return {"agreement": float(np.mean(pred == truth)) if len(truth) else float("nan"),
+            "kappa": cohen_kappa(pred, truth), "rate": float(np.mean(pred)) if len(pred) else float("nan")}
+
+
+def holdout(rows: list[dict[str, Any]], published: list[PublishedTrial], tune_on: str) -> dict[str, Any]:
+    """One fold: tune on estimator ``tune_on``, score every other estimator's sampled trials.
+
+    ``rows``: simulated trials (estimator, obj_id, gripper, index, candidate, sim,
+    published, te_mm, re_deg); ``published``: every published trial (the baselines' fit).
+    """
+    by_cell: dict[tuple[int, str], list[dict]] = defaultdict(list)
+    for r in rows:
+        by_cell[(r["obj_id"], r["gripper"])].append(r)
+    fit_rows: dict[tuple[int, str], list[PublishedTrial]] = defaultdict(list)
+    for t in published:
+        if t.estimator == tune_on:
+            fit_rows[(t.obj_id, t.gripper)].append(t)
+    cells, pooled = [], defaultdict(list)
+    for (obj, grip), rs in sorted(by_cell.items()):
+        tune = [r for r in rs if r["estimator"] == tune_on]
+        test = [r for r in rs if r["estimator"] != tune_on]
+        if not tune or not test:
+            continue
+        # the candidate that agrees best on the tuning part (ties: CANDIDATES order)
+        agree = {c: np.mean([r["sim"] == r["published"] for r in tune if r["candidate"] == c])
+                 for c in CANDIDATES if any(r["candidate"] == c for r in tune)}
+        chosen = max(agree, key=lambda c: (agree[c], -list(CANDIDATES).index(c)))
+        test = sorted((r for r in test if r["candidate"] == chosen),
+                      key=lambda r: (r["estimator"], r["index"]))
+        truth = np.array([r["published"] for r in test], dtype=bool)
+        sim = np.array([r["sim"] for r in test], dtype=bool)
+        fit = fit_rows[(obj, grip)]
+        majority = bool(np.mean([t.success for t in fit]) >= 0.5)
+        const = np.full(len(test), majority)
+        a, b = fit_threshold_rule([t.te_mm for t in fit], [t.re_deg for t in fit],
+                                  [t.success for t in fit])
+        rule = np.array([r["te_mm"] <= a and r["re_deg"] <= b for r in test], dtype=bool)
+        cell = {"obj_id": obj, "gripper": grip, "n": len(test), "chosen": chosen,
+                "tune_agreement": float(agree[chosen]), "published_rate": float(truth.mean()),
+                "sim": _scores(sim, truth), "constant": _scores(const, truth),
+                "threshold": _scores(rule, truth), "threshold_te_mm": a, "threshold_re_deg": b}
+        cells.append(cell)
+        for name, pred in (("sim", sim), ("constant", const), ("threshold", rule)):
+            pooled[name].append((pred, truth))
+    total = {}
+    for name, parts in pooled.items():
+        pred = np.concatenate([p for p, _ in parts])
+        truth = np.concatenate([t for _, t in parts])
+        total[name] = _scores(pred, truth)
+    within = sum(abs(c["sim"]["rate"] - c["published_rate"]) <= 0.10 for c in cells)
+    return {"tune_on": tune_on, "cells": cells, "pooled": total, "n_cells": len(cells),
+            "cells_rate_within_0.10": int(within),
+            "n_trials": int(sum(c["n"] for c in cells))}
+
+
+# --- running the trials -----------------------------------------------------------------
+
+_RUNNERS: dict[tuple[str, str], Any] = {}
 _WORKER_CFG: dict[str, Any] = {}
 
 
@@ -93,22 +208,42 @@ def _init_worker(dataset_dir: str, overrides: dict[str, Any]) -> None:
     _WORKER_CFG.update(dataset_dir=dataset_dir, overrides=overrides)
 
 
-def _runner(gripper: str) -> Any:
-    if gripper not in _RUNNERS:
+def _moved_grasps(runner: Any, depth_mm: float) -> dict[tuple[int, str], Any]:
+    """The runner's reference grasps with the grasp centre moved along the approach."""
+    from dataclasses import replace
+
+    shift = make_T(np.eye(3), [0.0, 0.0, depth_mm / 1000.0])
+    return {k: (ref if ref.infeasible else replace(ref, T_obj_hand=ref.T_obj_hand @ shift))
+            for k, ref in runner._refs.items()}
+
+
+def _runner(gripper: str, candidate: str) -> Any:
+    if (gripper, candidate) not in _RUNNERS:
         from pose_estimate_bridge.bop import BopDataset
 
         from .trial import TrialRunner
 
-        _RUNNERS[gripper] = TrialRunner(BopDataset(Path(_WORKER_CFG["dataset_dir"])), gripper,
-                                        config=_WORKER_CFG["overrides"])
-    return _RUNNERS[gripper]
+        dataset = BopDataset(Path(_WORKER_CFG["dataset_dir"]), models_only=True)
+        runner = TrialRunner(dataset, gripper, config=_WORKER_CFG["overrides"])
+        if CANDIDATES[candidate]:
+            runner = TrialRunner(dataset, gripper, config=dict(
+                _WORKER_CFG["overrides"],
+                reference_grasps=_moved_grasps(runner, CANDIDATES[candidate])))
+        _RUNNERS[(gripper, candidate)] = runner
+    return _RUNNERS[(gripper, candidate)]
 
 
-def _run_one(t: PublishedTrial) -> dict[str, Any]:
-    out = _runner(t.gripper).run(t.obj_id, t.T_gt, t.T_est)
-    return {"estimator": t.estimator, "obj_id": t.obj_id, "gripper": t.gripper, "index": t.index,
+def trial_key(t: PublishedTrial, candidate: str) -> str:
+    return f"{t.estimator}/{t.obj_id}/{t.gripper}/{t.index}/{candidate}"
+
+
+def _run_one(task: tuple[PublishedTrial, str]) -> dict[str, Any]:
+    t, candidate = task
+    out = _runner(t.gripper, candidate).run(t.obj_id, t.T_gt, t.T_est)
+    return {"key": trial_key(t, candidate), "estimator": t.estimator, "obj_id": t.obj_id,
+            "gripper": t.gripper, "index": t.index, "candidate": candidate,
             "published": t.success, "sim": int(out.success), "fail_stage": out.fail_stage,
-            "final_dev_m": out.final_dev_m, "wall_time_s": out.wall_time_s}
+            "te_mm": t.te_mm, "re_deg": t.re_deg, "wall_time_s": out.wall_time_s}
 
 
 def demo_dataset_dir(cache: Path | None = None) -> Path:
@@ -122,80 +257,129 @@ def demo_dataset_dir(cache: Path | None = None) -> Path:
     return Path(make_demo_dataset(root, seed=0))
 
 
-def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Per-trial agreement and per-cell success rates (ours vs published)."""
-    cells: dict[tuple, list[dict]] = defaultdict(list)
-    for r in rows:
-        cells[(r["estimator"], r["obj_id"], r["gripper"])].append(r)
-    table = []
-    for (est, obj, grip), rs in sorted(cells.items()):
-        pub = float(np.mean([r["published"] for r in rs]))
-        sim = float(np.mean([r["sim"] for r in rs]))
-        stages: dict[str, int] = defaultdict(int)
-        for r in rs:
-            if r["fail_stage"]:
-                stages[r["fail_stage"]] += 1
-        table.append({"estimator": est, "obj_id": obj, "gripper": grip, "n": len(rs),
-                      "published_rate": pub, "sim_rate": sim, "diff": sim - pub,
-                      "agreement": float(np.mean([r["published"] == r["sim"] for r in rs])),
-                      "fail_stages": dict(stages)})
-    agree = float(np.mean([r["published"] == r["sim"] for r in rows])) if rows else float("nan")
-    by_gripper = {}
-    for g in sorted({r["gripper"] for r in rows}):
-        rs = [r for r in rows if r["gripper"] == g]
-        by_gripper[g] = {"n": len(rs), "agreement": float(np.mean([r["published"] == r["sim"] for r in rs])),
-                         "published_rate": float(np.mean([r["published"] for r in rs])),
-                         "sim_rate": float(np.mean([r["sim"] for r in rs]))}
-    return {"n_trials": len(rows), "agreement": agree, "by_gripper": by_gripper,
-            "cells_within_0.10": int(sum(abs(c["diff"]) <= 0.10 for c in table)),
-            "n_cells": len(table), "max_cell_diff": max((abs(c["diff"]) for c in table), default=0.0),
-            "cells": table}
+def run_trials(tasks: list[tuple[PublishedTrial, str]], dataset_dir: Path, jobs: int,
+               checkpoint: Path, overrides: dict[str, Any] | None = None) -> list[dict[str, Any]]:
+    """Every task's simulated row; rows already in ``checkpoint`` (JSON lines) are reused,
+    new ones appended as they finish, so an interrupted run resumes where it stopped."""
+    done: dict[str, dict[str, Any]] = {}
+    if checkpoint.is_file():
+        kept = []
+        for line in checkpoint.read_text(encoding="utf-8").splitlines():
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue  # a line cut off by the interruption: that trial runs again
+            done[row["key"]] = row
+            kept.append(line + "\n")
+        checkpoint.write_text("".join(kept), encoding="utf-8")  # without the cut-off line
+    todo = [task for task in tasks if trial_key(*task) not in done]
+    print(f"calibration: {len(tasks)} trials, {len(tasks) - len(todo)} already done "
+          f"({checkpoint.name}), {len(todo)} to run on {jobs} process(es)", file=sys.stderr)
+    t0 = time.perf_counter()
+    if todo:
+        checkpoint.parent.mkdir(parents=True, exist_ok=True)
+        ctx = mp.get_context("fork" if sys.platform != "win32" else "spawn")
+        with open(checkpoint, "a", encoding="utf-8") as fh, ctx.Pool(
+                jobs, initializer=_init_worker, initargs=(str(dataset_dir), overrides or {})) as pool:
+            for i, row in enumerate(pool.imap_unordered(_run_one, todo, chunksize=4), 1):
+                done[row["key"]] = row
+                fh.write(json.dumps(row) + "\n")
+                fh.flush()
+                if i % 100 == 0 or i == len(todo):
+                    print(f"  {i}/{len(todo)} ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+    return [done[trial_key(*task)] for task in tasks]
+
+
+# --- report -------------------------------------------------------------------------------
+
+def _fmt(x: float) -> str:
+    return "–" if x != x else f"{x:.2f}"  # NaN (kappa of a one-class cell)
+
+
+def markdown(report: dict[str, Any]) -> str:
+    """The held-out tables of one calibration report, for docs/calibration.md."""
+    lines = [f"### {report['dataset']} on {report['meshes']} ({report['n_sampled']} sampled "
+             f"pose pairs x gripper, {report['per_cell']} per estimator and cell, seed "
+             f"{report['seed']})", ""]
+    for fold in report["folds"]:
+        held = ", ".join(sorted({r for r in report["estimators"] if r != fold["tune_on"]}))
+        p = fold["pooled"]
+        lines += [f"Tuned on {fold['tune_on']}, held out: {held} ({fold['n_trials']} trials). "
+                  f"Pooled agreement / kappa: simulator {_fmt(p['sim']['agreement'])} / "
+                  f"{_fmt(p['sim']['kappa'])}, constant {_fmt(p['constant']['agreement'])} / "
+                  f"{_fmt(p['constant']['kappa'])}, threshold rule "
+                  f"{_fmt(p['threshold']['agreement'])} / {_fmt(p['threshold']['kappa'])}; "
+                  f"cells with the success rate within 0.10: {fold['cells_rate_within_0.10']}"
+                  f"/{fold['n_cells']}.", "",
+                  "| object | gripper | n | theirs | ours | agree | kappa | const agree | rule agree "
+                  "| rule kappa | rule (te mm, re deg) | grasp chosen |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for c in fold["cells"]:
+            a, b = c["threshold_te_mm"], c["threshold_re_deg"]
+            rule = "always" if a == float("inf") and b == float("inf") else f"{a:.1f}, {b:.1f}"
+            lines.append(f"| {c['obj_id']} | {c['gripper']} | {c['n']} | {c['published_rate']:.2f} "
+                         f"| {c['sim']['rate']:.2f} | {_fmt(c['sim']['agreement'])} "
+                         f"| {_fmt(c['sim']['kappa'])} | {_fmt(c['constant']['agreement'])} "
+                         f"| {_fmt(c['threshold']['agreement'])} | {_fmt(c['threshold']['kappa'])} "
+                         f"| {rule} | {c['chosen']} |")
+        lines.append("")
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m mujoco_grasp_sim.calibration", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--published", type=Path, required=True, help="the joyce2025 folder")
-    ap.add_argument("--out", type=Path, required=True, help="JSON report to write")
-    ap.add_argument("--per-cell", type=int, default=40, help="trials per cell (0: all)")
+    ap.add_argument("--markdown", type=Path, nargs="+", metavar="REPORT.json",
+                    help="print the held-out tables of finished reports and exit")
+    ap.add_argument("--published", type=Path, help="the joyce2025 folder")
+    ap.add_argument("--dataset", choices=sorted(STUDY_OBJECTS), default="ycbv")
+    ap.add_argument("--out", type=Path, help="JSON report to write")
+    ap.add_argument("--per-cell", type=int, default=25,
+                    help="trials per estimator and cell (0: all)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--gripper", default=",".join(cfg.GRIPPERS))
     ap.add_argument("--objects", help="comma-separated object ids (default: all study objects)")
+    ap.add_argument("--no-candidates", action="store_true",
+                    help="only the reference grasps as written (no placement choice)")
     ap.add_argument("--config", type=Path, help="YAML overrides for TrialRunner (sim/gripper/objects)")
     ap.add_argument("--dataset-dir", type=Path, help="BOP dataset with the object meshes "
-                    "(default: the demo dataset, made under the cache)")
+                    "(default for ycbv: the demo dataset's proxies, made under the cache)")
+    ap.add_argument("--label", help="what the meshes are, for the report (default: the "
+                    "dataset folder's name, or 'the demo proxies')")
     args = ap.parse_args(argv)
+    if args.markdown:
+        for path in args.markdown:
+            print(markdown(json.loads(path.read_text(encoding="utf-8"))))
+        return 0
+    if args.published is None or args.out is None:
+        ap.error("--published and --out are required (or --markdown REPORT.json)")
     grippers = tuple(g.strip() for g in args.gripper.split(",") if g.strip())
     for g in grippers:
         cfg.check_gripper(g)
+    if args.dataset_dir is None and args.dataset != "ycbv":
+        ap.error(f"--dataset-dir is required for {args.dataset} (no proxies: give its BOP folder)")
     overrides = cfg.load_yaml(args.config) if args.config else {}
     dataset_dir = args.dataset_dir or demo_dataset_dir()
-    trials = read_published(args.published, "ycbv", grippers)
+    published = read_published(args.published, args.dataset, grippers)
     if args.objects:
         keep = {int(x) for x in args.objects.split(",")}
-        trials = [t for t in trials if t.obj_id in keep]
-    trials = subsample(trials, args.per_cell, args.seed)
-    print(f"calibration: {len(trials)} trials on {args.jobs} processes", file=sys.stderr)
+        published = [t for t in published if t.obj_id in keep]
+    sample = subsample(published, args.per_cell, args.seed)
+    candidates = ["reference"] if args.no_candidates else list(CANDIDATES)
+    tasks = [(t, c) for t in sample for c in candidates]
     t0 = time.perf_counter()
-    rows: list[dict[str, Any]] = []
-    ctx = mp.get_context("fork" if sys.platform != "win32" else "spawn")
-    with ctx.Pool(args.jobs, initializer=_init_worker, initargs=(str(dataset_dir), overrides)) as pool:
-        for i, row in enumerate(pool.imap(_run_one, trials, chunksize=4), 1):
-            rows.append(row)
-            if i % 100 == 0:
-                print(f"  {i}/{len(trials)} ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
-    report = summarize(rows)
-    report.update(wall_s=time.perf_counter() - t0, per_cell=args.per_cell, seed=args.seed,
-                  overrides=overrides, rows=rows)
+    rows = run_trials(tasks, dataset_dir, args.jobs, Path(f"{args.out}.trials.jsonl"), overrides)
+    estimators = sorted({t.estimator for t in sample})
+    report = {"dataset": args.dataset, "meshes": args.label or (args.dataset_dir.name if args.dataset_dir
+                                                         else "the demo proxies"),
+              "per_cell": args.per_cell, "seed": args.seed, "n_sampled": len(sample),
+              "candidates": candidates, "estimators": estimators, "overrides": overrides,
+              "folds": [holdout(rows, published, est) for est in estimators],
+              "wall_s": time.perf_counter() - t0}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=1))
-    print(f"agreement {report['agreement']:.3f} over {report['n_trials']} trials; cells within 0.10: "
-          f"{report['cells_within_0.10']}/{report['n_cells']}; max |diff| {report['max_cell_diff']:.3f}")
-    for c in report["cells"]:
-        print(f"  {c['estimator']:10s} {c['obj_id']:3d} {c['gripper']:13s} n={c['n']:3d} "
-              f"pub {c['published_rate']:.2f} sim {c['sim_rate']:.2f} agree {c['agreement']:.2f} "
-              f"{c['fail_stages']}")
+    print(markdown(report))
     return 0
 
 

@@ -47,7 +47,7 @@ class SimWorkerNode(Node):
         # before they all matched would be lost to one of them.
         self.min_result_subscribers = int(p("min_result_subscribers", 1).value)
         self.incarnation = uuid.uuid4().hex[:12]
-        self.dataset = BopDataset(self.dataset_dir) if self.dataset_dir else None
+        self.dataset = BopDataset(self.dataset_dir, models_only=True) if self.dataset_dir else None
         self.runners: dict[str, TrialRunner] = {}
         self.jobs: queue.Queue[PoseEstimate] = queue.Queue()
         self.holding: dict[str, int] = {}  # pose-pair id -> attempt, queued or running

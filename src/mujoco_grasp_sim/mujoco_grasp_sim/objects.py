@@ -3,8 +3,12 @@
 A BOP mesh (mm) becomes a MuJoCo-ready object (m): MuJoCo collides meshes through their
 convex hulls, so a non-convex mesh is split into convex parts with CoACD. That is slow
 (tens of seconds), so the parts are cached on disk, keyed by the mesh content and the CoACD
-settings, and never recomputed. A mesh that is already convex (volume within 1% of its
-hull's) is its own single part. Mass and inertia come from the watertight mesh at a uniform
+settings, and never recomputed. A mesh that is convex up to scan noise is its own single
+part: its volume within 1% of its hull's, or its hull nowhere farther than
+``convex_hull_within_mm`` (objects YAML) from its surface. Why: a scanned box is dented by
+a millimetre or two, and CoACD then cuts it into a few parts whose decimated hulls need not
+reach the faces it stands and is gripped on (the real YCB-V sugar and gelatin boxes stood
+on half their base and toppled before the hand arrived). Mass and inertia come from the watertight mesh at a uniform
 density (the paper's assumption), the density following from the object's published mass.
 """
 from __future__ import annotations
@@ -26,6 +30,7 @@ from pose_estimate_bridge.se3 import make_T
 from . import config
 
 CONVEX_TOLERANCE = 0.01  # volume within 1% of the hull volume: treat as convex
+HULL_SAMPLES = 2000  # points on the hull surface measured against the mesh (fixed seed)
 
 
 @dataclass
@@ -81,6 +86,14 @@ def is_convex(mesh: trimesh.Trimesh) -> bool:
     return hull_volume > 0 and abs(hull_volume - abs(mesh.volume)) <= CONVEX_TOLERANCE * hull_volume
 
 
+def hull_stays_within(mesh: trimesh.Trimesh, within: float) -> bool:
+    """True when no point of the mesh's convex hull (sampled) is farther than ``within``
+    (mesh units) from the mesh's surface: the mesh is convex up to dents that small."""
+    points, _ = trimesh.sample.sample_surface_even(mesh.convex_hull, HULL_SAMPLES, seed=0)
+    _, distance, _ = trimesh.proximity.closest_point(mesh, points)
+    return bool(np.max(distance) <= within)
+
+
 def run_coacd(mesh: trimesh.Trimesh, coacd_params: dict[str, Any]) -> list[tuple[np.ndarray, np.ndarray]]:
     """Convex decomposition with CoACD (imported here: heavy, and only needed on a cache miss)."""
     import coacd
@@ -109,15 +122,22 @@ def _load_hulls(path: Path) -> list[tuple[np.ndarray, np.ndarray]]:
 
 
 def convex_parts(mesh: trimesh.Trimesh, coacd_params: dict[str, Any],
-                 cache: Path | str | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Convex parts of a mesh (same units as the mesh), from the cache when possible."""
+                 cache: Path | str | None = None,
+                 hull_within: float = 0.0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Convex parts of a mesh (same units as the mesh), from the cache when possible.
+
+    ``hull_within`` (mesh units, 0: off): a mesh whose hull stays that close to it is one
+    part, its hull (the decision is cached with the parts).
+    """
+    hull = mesh.convex_hull
+    single = [(np.asarray(hull.vertices, dtype=float), np.asarray(hull.faces, dtype=np.int64))]
     if is_convex(mesh):
-        hull = mesh.convex_hull
-        return [(np.asarray(hull.vertices, dtype=float), np.asarray(hull.faces, dtype=np.int64))]
-    path = config.cache_dir(cache) / "coacd" / f"{mesh_key(mesh.vertices, mesh.faces, coacd_params)}.npz"
+        return single
+    settings = dict(coacd_params, convex_hull_within=hull_within) if hull_within > 0 else coacd_params
+    path = config.cache_dir(cache) / "coacd" / f"{mesh_key(mesh.vertices, mesh.faces, settings)}.npz"
     if path.is_file():
         return _load_hulls(path)
-    hulls = run_coacd(mesh, coacd_params)
+    hulls = single if hull_within > 0 and hull_stays_within(mesh, hull_within) else run_coacd(mesh, coacd_params)
     _save_hulls(path, hulls)
     return hulls
 
@@ -156,7 +176,8 @@ def build_object_model(mesh_mm: trimesh.Trimesh, obj_id: int, params: dict[str, 
     # CoACD runs on the mesh in model units (mm), as the cache key says; scale afterwards.
     mesh_in_mm = trimesh.Trimesh(np.asarray(mesh_mm.vertices, dtype=float),
                                  np.asarray(mesh_mm.faces), process=True)
-    hulls = [(v / 1000.0, f) for v, f in convex_parts(mesh_in_mm, params.get("coacd", {}), cache)]
+    hulls = [(v / 1000.0, f) for v, f in convex_parts(
+        mesh_in_mm, params.get("coacd", {}), cache, float(params.get("convex_hull_within_mm", 0.0)))]
     friction = tuple(float(x) for x in np.broadcast_to(
         np.asarray(params.get("friction", [0.6, 0.005, 0.0001]), dtype=float), (3,)))
     return ObjectModel(

@@ -27,6 +27,9 @@ class ReferenceGrasp:
     standoff: float  # m, pre-grasp distance back along the approach direction
     close_ctrl: float | None  # actuator command for Stage II (None: the gripper's default)
     lift: float  # m, Stage III lift along the sim world's +z
+    # Why no grasp exists for this (object, gripper), when the geometry rules one out (the
+    # paper: the egg box with the parallel gripper). Its trials fail without simulating.
+    infeasible: str | None = None
 
     def hand_in_sim(self, C: np.ndarray) -> np.ndarray:
         """T_hand_ref = C @ O-from-H: the reference grasp's hand pose in the sim world."""
@@ -50,7 +53,8 @@ def load_reference_grasps(dataset: str, tcp_offsets: dict[str, float]) -> dict[t
 
     Each entry gives the grasp centre (between the fingers, mm, model frame), the approach
     direction and the closing axis (model frame); the hand base then sits ``tcp_offset``
-    back along the approach from the grasp centre.
+    back along the approach from the grasp centre. An entry ``{infeasible: reason}`` says
+    that the gripper cannot grasp the object at all (documented, no grasp keys).
     """
     path = config.dataset_file("reference_grasps", dataset)
     data = config.load_yaml(path)
@@ -60,6 +64,15 @@ def load_reference_grasps(dataset: str, tcp_offsets: dict[str, float]) -> dict[t
             if gripper not in config.GRIPPERS:
                 raise InputError(f"object {key}: unknown gripper {gripper!r}", source=path)
             if gripper not in tcp_offsets:
+                continue
+            if isinstance(g, dict) and "infeasible" in g:
+                reason = g["infeasible"]
+                if not isinstance(reason, str) or not reason.strip() or len(g) != 1:
+                    raise InputError(f"object {key}, gripper {gripper}: 'infeasible' takes one "
+                                     "non-empty reason and no grasp keys beside it", source=path)
+                out[(int(key), gripper)] = ReferenceGrasp(
+                    obj_id=int(key), gripper=gripper, T_obj_hand=np.eye(4), standoff=0.0,
+                    close_ctrl=None, lift=0.0, infeasible=reason.strip())
                 continue
             try:
                 R = hand_frame(g["approach"], g["closing"])

@@ -18,7 +18,10 @@ Failure stages (the first one that explains the failure):
 - ``nothing_grasped``: no finger touches the object after Stage II, or the lift left it on
   the table;
 - ``slipped_on_lift``: held at first but out of tolerance at the end of Stage III;
-- ``dropped_during_hold``: fine after the lift, out of tolerance after the hold.
+- ``dropped_during_hold``: fine after the lift, out of tolerance after the hold;
+- ``infeasible_grasp``: the gripper cannot grasp this object at all (the reference grasp
+  file says why, e.g. the egg box is wider than the Franka Hand's stroke on every side it
+  can reach); nothing is simulated, whatever the estimate.
 A trial that fails is stopped early once the object is back on the table (the hand cannot
 pick it up again open-loop); ``sim_time_s`` says how far it ran.
 """
@@ -44,7 +47,8 @@ from .scene import Scene, build_scene
 
 __all__ = ["GRIPPERS", "TrialOutcome", "TrialRunner", "FAIL_STAGES"]
 
-FAIL_STAGES = ("approach_collision", "nothing_grasped", "slipped_on_lift", "dropped_during_hold")
+FAIL_STAGES = ("approach_collision", "nothing_grasped", "slipped_on_lift", "dropped_during_hold",
+               "infeasible_grasp")
 MOTION_CHUNK_S = 0.01  # mocap target update interval while the hand moves
 HOLD_CHUNK_S = 0.25  # check interval during the hold
 
@@ -116,6 +120,16 @@ class _Sim:
         self.record_bodies = ["object", scene.gripper.base_body, *scene.gripper.finger_bodies]
         self.record_ids = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, b)
                            for b in self.record_bodies]
+        # geom id -> is it a finger / hand / object / (object or table) geom: contact checks
+        # run every few steps, and indexing these is ~10x cheaper than np.isin on the ids
+        def mask(ids: Any) -> np.ndarray:
+            m = np.zeros(self.model.ngeom, dtype=bool)
+            m[np.asarray(ids, dtype=int)] = True
+            return m
+
+        self.is_finger, self.is_hand = mask(scene.finger_geoms), mask(scene.hand_geoms)
+        self.is_object = mask(scene.object_geoms)
+        self.is_object_or_table = mask(np.append(scene.object_geoms, scene.table_geom))
         if self.record_dt:
             self.record()
 
@@ -186,21 +200,20 @@ class _Sim:
     def contact_pairs(self) -> tuple[np.ndarray, np.ndarray]:
         n = self.data.ncon
         c = self.data.contact
-        return np.asarray(c.geom1[:n]), np.asarray(c.geom2[:n])
+        return c.geom1[:n], c.geom2[:n]
 
     def finger_touches_object(self) -> bool:
         g1, g2 = self.contact_pairs()
-        s = self.scene
-        return bool(np.any((np.isin(g1, s.finger_geoms) & np.isin(g2, s.object_geoms))
-                           | (np.isin(g2, s.finger_geoms) & np.isin(g1, s.object_geoms))))
+        f, o = self.is_finger, self.is_object
+        return bool(np.any((f[g1] & o[g2]) | (f[g2] & o[g1])))
 
     def hand_push_force(self) -> float:
         """Total normal force (N) of the hand on the table and the object right now."""
+        if self.data.ncon == 0:
+            return 0.0
         g1, g2 = self.contact_pairs()
-        s = self.scene
-        other = np.append(s.object_geoms, s.table_geom)
-        idx = np.flatnonzero((np.isin(g1, other) & np.isin(g2, s.hand_geoms))
-                             | (np.isin(g2, other) & np.isin(g1, s.hand_geoms)))
+        h, other = self.is_hand, self.is_object_or_table
+        idx = np.flatnonzero((other[g1] & h[g2]) | (other[g2] & h[g1]))
         force = np.zeros(6)
         total = 0.0
         for i in idx:
@@ -317,6 +330,12 @@ class TrialRunner:
         T_gt, T_est = check_pose(T_gt, "T_gt"), check_pose(T_est, "T_est")
         wall0 = time.perf_counter()
         ref = self.reference_grasp(obj_id)
+        if ref.infeasible:
+            return TrialOutcome(
+                success=False, fail_stage="infeasible_grasp", final_dev_m=float("nan"),
+                distance_ref_m=float("nan"), distance_final_m=float("nan"), T_plan=np.eye(4),
+                final_object_pose=np.eye(4), sim_time_s=0.0,
+                wall_time_s=time.perf_counter() - wall0, stage_times={})
         scene, data = self.scene(obj_id)
         tr = self.sim["trial"]
         C = scene.obj.canonical_pose
@@ -333,18 +352,20 @@ class TrialRunner:
         sim.wait(float(tr["stage0_settle_s"]), MOTION_CHUNK_S)
         stage_times["stage0"] = data.time
         hook("stage0", scene.model, data)
-        T_obj0 = sim.object_pose()
-        shift_max, turn_max = float(tr["approach_object_shift_m"]), np.radians(float(tr["approach_object_turn_deg"]))
-        collided = [False]
+        body = scene.object_body
+        p_obj0, q_obj0 = data.xpos[body].copy(), data.xquat[body].copy()
         # sim.yaml is the one source of the thresholds (no code default to drift from it).
+        shift_max_sq = float(tr["approach_object_shift_m"]) ** 2
+        # turned by more than a: |q0 . q| < cos(a / 2) (unit quaternions; no matrices per check)
+        cos_half_turn = float(np.cos(np.radians(float(tr["approach_object_turn_deg"])) / 2.0))
         push_max = float(tr["approach_push_force_n"])
+        collided = [False]
 
         def check_approach() -> None:
             if collided[0]:
                 return
-            T = sim.object_pose()
-            if (np.linalg.norm(T[:3, 3] - T_obj0[:3, 3]) > shift_max
-                    or rotation_angle(T_obj0[:3, :3].T @ T[:3, :3]) > turn_max
+            shift = data.xpos[body] - p_obj0
+            if (shift @ shift > shift_max_sq or abs(data.xquat[body] @ q_obj0) < cos_half_turn
                     or sim.hand_push_force() > push_max):
                 collided[0] = True
 

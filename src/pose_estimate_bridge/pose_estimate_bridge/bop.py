@@ -205,20 +205,25 @@ class _Scene:
 
 
 class BopDataset:
-    """A BOP dataset directory (one split), read lazily."""
+    """A BOP dataset directory (one split), read lazily.
 
-    def __init__(self, root: Path | str, split: str | None = None) -> None:
+    ``models_only``: the folder may hold just ``models/`` (what the simulator needs: meshes
+    and models_info); then there are no scenes.
+    """
+
+    def __init__(self, root: Path | str, split: str | None = None, *,
+                 models_only: bool = False) -> None:
         self.root = Path(root)
         if not self.root.is_dir():
             raise InputError("BOP dataset directory not found", source=self.root)
         self.name = self.root.resolve().name
-        self.split = self._choose_split(split)
-        self.split_dir = self.root / self.split
+        self.split = self._choose_split(split, models_only)
+        self.split_dir = self.root / (self.split or "test")
         models_eval = self.root / "models_eval"
         info_dir = models_eval if (models_eval / "models_info.json").is_file() else self.root / "models"
         self.models_info: dict[int, ModelInfo] = load_models_info(info_dir / "models_info.json")
-        self._scene_ids = sorted(int(p.name) for p in self.split_dir.iterdir()
-                                 if p.is_dir() and _SCENE_DIR.match(p.name))
+        self._scene_ids = [] if self.split is None else sorted(
+            int(p.name) for p in self.split_dir.iterdir() if p.is_dir() and _SCENE_DIR.match(p.name))
         self._scenes: dict[int, _Scene] = {}
         self._meshes: dict[tuple[int, bool], Any] = {}
         self._points: dict[int, np.ndarray] = {}
@@ -227,7 +232,7 @@ class BopDataset:
     def __repr__(self) -> str:
         return f"BopDataset({str(self.root)!r}, split={self.split!r})"
 
-    def _choose_split(self, split: str | None) -> str:
+    def _choose_split(self, split: str | None, models_only: bool = False) -> str | None:
         def has_scenes(d: Path) -> bool:
             return d.is_dir() and any(p.is_dir() and _SCENE_DIR.match(p.name) for p in d.iterdir())
 
@@ -243,6 +248,8 @@ class BopDataset:
         if len(candidates) == 1:
             return candidates[0]
         if not candidates:
+            if models_only:
+                return None
             raise InputError("no split directory with scene directories (e.g. test/000048/) "
                              "found", source=self.root)
         raise InputError(f"several splits found, choose one with --split: {', '.join(candidates)}",

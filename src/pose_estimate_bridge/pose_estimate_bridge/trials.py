@@ -121,6 +121,13 @@ class TrialRow:
     __hash__ = None  # mutable-looking arrays inside; key() is the hashable identity
 
 
+def final_dev_mm_from_m(metres: float) -> float | None:
+    """A trial's final deviation in mm for the table; None where none was measured (NaN:
+    an infeasible grasp is not simulated)."""
+    value = float(metres)
+    return None if math.isnan(value) else 1000.0 * value
+
+
 # ---------------------------------------------------------------------------- formatting
 
 

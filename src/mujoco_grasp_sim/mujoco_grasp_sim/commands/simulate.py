@@ -19,6 +19,7 @@ from typing import Any
 
 
 from pose_estimate_bridge.errors import InputError
+from pose_estimate_bridge.trials import final_dev_mm_from_m
 
 GRIPPERS = ("parallel", "underactuated")
 UNASSIGNED = "any"
@@ -72,7 +73,7 @@ def _runner(gripper: str) -> Any:
         from ..trial import TrialRunner
 
         if "dataset" not in _STATE:
-            _STATE["dataset"] = BopDataset(Path(_STATE["dataset_dir"]))
+            _STATE["dataset"] = BopDataset(Path(_STATE["dataset_dir"]), models_only=True)
         _STATE[key] = TrialRunner(_STATE["dataset"], gripper)
     return _STATE[key]
 
@@ -84,7 +85,7 @@ def simulate_row(row: Any) -> tuple[Any, float]:
     T_est[:3, 3] /= 1000.0
     out = _runner(row.gripper).run(row.obj_id, T_gt, T_est)
     return row.with_outcome(success=bool(out.success), fail_stage=out.fail_stage,
-                            final_dev_mm=1000.0 * out.final_dev_m), out.wall_time_s
+                            final_dev_mm=final_dev_mm_from_m(out.final_dev_m)), out.wall_time_s
 
 
 def run(args: argparse.Namespace) -> int:
@@ -99,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--out must not be the input table", source=args.out)
     from pose_estimate_bridge.bop import BopDataset
 
-    name = BopDataset(args.dataset).name
+    name = BopDataset(args.dataset, models_only=True).name
     rows = read_trials(args.trials)
     other = sorted({r.dataset for r in rows if r.dataset != name})
     if other:  # never simulate one dataset's poses with another's meshes
@@ -149,7 +150,7 @@ def _check_reference_grasps(rows: list[Any], dataset_dir: Path) -> None:
     from ..plan import load_reference_grasps
     from ..trial import param_set_name
 
-    name = param_set_name(BopDataset(dataset_dir).name)
+    name = param_set_name(BopDataset(dataset_dir, models_only=True).name)
     grippers = sorted({r.gripper for r in rows})
     refs = load_reference_grasps(name, {g: float(gripper_params(g)["tcp_offset_m"]) for g in grippers})
     missing = sorted({(r.obj_id, r.gripper) for r in rows} - set(refs))

@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     T_est = check_pose(parse_pose(args.est, "est"), "--est")
     if not args.dataset.is_dir():
         raise InputError("dataset folder not found", source=args.dataset)
-    runner = TrialRunner(BopDataset(args.dataset), args.gripper)
+    runner = TrialRunner(BopDataset(args.dataset, models_only=True), args.gripper)
     hook = None
     render_error = None
     if args.render is not None:

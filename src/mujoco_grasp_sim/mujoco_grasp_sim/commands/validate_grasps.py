@@ -5,7 +5,8 @@ offset of the planned hand along each hand axis (x, y, z; both signs) and turn a
 axis (through the grasp centre) that still succeeds, found by bounded bisection.
 Hand axes: z is the approach direction, y the finger closing axis, x = y cross z.
 Each result is printed as soon as it is known, with how many are done and the time so far.
-Exit 1 if any reference grasp fails at zero error.
+Exit 1 if any reference grasp fails at zero error. A cell documented as infeasible (the
+gripper cannot grasp the object at all) is listed with its reason and does not count.
 """
 from __future__ import annotations
 
@@ -43,7 +44,11 @@ def _check(task: tuple[str, str, int, bool, float, float, int]) -> dict[str, Any
     from ..margins import grasp_margins
     from ..trial import TrialRunner
 
-    runner = TrialRunner(BopDataset(Path(dataset_dir)), gripper)
+    runner = TrialRunner(BopDataset(Path(dataset_dir), models_only=True), gripper)
+    reason = runner.reference_grasp(obj_id).infeasible
+    if reason:
+        return {"obj_id": obj_id, "gripper": gripper, "success": False,
+                "fail_stage": "infeasible_grasp", "infeasible": reason}
     out = runner.run(obj_id, np.eye(4), np.eye(4))
     result: dict[str, Any] = {"obj_id": obj_id, "gripper": gripper, "success": out.success,
                               "fail_stage": out.fail_stage, "final_dev_mm": 1000 * out.final_dev_m}
@@ -54,6 +59,8 @@ def _check(task: tuple[str, str, int, bool, float, float, int]) -> dict[str, Any
 
 def _line(r: dict[str, Any]) -> str:
     """One result: outcome at zero error and, when measured, the margins."""
+    if r.get("infeasible"):
+        return f"{r['gripper']:13s} obj {r['obj_id']:3d}  infeasible (documented): {r['infeasible']}"
     status = "ok  " if r["success"] else f"FAIL ({r['fail_stage']})"
     line = f"{r['gripper']:13s} obj {r['obj_id']:3d}  {status}  dev {r['final_dev_mm']:5.1f} mm"
     if "margins" in r:
@@ -79,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     for g in grippers:
         if g not in GRIPPERS:
             raise InputError(f"--gripper: unknown gripper {g!r} (known: {', '.join(GRIPPERS)})")
-    dataset = BopDataset(args.dataset)
+    dataset = BopDataset(args.dataset, models_only=True)
     refs = load_reference_grasps(param_set_name(dataset.name),
                                  {g: float(gripper_params(g)["tcp_offset_m"]) for g in grippers})
     objs = set(dataset.models_info)
@@ -102,11 +109,13 @@ def run(args: argparse.Namespace) -> int:
         for k, r in enumerate(done, 1):
             results.append(r)
             print(_line(r) + f"  ({k}/{len(tasks)}, {time.monotonic() - t0:.0f} s)", flush=True)
-            failed += not r["success"]
+            failed += not r["success"] and not r.get("infeasible")
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     if failed:
         print(f"validate-grasps: {failed} reference grasp(s) fail at zero error", file=sys.stderr)
         return 1
-    print(f"validate-grasps: all {len(results)} reference grasps succeed at zero error", file=sys.stderr)
+    infeasible = sum(bool(r.get("infeasible")) for r in results)
+    print(f"validate-grasps: all {len(results) - infeasible} reference grasps succeed at zero error"
+          + (f" ({infeasible} documented infeasible)" if infeasible else ""), file=sys.stderr)
     return 0

@@ -17,6 +17,11 @@ defaults:
   canonical_rpy_deg: [0.0, 0.0, 0.0]
   priority: 1
   condim: 4
+  # A scanned mesh whose convex hull is nowhere farther than this from its surface is
+  # simulated as its hull (one part) instead of CoACD parts: the real sugar and gelatin
+  # boxes are dented by at most 2.1 and 1.9 mm, and their CoACD parts stood on half their
+  # base and toppled. The cracker box (7.9 mm), the can and the bottles (5-9 mm) stay split.
+  convex_hull_within_mm: 3.0
 coacd:                          # convex decomposition settings (part of the cache key)
   threshold: 0.05
   max_convex_hull: 12

@@ -20,9 +20,12 @@ grasps:
   2:   # cracker box 71.7 (x) x 164 (y) x 213.5 (z) mm, upright
     parallel:      {tcp_mm: [0, 0, 82], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
     underactuated: {tcp_mm: [0, 0, 82], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
-  3:   # sugar box 49.5 x 94 x 176 mm, upright
+  3:   # sugar box 49.5 x 94 x 176 mm, upright. The underactuated hand takes it from the side
+       # (palm 10 mm short of its 94 mm face) across its 49.5 mm width: from above it holds
+       # only the top 35 mm, and on the real scan's rounded top edges the box pivoted out of
+       # the fingertips on the lift (a side grasp: zero-error deviation 8 mm real, 7 mm proxy).
     parallel:      {tcp_mm: [0, 0, 53], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
-    underactuated: {tcp_mm: [0, 0, 53], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
+    underactuated: {tcp_mm: [0, 12, 0], approach: [0, -1, 0], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
   4:   # tomato soup can d 68 x 102 mm, upright
     parallel:      {tcp_mm: [0, 0, 10], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
     underactuated: {tcp_mm: [0, 0, 16], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}

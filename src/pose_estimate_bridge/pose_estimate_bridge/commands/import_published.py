@@ -1,5 +1,7 @@
-"""``grasp-eval import-published DIR --out TRIALS.csv [--bop OUTDIR]``: the authors' data as a
-trials table, and optionally their YCB-V pose pairs as BOP inputs for ``grasp-eval run``."""
+"""``grasp-eval import-published DIR --out TRIALS.csv [--bop OUTDIR [--dataset D] [--models M]]``:
+the authors' data as a trials table, and optionally one dataset's pose pairs as BOP inputs
+for ``grasp-eval run`` (YCB-V on the proxies by default; real meshes from a BOP models
+folder, which LM-O needs)."""
 from __future__ import annotations
 
 import argparse
@@ -13,17 +15,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "Underactuated-Gripper/, BOP-Metrics/)")
     parser.add_argument("--out", type=Path, required=True, help="trials CSV to write")
     parser.add_argument("--bop", type=Path, metavar="OUTDIR",
-                        help="also write the YCB-V pose pairs as a BOP dataset (proxy models) and one "
+                        help="also write one dataset's pose pairs as a BOP dataset and one "
                              "results CSV per estimator, to run them through the graph")
+    parser.add_argument("--dataset", default="ycbv", choices=("ycbv", "lmo"),
+                        help="which dataset's pose pairs --bop writes (default ycbv)")
+    parser.add_argument("--models", type=Path, metavar="MODELS_DIR",
+                        help="BOP models folder (obj_NNNNNN.ply, models_info.json) whose meshes "
+                             "--bop uses; default: the YCB-V proxy solids (LM-O needs it)")
 
 
 def run(args: argparse.Namespace) -> int:
+    from pose_estimate_bridge.errors import InputError
     from pose_estimate_bridge.published import read_published
     from pose_estimate_bridge.trials import write_trials
 
     def log(msg: str) -> None:
         print(msg, file=sys.stderr)
 
+    if args.models is not None and args.bop is None:
+        raise InputError("--models is used with --bop")
+    if args.bop and args.dataset != "ycbv" and args.models is None:
+        raise InputError(f"--dataset {args.dataset}: give --models (its BOP models folder); "
+                         "only YCB-V has proxy solids")
     rows = read_published(args.dir, log=log)
     n = write_trials(args.out, rows)
     pairs = len({r.key()[:6] for r in rows})
@@ -31,8 +44,8 @@ def run(args: argparse.Namespace) -> int:
     if args.bop:
         from pose_estimate_bridge.published_bop import write_bop_inputs
 
-        root, results = write_bop_inputs(rows, args.bop)
-        log(f"wrote the YCB-V pose pairs as BOP inputs: dataset {root}, results "
+        root, results = write_bop_inputs(rows, args.bop, args.dataset, args.models)
+        log(f"wrote the {args.dataset} pose pairs as BOP inputs: dataset {root}, results "
             + ", ".join(str(r) for r in results))
         log(f"run them: ./grasp-eval run --dataset {root} --results {' '.join(map(str, results))} "
             "--min-visib 0")

@@ -1,0 +1,106 @@
+"""The held-out calibration protocol: its statistics, the tuning that sees only its own part,
+the baselines, and a resumable run (pure parts; the simulator runs in the optional test)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mujoco_grasp_sim import calibration
+from mujoco_grasp_sim.calibration import (PublishedTrial, cohen_kappa, fit_threshold_rule,
+                                          holdout, run_trials)
+
+
+def test_cohen_kappa() -> None:
+    assert cohen_kappa([1, 0, 1, 0], [1, 0, 1, 0]) == pytest.approx(1.0)
+    assert cohen_kappa([1, 0, 1, 0], [0, 1, 0, 1]) == pytest.approx(-1.0)
+    # 8 of 10 agree, both say yes half of the time: p_e = 0.5, kappa = 0.6
+    a = [1, 1, 1, 1, 1, 0, 0, 0, 0, 0]
+    b = [1, 1, 1, 1, 0, 1, 0, 0, 0, 0]
+    assert cohen_kappa(a, b) == pytest.approx(0.6)
+    assert np.isnan(cohen_kappa([1, 1, 1], [1, 1, 1]))  # one class: kappa undefined
+    assert cohen_kappa([1, 1, 1, 1], [1, 1, 0, 1]) == pytest.approx(0.0)  # constant predictor
+
+
+def test_threshold_rule_separates_what_it_can() -> None:
+    te = [1, 2, 3, 10, 20, 2]
+    re = [1, 1, 1, 1, 1, 30]
+    y = [1, 1, 1, 0, 0, 0]
+    a, b = fit_threshold_rule(te, re, y)
+    assert 3 <= a < 10 and 1 <= b < 30
+    assert fit_threshold_rule(te, re, [1] * 6) == (np.inf, np.inf)  # all success: "always"
+
+
+def _published(est: str, obj: int, grip: str, n: int, rate: float) -> list[PublishedTrial]:
+    eye = np.eye(4)
+    return [PublishedTrial(est, obj, grip, k, eye, eye, int(k < rate * n), float(k), 0.0)
+            for k in range(n)]
+
+
+def _rows(trials, candidate: str, sim_of) -> list[dict]:
+    return [{"key": calibration.trial_key(t, candidate), "estimator": t.estimator, "obj_id": t.obj_id,
+             "gripper": t.gripper, "index": t.index, "candidate": candidate, "published": t.success,
+             "sim": int(sim_of(t)), "te_mm": t.te_mm, "re_deg": t.re_deg} for t in trials]
+
+
+def test_holdout_tunes_on_its_own_part_only() -> None:
+    zebra = _published("zebrapose", 5, "parallel", 20, 0.5)
+    gdr = _published("gdrnpp", 5, "parallel", 20, 0.5)
+    rows = (
+        # "reference" agrees with ZebraPose's outcomes, "deeper_5mm" with GDRNPP's opposite
+        _rows(zebra, "reference", lambda t: t.success) + _rows(gdr, "reference", lambda t: 1 - t.success)
+        + _rows(zebra, "deeper_5mm", lambda t: 1 - t.success) + _rows(gdr, "deeper_5mm", lambda t: t.success))
+    fold = holdout(rows, zebra + gdr, tune_on="zebrapose")
+    (cell,) = fold["cells"]
+    # chosen on ZebraPose, scored on GDRNPP, where that choice is always wrong
+    assert cell["chosen"] == "reference" and cell["tune_agreement"] == 1.0
+    assert cell["sim"]["agreement"] == 0.0 and fold["pooled"]["sim"]["kappa"] == pytest.approx(-1.0)
+    other = holdout(rows, zebra + gdr, tune_on="gdrnpp")
+    assert other["cells"][0]["chosen"] == "deeper_5mm" and other["cells"][0]["sim"]["agreement"] == 0.0
+    # baselines fitted on the tuning part: success iff te <= 9 separates both parts exactly
+    assert cell["threshold"]["agreement"] == 1.0 and cell["threshold_te_mm"] == pytest.approx(9.0)
+    assert cell["constant"]["agreement"] == 0.5 and cell["constant"]["kappa"] == 0.0
+
+
+def _fake_run_one(task):
+    t, candidate = task
+    return {"key": calibration.trial_key(t, candidate), "estimator": t.estimator,
+            "obj_id": t.obj_id, "gripper": t.gripper, "index": t.index, "candidate": candidate,
+            "published": t.success, "sim": 1, "te_mm": t.te_mm, "re_deg": t.re_deg}
+
+
+def test_an_interrupted_run_resumes_without_redoing_a_trial(tmp_path, monkeypatch) -> None:
+    trials = _published("zebrapose", 1, "underactuated", 6, 0.5)
+    tasks = [(t, "reference") for t in trials]
+    checkpoint = tmp_path / "report.json.trials.jsonl"
+    done = [_fake_run_one(task) for task in tasks[:3]]
+    done[1]["sim"] = 0  # marks the row as the one from the first run
+    # the first run was killed while writing its fourth row
+    checkpoint.write_text("".join(json.dumps(r) + "\n" for r in done) + '{"key": "zebr')
+    ran = []
+    monkeypatch.setattr(calibration, "_run_one", lambda task: ran.append(task) or _fake_run_one(task))
+    monkeypatch.setattr(calibration.mp, "get_context", lambda *_: _SerialContext())
+    rows = run_trials(tasks, tmp_path, 1, checkpoint)
+    assert [t.index for t, _ in ran] == [3, 4, 5]
+    assert [r["index"] for r in rows] == list(range(6)) and rows[1]["sim"] == 0
+    again = run_trials(tasks, tmp_path, 1, checkpoint)
+    assert len(ran) == 3 and again == rows
+
+
+class _SerialContext:
+    """multiprocessing context stand-in that runs the pool's map in this process."""
+
+    def Pool(self, jobs, initializer=None, initargs=()):  # noqa: N802 (multiprocessing's name)
+        return _SerialPool()
+
+
+class _SerialPool:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def imap_unordered(self, fn, items, chunksize=1):
+        return map(lambda item: calibration._run_one(item), items)
