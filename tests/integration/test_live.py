@@ -113,7 +113,7 @@ def test_live_run_evaluates_each_frame_once_and_counts_rejections(tmp_path: Path
             extra += ["--inject-bad", str(INJECT)]
         graph.add(Proc(f"estimator_{obj_id}", "pose_estimate_bridge.example_estimator", {},
                        extra_args=extra, ros_args=False))
-    graph.add(Proc("bridge", "pose_estimate_bridge.live",
+    graph.add(Proc("bridge", "pose_estimate_bridge.live_node",
                    {"run_id": run_id, "dataset": str(root), "grippers": ["parallel"],
                     "estimator": "example", "min_visib": MIN_VISIB, "window": 2,
                     "estimate_topics": [f"{t}={o}" for t, o in TOPICS.items()],

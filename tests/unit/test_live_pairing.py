@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -240,13 +242,73 @@ def test_stats_count_every_estimate_once(dataset: BopDataset) -> None:
         est(3, (0, 0, 600), s2 + 7), est(2, (0, 200, 900), s0), est(1, (0, 0, 800), s0 + NS // 3))]
     reasons = [o.reason for o in outcomes]
     assert reasons == [None, "duplicate", None, "duplicate", "below_min_visib", "unknown_stamp"]
-    pairing.reject("overflow")
+    out = pairing.receive(lambda: est(1, (0, 0, 800), s0), s2, refused=("overflow", "10 wait"))
+    assert out.reason == "overflow" and out.detail == "10 wait"
     s = pairing.stats()
-    assert s["estimates_received"] == 6 and s["paired"] == 2 and s["rejected_total"] == 5
+    assert s["estimates_received"] == 7 and s["paired"] == 2 and s["rejected_total"] == 5
     assert s["rejected"]["duplicate"] == 2 and s["rejected"]["overflow"] == 1
     assert s["frames_total"] == 3 and s["frames_published"] == 3
     with pytest.raises(ValueError):
-        pairing.reject("whatever")
+        pairing.receive(lambda: est(1, (0, 0, 800), s0), s2, refused=("whatever", ""))
+    assert pairing.received == 7   # a programming error is raised, not counted
+
+
+def test_received_is_paired_plus_rejected_on_mixed_input(dataset: BopDataset) -> None:
+    # What the node does with each message, without ROS: every estimate received ends
+    # paired or under exactly one reason, also when reading or queueing it fails.
+    player, pairing = started(dataset, publish=False)
+    s0, s1, s2 = (player.frame(k).stamp_ns for k in range(3))
+    pairing.mark_published(0, s0)
+    pairing.mark_published(1, s1)
+    queued = []
+
+    def bad_message():
+        raise AttributeError("'NoneType' object has no attribute 'pose'")
+
+    def queue(outcome):
+        if outcome.row.gt_id == 1:
+            raise RuntimeError("queue full")
+        queued.append(outcome.row.key())
+
+    inputs = [
+        (lambda: est(1, (0, 0, 800), s0), s0, None),                          # good
+        (lambda: est(1, (5, 0, 800), s0), s0, None),                          # duplicate
+        (lambda: est(1, (0, 0, 800), s0 + NS // 4), s0, None),                # unknown stamp
+        (lambda: est(1, (10, 0, 700), s2), s2, None),                         # frame not played
+        (lambda: est(1, (10, 0, 700), s1), s1 + 6 * NS, None),                # late
+        (lambda: est(1, (0, 0, 800), s0, quat=(0, 0, 0, 2)), s0, None),       # malformed
+        (lambda: est(1, (0, 0, 800), s0, frame_id="base_link"), s0, None),    # malformed
+        (lambda: est(2, (0, 200, 900), s0), s0, None),                        # below min_visib
+        (lambda: est(7, (0, 0, 800), s0), s0, None),                          # unknown object
+        (bad_message, s0, None),                                              # error (reading)
+        (lambda: est(1, (300, 0, 800), s0), s0, None),                        # error (queueing)
+        (lambda: est(1, (10, 0, 700), s1), s1, None),                         # good
+        (lambda: est(1, (10, 0, 700), s1), s1, ("late", "the live input is closed")),
+        (lambda: est(1, (10, 0, 700), s1), s1, ("overflow", "1000 pose pairs wait")),
+    ]
+    outcomes = [pairing.receive(build, now, refused=refused, accept=queue, source="/t")
+                for build, now, refused in inputs]
+    assert [o.reason for o in outcomes] == [
+        None, "duplicate", "unknown_stamp", "unknown_stamp", "late", "malformed", "malformed",
+        "below_min_visib", "unknown_object", "error", "error", None, "late", "overflow"]
+    assert outcomes[9].detail.startswith("/t: AttributeError(")
+    assert outcomes[10].detail == "/t: RuntimeError('queue full')" and not outcomes[10].paired
+    s = pairing.stats()
+    assert s["estimates_received"] == len(inputs) == 14
+    assert s["paired"] == len(queued) == 2
+    assert s["rejected_total"] == sum(s["rejected"].values()) == 12
+    assert s["estimates_received"] == s["paired"] + sum(s["rejected"].values())
+    assert s["rejected"]["error"] == 2 and s["rejected"]["unknown_stamp"] == 2
+    assert s["rejected"]["late"] == 2 and s["rejected"]["malformed"] == 2
+
+
+def test_importing_the_core_imports_no_ros() -> None:
+    code = ("import sys, pose_estimate_bridge.live as live; "
+            "ros = sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('rclpy', 'geometry_msgs', 'sensor_msgs', 'builtin_interfaces', 'grasp_eval_msgs')); "
+            "assert not ros, ros; "
+            "assert not hasattr(live, 'LiveBridgeNode') and '__getattr__' not in vars(live)")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
 
 
 # -- helpers --------------------------------------------------------------------------------------

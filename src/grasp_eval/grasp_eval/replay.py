@@ -4,12 +4,15 @@ The pose pairs are the PoseEstimates recorded in the bag (each once, in their or
 order, with their original stamps and intrinsics); everything else is a new run: other
 grippers or simulator settings can be chosen, and a new bag is recorded. ``--rate X`` plays
 the estimates at X times their recorded pace (0, the default: as fast as the workers go).
+
+This module is the command and the replay's pure part (which recorded messages are played,
+in what order and when); the bridge node that plays them, ``ReplayBridgeNode``, is in
+``replay_node.py`` (run by the graph as ``python -m grasp_eval.replay_node``).
 """
 from __future__ import annotations
 
 import argparse
-import sys
-import time
+from collections.abc import Iterable
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -51,62 +54,25 @@ def run(args: argparse.Namespace) -> int:
               "rate": float(args.rate)}
     run_id, run_dir = run_dir_for(args, bridge, grippers)
     return run_graph(args, run_id, run_dir, grippers, bridge_params=bridge, dataset=dataset.resolve(),
-                     bridge_module="grasp_eval.replay",
+                     bridge_module="grasp_eval.replay_node",
                      extra_info={"replay_of": str(args.run.resolve()), "recorded_run": info.get("run_id")})
 
 
-def _replay_node_class():
-    """The replay bridge (a BridgeNode whose pose pairs come from a bag)."""
-    from grasp_eval_msgs.msg import RunStatus
-    from pose_estimate_bridge.node import BridgeNode
-    from pose_estimate_bridge.ros_common import TOPIC_ESTIMATES
-
-    from .bag import read_ros_messages
-
-    class ReplayBridgeNode(BridgeNode):
-        def load_pairs(self) -> None:
-            from pose_estimate_bridge.bop import BopDataset
-
-            self.dataset = BopDataset(self.dataset_dir) if self.dataset_dir else None
-            segments = list(self.declare_parameter("replay_from", [""]).value)
-            self.rate = float(self.declare_parameter("rate", 0.0).value)
-            recorded: dict[str, tuple[int, int, object]] = {}
-            for segment in (s for s in segments if s):
-                for _, _, log_time, msg in read_ros_messages(segment, [TOPIC_ESTIMATES]):
-                    recorded.setdefault(msg.trial_id, (int(msg.seq), log_time, msg))
-            self.queue = sorted(recorded.values(), key=lambda x: x[0])
-            if not self.queue:
-                raise InputError("the bag holds no /grasp_eval/estimates to replay", source=segments[0])
-            self.t_first = self.queue[0][1]
-            self.started: float | None = None
-            self.get_logger().info(f"replaying {len(self.queue)} pose pairs from {len(segments)} bag segment(s)")
-            if self.rate <= 0:
-                self._release(float("inf"))
-            else:
-                self.create_timer(0.05, self._paced)
-
-        def _paced(self) -> None:
-            if self.state != RunStatus.STATE_RUNNING:  # the clock starts with the run
-                return
-            if self.started is None:
-                self.started = time.monotonic()
-            self._release((time.monotonic() - self.started) * self.rate)
-
-        def _release(self, elapsed_recorded_s: float) -> None:
-            while self.queue and (self.queue[0][1] - self.t_first) * 1e-9 <= elapsed_recorded_s:
-                _, _, msg = self.queue.pop(0)
-                self.add_message(msg)
-            if not self.queue:
-                self.input_done = True
-
-    return ReplayBridgeNode
+# -- the replay's pure part (used by replay_node.ReplayBridgeNode) ------------------------------
+def replay_queue(recorded: Iterable[tuple[int, object]]) -> list[tuple[int, int, object]]:
+    """(log_time ns, PoseEstimate) in bag order -> [(seq, log_time, msg)] to play: each pose
+    pair (trial_id) once, as first recorded, in the order of its original ``seq``."""
+    first: dict[str, tuple[int, int, object]] = {}
+    for log_time, msg in recorded:
+        first.setdefault(msg.trial_id, (int(msg.seq), log_time, msg))
+    return sorted(first.values(), key=lambda x: x[0])
 
 
-def main(argv: list[str] | None = None) -> int:
-    from pose_estimate_bridge.node import main as bridge_main
-
-    return bridge_main(argv, node_class=_replay_node_class())
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+def release_due(queue: list[tuple[int, int, object]], t_first: int,
+                elapsed_recorded_s: float) -> list[object]:
+    """Take from the front of `queue` the messages whose recorded time (since `t_first`, ns)
+    is at most `elapsed_recorded_s`; they are removed from `queue`."""
+    due = []
+    while queue and (queue[0][1] - t_first) * 1e-9 <= elapsed_recorded_s:
+        due.append(queue.pop(0)[2])
+    return due

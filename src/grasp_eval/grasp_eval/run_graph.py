@@ -183,7 +183,7 @@ def run_live(args: argparse.Namespace, grippers: list[str], extra_procs: list[Pr
     bridge["stats_file"] = str(run_dir / "live_stats.json")
     topics = [spec.rpartition("=")[0] for spec in args.estimate_topic]
     return run_graph(args, run_id, run_dir, grippers, bridge_params=bridge,
-                     dataset=args.dataset.resolve(), bridge_module="pose_estimate_bridge.live",
+                     dataset=args.dataset.resolve(), bridge_module="pose_estimate_bridge.live_node",
                      record_topics=topics, extra_procs=extra_procs, extra_info=extra_info), run_dir
 
 

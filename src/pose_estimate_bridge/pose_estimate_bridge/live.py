@@ -20,7 +20,8 @@ names the rejection reason:
 ``below_min_visib``  the nearest GT instance is less visible than ``min_visib``
 ``duplicate``        the nearest GT instance was already paired (by this estimator)
 ``overflow``         (node) more than ``max_pending`` pose pairs wait for their results
-``error``            (node) anything unexpected in the callback; the node keeps running
+``error``            anything unexpected while reading, pairing or queueing the estimate;
+                     the node keeps running
 
 Among several GT instances of the object in the frame, the one nearest in translation is
 taken, whether or not it is paired already: a second estimate of the same instance is a
@@ -39,21 +40,19 @@ enough) publisher of its own, and estimates still in flight when the run ends ar
 counted: ``grace_s`` must cover the burst. The stats file also holds the bridge's peak
 RSS, the receive times of the first and last estimate and the camera timer's worst lag.
 
-The core imports no rclpy. ``LiveBridgeNode`` (the ROS node, a ``BridgeNode`` subclass) is
-built on first access of ``pose_estimate_bridge.live.LiveBridgeNode`` so that importing
-this module for the core (unit tests, the example estimator's schedule) needs no ROS.
-
-Run: python -m pose_estimate_bridge.live --ros-args -p dataset:=DIR \
-        -p estimate_topics:="['/dope/pose_soup=4']" -p fps:=2.0
+This module is the pure core and imports no rclpy (unit tests and the example estimator's
+schedule need no ROS); the counting is ``LivePairing.receive``'s. The ROS node,
+``LiveBridgeNode`` (``python -m pose_estimate_bridge.live_node``), is in ``live_node.py``;
+it only maps messages to the core's calls.
 """
 from __future__ import annotations
 
 import bisect
 import json
 import math
-import sys
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -72,7 +71,7 @@ QUAT_NORM_TOL = 1e-3
 # Details kept per rejection reason for the stats file: the first few only, so that a flood
 # of bad estimates costs a counter, never a growing list.
 MAX_EXAMPLES = 3
-# Estimates taken per subscription callback at most (the node's _drain).
+# Estimates taken per subscription callback at most (live_node's _drain).
 DRAIN_BATCH = 100
 REJECTION_REASONS: tuple[str, ...] = ("malformed", "unknown_object", "unknown_stamp", "late",
                                       "below_min_visib", "duplicate", "overflow", "error")
@@ -258,8 +257,8 @@ class LivePairing:
         self.published_ns[k] = int(now_ns)
 
     # -- estimates -----------------------------------------------------------------------
-    def reject(self, reason: str, detail: str = "") -> PairingOutcome:
-        """Count a rejection (also used by the node for its own reasons)."""
+    def _reject(self, reason: str, detail: str = "") -> PairingOutcome:
+        """Count a rejection of an estimate ``receive`` has counted as received."""
         if reason not in REJECTION_REASONS:
             raise ValueError(f"unknown rejection reason {reason!r}")
         self.counts[reason] += 1
@@ -272,50 +271,85 @@ class LivePairing:
     def rejected(self) -> int:
         return sum(self.counts[r] for r in REJECTION_REASONS)
 
+    def receive(self, estimate: Callable[[], LiveEstimate], now_ns: int, *,
+                refused: tuple[str, str] | None = None,
+                accept: Callable[[PairingOutcome], object] | None = None,
+                source: str = "") -> PairingOutcome:
+        """One estimate reached the bridge (at ``now_ns``): count it once and end it paired or
+        under exactly one reason, whatever fails on the way, so that ``received == paired +
+        rejected`` always holds.
+
+        ``estimate()`` builds the LiveEstimate (the node: from the message; if it raises,
+        the estimate is an ``error``). ``refused`` (reason, detail): the node rejects it
+        before pairing (``late``: the input is closed; ``overflow``). ``accept(outcome)``
+        hands a pose pair on (the node queues it); if it raises, the estimate is an
+        ``error``, not paired. ``source`` (the node: the topic) starts an error's detail.
+        """
+        if refused is not None and refused[0] not in REJECTION_REASONS:
+            raise ValueError(f"unknown rejection reason {refused[0]!r}")
+        self.received += 1
+        paired = False
+        try:
+            if refused is not None:
+                return self._reject(*refused)
+            outcome = self._match(estimate(), now_ns)
+            if outcome.paired:
+                paired = True
+                if accept is not None:
+                    accept(outcome)
+            return outcome
+        except Exception as exc:  # noqa: BLE001 - one bad estimate must not end the run
+            if paired:
+                self.counts["paired"] -= 1   # paired but never handed on
+            return self._reject("error", f"{source}: {exc!r}" if source else repr(exc))
+
     def pair(self, est: LiveEstimate, now_ns: int) -> PairingOutcome:
         """Pair one estimate (arrived at ``now_ns``) or say why not; every call is counted."""
-        self.received += 1
+        return self.receive(lambda: est, now_ns)
+
+    def _match(self, est: LiveEstimate, now_ns: int) -> PairingOutcome:
+        """The pairing rules (module doc) for one estimate; counts only a paired one."""
         pos = np.asarray(est.position_m, dtype=float).reshape(-1)
         quat = np.asarray(est.quat_xyzw, dtype=float).reshape(-1)
         if pos.shape != (3,) or quat.shape != (4,):
-            return self.reject("malformed", "pose needs 3 position and 4 quaternion values")
+            return self._reject("malformed", "pose needs 3 position and 4 quaternion values")
         if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quat))):
-            return self.reject("malformed", "NaN or infinite value in the pose")
+            return self._reject("malformed", "NaN or infinite value in the pose")
         norm = float(np.linalg.norm(quat))
         if abs(norm - 1.0) > QUAT_NORM_TOL:
-            return self.reject("malformed", f"quaternion norm {norm:.6g} is not 1")
+            return self._reject("malformed", f"quaternion norm {norm:.6g} is not 1")
         if self.frame_id is not None and est.frame_id != self.frame_id:
-            return self.reject("malformed", f"frame_id {est.frame_id!r}, expected {self.frame_id!r}")
+            return self._reject("malformed", f"frame_id {est.frame_id!r}, expected {self.frame_id!r}")
         if est.obj_id not in self.dataset.models_info:
-            return self.reject("unknown_object", f"object {est.obj_id} is not in the dataset")
+            return self._reject("unknown_object", f"object {est.obj_id} is not in the dataset")
 
         frame = self.player.lookup(est.stamp_ns)
         if frame is None or frame.index not in self.published_ns:
-            return self.reject("unknown_stamp", self._unknown_stamp_detail(est.stamp_ns))
+            return self._reject("unknown_stamp", self._unknown_stamp_detail(est.stamp_ns))
         age_ns = now_ns - self.published_ns[frame.index]
         if age_ns > self.late_after_ns:
-            return self.reject("late", f"frame {frame.index} was published {age_ns / NS:.2f} s ago")
+            return self._reject("late", f"frame {frame.index} was published {age_ns / NS:.2f} s ago")
 
         insts = [g for g in self.dataset.gt(frame.scene_id, frame.im_id) if g.obj_id == est.obj_id]
         if not insts:
-            return self.reject("unknown_object", f"object {est.obj_id} is not in scene "
-                               f"{frame.scene_id} image {frame.im_id}")
+            return self._reject("unknown_object", f"object {est.obj_id} is not in scene "
+                                f"{frame.scene_id} image {frame.im_id}")
         t_mm = pos * MM_PER_M
         gt = min(insts, key=lambda g: float(np.linalg.norm(g.t_mm - t_mm)))
         if gt.visib_fract is not None and gt.visib_fract < self.min_visib:
-            return self.reject("below_min_visib", f"GT instance {gt.gt_id} is {gt.visib_fract:.2f} "
-                               f"visible (< {self.min_visib})")
+            return self._reject("below_min_visib", f"GT instance {gt.gt_id} is {gt.visib_fract:.2f} "
+                                f"visible (< {self.min_visib})")
         key = (est.estimator, frame.index, est.obj_id, gt.gt_id)
         if key in self._paired:
-            return self.reject("duplicate", f"GT instance {gt.gt_id} of object {est.obj_id} in "
-                               f"frame {frame.index} is already paired")
-        self._paired.add(key)
-        self.counts["paired"] += 1
+            return self._reject("duplicate", f"GT instance {gt.gt_id} of object {est.obj_id} in "
+                                f"frame {frame.index} is already paired")
         R = T_from_pos_quat_xyzw(pos, quat / norm)[:3, :3]
         row = TrialRow(estimator=est.estimator, dataset=self.dataset.name, scene_id=frame.scene_id,
                        im_id=frame.im_id, obj_id=est.obj_id, gt_id=gt.gt_id, gripper="",
                        score=est.score, visib_fract=gt.visib_fract, gt_R=gt.R, gt_t=gt.t_mm,
                        est_R=R, est_t=t_mm)
+        self._paired.add(key)   # counted once the row exists: a failure above is an error only
+        self.counts["paired"] += 1
         return PairingOutcome(row=row, frame=frame, gt=gt)
 
     def _unknown_stamp_detail(self, stamp: int) -> str:
@@ -409,360 +443,3 @@ def write_stats(path: Path | str, stats: dict[str, Any]) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(json.dumps(stats, indent=2, sort_keys=True))
     tmp.replace(path)
-
-
-# ---------------------------------------------------------------------------- the node
-
-
-def _define_node_class() -> type:
-    """Build LiveBridgeNode; imports rclpy and the messages (only when the node is used)."""
-    import resource
-    import time
-
-    from builtin_interfaces.msg import Time
-    from geometry_msgs.msg import PoseStamped
-    from grasp_eval_msgs.msg import RunStatus
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import CameraInfo, Image
-
-    from .node import BridgeNode
-    from .ros_common import TOPIC_CAMERA_INFO, TOPIC_IMAGE
-
-    # Camera streams: reliable (so reliable and best-effort subscribers both match, as with
-    # a camera driver), a short history: an estimator that falls behind loses old frames.
-    qos_camera = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                            history=HistoryPolicy.KEEP_LAST)
-
-    def estimate_qos(name: str) -> QoSProfile:
-        if name == "reliable":
-            # KEEP_ALL, not KEEP_LAST: a KEEP_LAST reader acknowledges a sample and then
-            # overwrites it if the callback has not taken it yet, so a burst is silently lost
-            # (measured: 10 000 estimates at 40 k/s, depth 100: 85 % lost). A KEEP_ALL reader
-            # holds what it has not handed over, within Fast DDS's resource limits, and stops
-            # acknowledging when they are reached: the publisher keeps the rest and resends
-            # (flow control), so nothing is lost and the bridge's memory stays bounded.
-            return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                              history=HistoryPolicy.KEEP_ALL)
-        if name == "best_effort":
-            return QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
-                              history=HistoryPolicy.KEEP_LAST)
-        raise InputError(f"estimate_qos must be 'reliable' or 'best_effort', got {name!r}",
-                         source="estimate_qos")
-
-    class LiveBridgeNode(BridgeNode):
-        """The bridge in live mode: plays the dataset as a camera, pairs live estimates.
-
-        Parameters (besides BridgeNode's run_id, dataset, grippers, min_visib, window,
-        worker_timeout, resume_from, min_subscribers):
-          estimate_topics  ["TOPIC=OBJ_ID", ...]: PoseStamped topics, one object each
-          estimator        name of the estimator in the results ("live")
-          fps              frames per second played (2.0)
-          frames           "all" images of every scene, or "targets" (test_targets_bop19)
-          max_frames       play only the first N frames (0: all)
-          camera_frame     frame_id of the camera messages ("camera")
-          check_frame_id   reject estimates whose frame_id is not camera_frame (true)
-          late_after_s     reject estimates arriving later than this after their frame (5.0)
-          grace_s          after the last frame, wait this long before closing the input (3.0)
-          max_pending      pose pairs waiting for results at most; more are rejected (1000)
-          start_delay_s    wait this long once everything is matched, before frame 0 (1.0)
-          wait_for_estimators  play only once every estimate topic has a publisher (true)
-          min_camera_subscribers  ... and the camera_info topic this many subscribers (0)
-          estimate_qos     "reliable" (KEEP_ALL: a burst is held back, never dropped) or
-                           "best_effort" (KEEP_LAST 100: drops what it cannot keep up with)
-          image_width/image_height  CameraInfo size when the dataset has no image (640x480)
-          stats_file       JSON of the counters, written when the input closes and at exit
-        """
-
-        def load_pairs(self) -> None:
-            p = self.declare_parameter
-            self.fps = float(p("fps", 2.0).value)
-            self.estimator_name = p("estimator", "live").value
-            self.late_after_s = float(p("late_after_s", 5.0).value)
-            self.grace_s = float(p("grace_s", 3.0).value)
-            self.max_pending = int(p("max_pending", 1000).value)
-            self.start_delay_s = float(p("start_delay_s", 1.0).value)
-            self.camera_frame = p("camera_frame", "camera").value
-            self.check_frame_id = bool(p("check_frame_id", True).value)
-            self.frames_source = p("frames", "all").value
-            self.max_frames = int(p("max_frames", 0).value)
-            self.min_camera_subscribers = int(p("min_camera_subscribers", 0).value)
-            self.wait_for_estimators = bool(p("wait_for_estimators", True).value)
-            self.stats_file = p("stats_file", "").value
-            self.image_size = (int(p("image_width", 640).value), int(p("image_height", 480).value))
-            topics_param = list(p("estimate_topics", [""]).value)
-            qos_name = p("estimate_qos", "reliable").value
-
-            self.dataset = BopDataset(Path(self.dataset_dir))
-            self.topics = parse_estimate_topics(topics_param, self.dataset)
-            self.player = FramePlayer(frame_list(self.dataset, self.frames_source, self.max_frames),
-                                      self.fps)
-            self.pairing = LivePairing(self.dataset, self.player, late_after_s=self.late_after_s,
-                                       min_visib=self.min_visib,
-                                       frame_id=self.camera_frame if self.check_frame_id else None)
-            self.rejection_log = RejectionLog()
-            self.pub_camera_info = self.create_publisher(CameraInfo, TOPIC_CAMERA_INFO, qos_camera)
-            self.pub_image = self.create_publisher(Image, TOPIC_IMAGE, qos_camera)
-            qos = estimate_qos(qos_name)
-            for topic, obj_id in self.topics:
-                self._subscribe(topic, obj_id, qos)
-            self.next_frame = 0
-            self._play_after: float | None = None   # monotonic time playing may begin
-            self._last_frame_at: float | None = None
-            self._waiting_logged = -math.inf   # when "waiting for ..." was last logged
-            self.input_done = False
-            self.first_estimate_ns = 0   # wall clock of the first and last estimate received
-            self.last_estimate_ns = 0
-            self.create_timer(1.0 / self.fps, self._play)
-            self.get_logger().info(
-                f"live: {len(self.player)} frames of {self.dataset.name} at {self.fps:g} fps; "
-                f"estimates from {', '.join(f'{t} (object {o})' for t, o in self.topics)} "
-                f"as estimator {self.estimator_name!r}")
-
-        # -- the camera ------------------------------------------------------------------
-        def _play(self) -> None:
-            try:
-                self._play_step()
-            except Exception as exc:  # noqa: BLE001 - a frame failing must not end the run
-                self.get_logger().error(f"live: frame {self.next_frame} not published: {exc!r}")
-                self.next_frame += 1
-
-        def _play_step(self) -> None:
-            if self.state != RunStatus.STATE_RUNNING or self.input_done:
-                return
-            now = time.monotonic()
-            if self.next_frame >= len(self.player):
-                if now - (self._last_frame_at or now) >= self.grace_s:
-                    self._close_input()
-                return
-            waiting = self._waiting_for()
-            if waiting:
-                if now - self._waiting_logged >= 10.0:  # every 10 s, not every tick
-                    self.get_logger().info(f"live: not playing yet: waiting for {waiting}")
-                    self._waiting_logged = now
-                return
-            if self._play_after is None:
-                self._play_after = now + self.start_delay_s
-            if now < self._play_after:
-                return
-            now_ns = self.get_clock().now().nanoseconds
-            if self.player.start_ns is None:
-                self.player.start(now_ns)
-            frame = self.player.frame(self.next_frame)
-            self.next_frame += 1
-            self._publish_frame(frame)
-            self.pairing.mark_published(frame.index, now_ns)
-            self._last_frame_at = now
-
-        def _waiting_for(self) -> str:
-            """What playing still waits for ("" = nothing): estimators and camera subscribers."""
-            missing = []
-            if self.wait_for_estimators:
-                missing += [f"a publisher on {t}" for t, _ in self.topics
-                            if self.count_publishers(t) < 1]
-            subs = self.pub_camera_info.get_subscription_count()
-            if subs < self.min_camera_subscribers:
-                missing.append(f"{self.min_camera_subscribers} subscribers on {TOPIC_CAMERA_INFO} "
-                               f"(have {subs})")
-            return ", ".join(missing)
-
-        def _publish_frame(self, frame: Frame) -> None:
-            sec, nanosec = stamp_parts(frame.stamp_ns)
-            image = None
-            path = self.dataset.image_path(frame.scene_id, frame.im_id)
-            if path is not None:
-                image = self._image_msg(path)
-            info = CameraInfo()
-            info.header.stamp.sec, info.header.stamp.nanosec = sec, nanosec
-            info.header.frame_id = self.camera_frame
-            info.width, info.height = ((image.width, image.height) if image is not None
-                                       else self.image_size)
-            K = np.asarray(self.dataset.camera(frame.scene_id, frame.im_id).K, dtype=float)
-            info.k = [float(v) for v in K.reshape(9)]
-            info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-            info.p = [float(v) for v in np.hstack([K, np.zeros((3, 1))]).reshape(12)]
-            info.distortion_model, info.d = "plumb_bob", [0.0] * 5  # BOP images are undistorted
-            if image is not None:
-                image.header = info.header
-                self.pub_image.publish(image)
-            self.pub_camera_info.publish(info)
-
-        def _image_msg(self, path: Path) -> Image:
-            from PIL import Image as PilImage  # only when the dataset has images
-
-            with PilImage.open(path) as img:
-                rgb = np.asarray(img.convert("RGB"))
-            msg = Image()
-            msg.height, msg.width = int(rgb.shape[0]), int(rgb.shape[1])
-            msg.encoding, msg.is_bigendian, msg.step = "rgb8", 0, 3 * msg.width
-            msg.data = rgb.tobytes()
-            return msg
-
-        def _close_input(self) -> None:
-            self.input_done = True
-            for line in self.rejection_log.flush():
-                self.get_logger().warning(f"live: {line}")
-            s = self.pairing.stats()
-            self.get_logger().info(
-                f"live: input closed: {s['frames_published']} frames played, "
-                f"{s['estimates_received']} estimates, {s['paired']} paired, "
-                f"{s['rejected_total']} rejected {_nonzero(s['rejected'])}")
-            if s["paired"] == 0:
-                self.get_logger().warning(
-                    "live: no estimate was paired: is the estimator publishing PoseStamped on "
-                    f"{', '.join(t for t, _ in self.topics)}, stamped with the frames' stamps?")
-            self._write_stats()
-
-        # -- estimates -------------------------------------------------------------------
-        def _subscribe(self, topic: str, obj_id: int, qos: QoSProfile) -> None:
-            subs: list = []
-
-            # Two positional parameters: rclpy passes the message info (reception time).
-            def on_message(msg: PoseStamped, info: dict) -> None:
-                self._on_live_estimate(msg, obj_id, topic, info)
-                self._drain(subs[0], obj_id, topic)
-
-            subs.append(self.create_subscription(PoseStamped, topic, on_message, qos))
-
-        def _drain(self, sub, obj_id: int, topic: str) -> None:
-            """Take up to DRAIN_BATCH more waiting estimates of `sub` in this callback.
-
-            rclpy's executor takes one message per subscription per wait, and each wait
-            costs about 0.3 ms here: a burst of 10 000 took 3-5 s. Taking what is waiting
-            directly (the call the executor itself makes) made it 1.5-2 times faster
-            (measured, grasp-eval bench live-burst); the batch is bounded, so the camera
-            timer and the other callbacks still run between batches.
-            """
-            for _ in range(DRAIN_BATCH):
-                try:
-                    with sub.handle:
-                        taken = sub.handle.take_message(sub.msg_type, sub.raw)
-                except Exception:  # noqa: BLE001 - InvalidHandle: being destroyed; stop
-                    return
-                if taken is None:
-                    return
-                self._on_live_estimate(taken[0], obj_id, topic, taken[1])
-
-        def _on_live_estimate(self, msg: PoseStamped, obj_id: int, topic: str,
-                              info: dict | None = None) -> None:
-            # Every message ends as exactly one of: paired (and queued) or one rejection, so
-            # estimates_received == paired + rejected_total whatever goes wrong in between.
-            now_ns = time.time_ns()
-            self.first_estimate_ns = self.first_estimate_ns or now_ns
-            self.last_estimate_ns = now_ns
-            received = self.pairing.received
-            paired = False
-            try:
-                outcome = self._pair(msg, obj_id, self._received_ns(info))
-                paired = outcome.paired
-                if paired:
-                    sec, nanosec = stamp_parts(outcome.frame.stamp_ns)
-                    stamp = Time(sec=sec, nanosec=nanosec)
-                    K = self.dataset.camera(outcome.frame.scene_id, outcome.frame.im_id).K
-                    pid = self.add_pair(outcome.row, K, stamp=stamp)
-                    self.messages[pid].header.frame_id = self.camera_frame
-                else:
-                    self._log_rejection(outcome.reason, f"{topic}: {outcome.detail}")
-            except Exception as exc:  # noqa: BLE001 - one bad message must not end the run
-                if self.pairing.received == received:
-                    self.pairing.received += 1   # it failed before the pairing counted it
-                if paired:
-                    self.pairing.counts["paired"] -= 1   # paired but never queued
-                self.pairing.reject("error", f"{topic}: {exc!r}")
-                self._log_rejection("error", f"{topic}: {exc!r}")
-            self.rejected = self.pairing.rejected
-
-        def _received_ns(self, info: dict | None) -> int:
-            """When DDS received the message (the bridge's clock), else now.
-
-            Lateness is the estimator's, counted at reception: a backlog in this node's own
-            queue (after a burst) must not make estimates late.
-            """
-            now_ns = self.get_clock().now().nanoseconds
-            rx = int((info or {}).get("received_timestamp") or 0)
-            return rx if 0 < rx <= now_ns + NS else now_ns   # a clock from elsewhere: now
-
-        def _pair(self, msg: PoseStamped, obj_id: int, received_ns: int) -> PairingOutcome:
-            if self.input_done:
-                self.pairing.received += 1
-                return self.pairing.reject("late", "the live input is closed (all frames played "
-                                           f"and grace_s {self.grace_s:g} s passed)")
-            backlog = self.dispatcher.total - self.dispatcher.completed
-            if backlog >= self.max_pending:
-                self.pairing.received += 1
-                return self.pairing.reject("overflow", f"{backlog} pose pairs wait for results "
-                                           f"(max_pending {self.max_pending})")
-            pos, q = msg.pose.position, msg.pose.orientation
-            est = LiveEstimate(obj_id=obj_id, position_m=(pos.x, pos.y, pos.z),
-                               quat_xyzw=(q.x, q.y, q.z, q.w),
-                               stamp_ns=stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec),
-                               estimator=self.estimator_name, frame_id=msg.header.frame_id)
-            return self.pairing.pair(est, received_ns)
-
-        def _log_rejection(self, reason: str, detail: str) -> None:
-            line = self.rejection_log.note(reason, detail, time.monotonic())
-            if line is not None:
-                self.get_logger().warning(f"live: {line}")
-
-        # -- the end ---------------------------------------------------------------------
-        def _publish_status(self, message: str = "") -> None:
-            # Live progress in RunStatus.message: the total of pose pairs is not known ahead.
-            if not message and hasattr(self, "pairing"):
-                s = self.pairing.stats()
-                message = (f"live: frame {s['frames_published']}/{s['frames_total']}, "
-                           f"{s['paired']} paired, {s['rejected_total']} rejected, "
-                           f"{self.dispatcher.in_flight} in flight")
-            super()._publish_status(message)
-
-        def _write_stats(self) -> None:
-            if not self.stats_file:
-                return
-            stats = {**self.pairing.stats(), "run_id": self.run_id, "fps": self.fps,
-                     "estimator": self.estimator_name, "dataset": self.dataset.name,
-                     "topics": {t: o for t, o in self.topics},
-                     "pose_pairs_done": self.dispatcher.completed,
-                     "finished": self.state == RunStatus.STATE_DONE,
-                     "first_estimate_at": self.first_estimate_ns / NS or None,
-                     "last_estimate_at": self.last_estimate_ns / NS or None,
-                     # Linux reports ru_maxrss in KiB: the bridge's peak resident memory so far.
-                     "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
-            try:
-                write_stats(self.stats_file, stats)
-            except OSError as exc:
-                self.get_logger().error(f"live: cannot write {self.stats_file}: {exc}")
-
-        def destroy_node(self) -> None:
-            # Every way out of main() passes here: the stats file holds the final counters.
-            self._write_stats()
-            super().destroy_node()
-
-    return LiveBridgeNode
-
-
-def _nonzero(counts: dict[str, int]) -> str:
-    items = [f"{r} {n}" for r, n in counts.items() if n]
-    return f"({', '.join(items)})" if items else ""
-
-
-_node_class: type | None = None
-
-
-def __getattr__(name: str) -> Any:
-    # PEP 562: `from pose_estimate_bridge.live import LiveBridgeNode` builds the node class
-    # (and imports rclpy) only then; the core above stays importable without ROS.
-    global _node_class
-    if name == "LiveBridgeNode":
-        if _node_class is None:
-            _node_class = _define_node_class()
-        return _node_class
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Entry point: the bridge's main loop with the live node."""
-    from .node import main as bridge_main
-
-    return bridge_main(argv, node_class=__getattr__("LiveBridgeNode"))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

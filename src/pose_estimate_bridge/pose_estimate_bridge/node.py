@@ -4,7 +4,8 @@ Dataset mode: a BOP dataset and one or more BOP results CSVs are matched into po
 (pose_pairs.py). Each pair is sent, when a simulator worker has a free slot (dispatch.py),
 as a PoseEstimate on /grasp_eval/estimates plus the two PoseStamped on
 /grasp_eval/pose/{estimated,ground_truth}. The run ends explicitly: RunStatus DONE once every
-pair has a result for every gripper. Live mode is in live.py (same dispatching).
+pair has a result for every gripper. Live mode is in live.py (the pure core) and
+live_node.py (the node; same dispatching).
 
 Run: python -m pose_estimate_bridge.node --ros-args -p dataset:=DIR -p results:="['a.csv']"
 """
