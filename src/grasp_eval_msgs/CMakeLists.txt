@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/EvalSummary.msg"
   "msg/WorkerStatus.msg"
   "msg/RunStatus.msg"
+  "msg/TrialsRecorded.msg"
   DEPENDENCIES std_msgs geometry_msgs
 )
 

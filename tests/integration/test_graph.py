@@ -3,14 +3,19 @@
 Every estimate must yield exactly one result per gripper (also with two workers; killed
 nodes are tested in test_faults.py); the bag, read back with rosbags' AnyReader and with mcap's own
 reader, holds every topic with the expected counts; replaying it gives identical outcomes;
-SIGINT mid-run leaves a readable bag and a run that resumes without redoing anything.
+SIGINT mid-run leaves a readable bag and a run that resumes without redoing anything; the
+run ends on the metrics node's acknowledgements (the bridge does not read trials.csv after
+its start), and trials that could not run are counted from the last EvalSummary.
 """
 from __future__ import annotations
 
+import os
+import shutil
 import signal
 import subprocess
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import pytest
 
@@ -173,3 +178,74 @@ def test_foxglove_client_sees_a_running_graph(tiny: dict, bridge_hold: Callable[
         _, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 0, stderr[-2000:]
     assert {"/grasp_eval/estimates", "/grasp_eval/trial_results"} <= topics, topics
+
+
+def test_the_run_ends_on_acknowledgements_not_on_reading_the_trials_table(tiny: dict) -> None:
+    """The bridge learns what is recorded from the metrics node's acknowledgements
+    (/grasp_eval/trials_recorded), not by reading trials.csv again: with the table moved
+    away as soon as the metrics node has created it (so the bridge reads, at most, an empty
+    table at its start), the run still ends at once, nothing run twice."""
+    run_dir = tiny["bags"] / "acks"
+    csv, moved = run_dir / "trials.csv", run_dir / "trials.moved.csv"
+    proc = subprocess.Popen(run_cmd(tiny, "acks", "--gripper", "parallel"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not csv.exists():  # the metrics node creates it (header only) and keeps it open
+            assert proc.poll() is None and time.monotonic() < deadline, "no trials.csv was created"
+            time.sleep(0.01)
+        os.rename(csv, moved)  # the metrics node goes on appending to the file it holds open
+        _, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, stderr[-3000:]
+    assert not csv.exists()
+    exactly_once(read_trials(moved), tiny["pairs"], ("parallel",))
+    bridge_log = (run_dir / "logs" / "grasp_eval_bridge.log").read_text()
+    assert "running them again" not in bridge_log, bridge_log[-2000:]  # no re-run was needed
+
+
+def test_errored_trials_are_counted_from_the_eval_summary(tiny: dict, tmp_path: Path) -> None:
+    """A worker whose copy of the dataset lacks one object's mesh cannot run that object's
+    trials (STATUS_ERROR): the run ends (the metrics node acknowledges errored results too),
+    exits 1 and reports how many trials could not run as the last EvalSummary counts them;
+    resuming runs just those again, and counts them once (the metrics node's log, appended
+    to by both attempts, names each of them twice)."""
+    from grasp_eval.bag_trials import recorded_messages
+
+    obj_ids = [int(line.split(",")[2]) for line in tiny["results"].read_text().splitlines()[1:]]
+    broken = min(set(obj_ids), key=lambda o: (obj_ids.count(o), o))
+    n_err = obj_ids.count(broken)
+    assert 0 < n_err < tiny["pairs"]
+    copy = tmp_path / "copy" / tiny["dataset"].name  # same dataset name, one mesh missing
+    shutil.copytree(tiny["dataset"], copy)
+    for mesh in copy.glob(f"models*/obj_{broken:06d}.ply"):
+        mesh.unlink()
+    worker = subprocess.Popen([GRASP_EVAL, "worker", "--dataset", str(copy), "--name", "w-broken",
+                               "--gripper", "parallel", "--run-id", "errored", "--quiet"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    cmd = run_cmd(tiny, "errored", "--gripper", "parallel", "--workers", "0", "--remote-workers", "1")
+    try:
+        out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)  # resumes
+    finally:
+        worker.send_signal(signal.SIGINT)
+        try:
+            worker.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            worker.kill()
+            worker.communicate()
+    assert out.returncode == 1, out.stderr[-3000:]
+    assert f"; {n_err} trials could not run (see logs)" in out.stderr, out.stderr[-3000:]
+    run_dir = tiny["bags"] / "errored"
+    rows = read_trials(run_dir / "trials.csv")
+    assert len(rows) == tiny["pairs"] - n_err and broken not in {r.obj_id for r in rows}
+    summaries = [m for _, _, m in recorded_messages(run_dir, ["/grasp_eval/summary"])]
+    assert summaries[-1].finished and summaries[-1].trials_errored == n_err
+    assert again.returncode == 1, again.stderr[-3000:]
+    assert f"(resumed run); {n_err} trials could not run (see logs)" in again.stderr, again.stderr[-3000:]
+    assert len(read_trials(run_dir / "trials.csv")) == tiny["pairs"] - n_err
+    log = (run_dir / "logs" / "grasp_eval_metrics.log").read_text()
+    assert log.count("trial failed to run") == 2 * n_err

@@ -53,3 +53,18 @@ def test_visib_fract_in_range_survives(visib_fract: float) -> None:
 def test_the_rest_of_the_pair_survives() -> None:
     row = pair(-2.0, 0.5)
     assert round_trip(row) == row
+
+
+def test_trials_recorded_survives_cdr() -> None:
+    """The metrics node's acknowledgement: parallel arrays, as the bridge reads them."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from grasp_eval_msgs.msg import TrialsRecorded
+
+    msg = TrialsRecorded()
+    msg.run_id = "r"
+    msg.pose_pair_ids = ["est/ycbv/48/1/2/0", "est/ycbv/48/1/5/0"]
+    msg.grippers, msg.errored = ["parallel", "underactuated"], [False, True]
+    back = deserialize_message(serialize_message(msg), TrialsRecorded)
+    assert (back.run_id, list(back.pose_pair_ids), list(back.grippers), list(back.errored)) == \
+           ("r", msg.pose_pair_ids, msg.grippers, [False, True])

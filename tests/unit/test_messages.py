@@ -28,9 +28,16 @@ def test_every_field_is_commented(msg_file: Path) -> None:
 
 def test_required_messages_exist() -> None:
     from grasp_eval_msgs.msg import (EvalSummary, EvalSummaryRow, GraspTrialResult,  # noqa: F401
-                                     PoseEstimate, TrialMetrics)
+                                     PoseEstimate, TrialMetrics, TrialsRecorded)
 
     assert EvalSummary().rows == []
+    assert TrialsRecorded().pose_pair_ids == [] and TrialsRecorded().errored == []
+
+
+def test_every_message_file_is_built() -> None:
+    """Each .msg file is listed in the package's CMakeLists (else a fresh build lacks it)."""
+    cmake = (MSG_DIR.parent / "CMakeLists.txt").read_text()
+    assert {p.name for p in MSG_DIR.glob("*.msg")} == set(re.findall(r'"msg/([A-Za-z0-9]+\.msg)"', cmake))
 
 
 # RIHS01 hash of upstream ROS 2 Jazzy's tf2_msgs/msg/TFMessage. The test also has rosbags'

@@ -283,7 +283,7 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
             signal.signal(s, h)
         lock.close()
     elapsed = time.monotonic() - t0
-    return _finish(code, run_dir, report_dir, trials_csv, graph, elapsed, resumed)
+    return _finish(code, run_dir, report_dir, trials_csv, monitor.trials_errored, elapsed, resumed)
 
 
 def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: list[int],
@@ -402,12 +402,13 @@ def _running(pid: int) -> bool:
         return False
 
 
-def _finish(code: int, run_dir: Path, report_dir: Path, trials_csv: Path, graph: Graph,
+def _finish(code: int, run_dir: Path, report_dir: Path, trials_csv: Path, errors: int,
             elapsed: float, resumed: bool) -> int:
+    """The end of a run: tables, where things are; `errors`: trials that could not run (the
+    last EvalSummary's trials_errored)."""
     print(file=sys.stderr)
     if code == 0 and (report_dir / "tables.md").exists():
         print((report_dir / "tables.md").read_text())
-    errors = _errored_trials(graph)
     print(f"run directory: {run_dir}", file=sys.stderr)
     print(f"  bag:    {run_dir}/ (rosbag2: metadata.yaml + {run_dir.name}_*.mcap; open in Foxglove)",
           file=sys.stderr)
@@ -418,13 +419,6 @@ def _finish(code: int, run_dir: Path, report_dir: Path, trials_csv: Path, graph:
     print(f"finished in {elapsed:.1f} s{' (resumed run)' if resumed else ''}"
           + (f"; {errors} trials could not run (see logs)" if errors else ""), file=sys.stderr)
     return code if code else (1 if errors else 0)
-
-
-def _errored_trials(graph: Graph) -> int:
-    log = graph.procs["grasp_eval_metrics"].log_path
-    if log is None or not log.exists():
-        return 0
-    return sum(1 for line in log.read_text(errors="replace").splitlines() if "trial failed to run" in line)
 
 
 # -- progress ---------------------------------------------------------------------------------
@@ -457,6 +451,11 @@ class Monitor:
     def _on_summary(self, msg: Any) -> None:
         if msg.run_id == self.run_id:
             self.summary = msg
+
+    @property
+    def trials_errored(self) -> int:
+        """Trials that could not run, as the metrics node's last EvalSummary counts them."""
+        return int(self.summary.trials_errored) if self.summary is not None else 0
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds

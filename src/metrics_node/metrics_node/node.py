@@ -3,7 +3,9 @@
 Subscribes to /grasp_eval/estimates (pose pairs) and /grasp_eval/trial_results. For every
 new pose pair it computes the pose errors (pose_error.py) and publishes TrialMetrics; for
 every new trial result it appends one row to the run's trials table (TrialsWriter: flushed
-per row, keyed, so a restarted node resumes without duplicates), and it publishes a running
+per row, keyed, so a restarted node resumes without duplicates) and then acknowledges the
+trial on /grasp_eval/trials_recorded (TrialsRecorded; errored results too, and a duplicate
+result again, so a bridge that re-ran a trial learns it is recorded); it publishes a running
 EvalSummary (transient local). When the bridge reports the end of the run and every result
 is in, it writes the report (summary.csv, tables, plots) and a final summary, and exits.
 
@@ -22,13 +24,13 @@ import rclpy
 from rclpy.node import Node
 
 from grasp_eval_msgs.msg import (EvalSummary, EvalSummaryRow, GraspTrialResult, PoseEstimate,
-                                 RunStatus, TrialMetrics)
+                                 RunStatus, TrialMetrics, TrialsRecorded)
 from pose_estimate_bridge.bop import BopDataset
 from pose_estimate_bridge.errors import InputError
 from pose_estimate_bridge.messages import camera_k_from_msg, pose_pair_from_msg
 from pose_estimate_bridge.ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES,
                                              TOPIC_RUN_STATUS, TOPIC_SUMMARY, TOPIC_TRIAL_METRICS,
-                                             TOPIC_TRIAL_RESULTS, run_node)
+                                             TOPIC_TRIAL_RESULTS, TOPIC_TRIALS_RECORDED, run_node)
 from pose_estimate_bridge.trials import TrialRow, TrialsWriter, final_dev_mm_from_m, read_trials
 
 from .aggregate import SummaryRow, summarize
@@ -82,6 +84,11 @@ class MetricsNode(Node):
 
         self.pub_metrics = self.create_publisher(TrialMetrics, TOPIC_TRIAL_METRICS, QOS_RELIABLE)
         self.pub_summary = self.create_publisher(EvalSummary, TOPIC_SUMMARY, QOS_LATCHED)
+        # Rows already in the table when this node starts are not acknowledged again: the
+        # bridge reads the table itself when it starts, and a trial it holds as answered but
+        # never acknowledged (this node died between the write and the acknowledgement) is
+        # re-run, and the duplicate result acknowledged (see DESIGN.md, Work distribution).
+        self.pub_recorded = self.create_publisher(TrialsRecorded, TOPIC_TRIALS_RECORDED, QOS_RELIABLE)
         # Inputs only once the outputs reach the recorder: the bridge waits for this node's
         # subscription, so nothing flows before every output is matched.
         min_out = int(self.declare_parameter("min_output_subscribers", 0).value)
@@ -122,6 +129,7 @@ class MetricsNode(Node):
         if msg.status != GraspTrialResult.STATUS_OK:
             self.errored.add(pair.with_outcome(gripper=msg.gripper).key())
             self.get_logger().error(f"{msg.trial_id}: trial failed to run: {msg.error}")
+            self._acknowledge(msg, errored=True)
             self._dirty = True
             self._check_finished()
             return
@@ -130,11 +138,24 @@ class MetricsNode(Node):
                                 final_dev_mm=final_dev_mm_from_m(msg.final_deviation),
                                 **{k: errors.get(k) for k in METRIC_KEYS})
         if row.key() in self.rows:
-            return  # duplicate result (a worker presumed lost finished after all)
-        self.writer.write(row)
+            # A duplicate (a worker presumed lost finished after all, or the bridge re-ran a
+            # trial it never heard acknowledged): not written again, acknowledged again.
+            self._acknowledge(msg, errored=False)
+            return
+        self.writer.write(row)  # flushed (fsync) before it returns
         self.rows[row.key()] = row
+        self._acknowledge(msg, errored=False)
         self._dirty = True
         self._check_finished()
+
+    def _acknowledge(self, result: GraspTrialResult, *, errored: bool) -> None:
+        """Tell the bridge this trial is accounted for: its row is durably in the table, or
+        its error is counted (one message per result handled: the batch of one callback)."""
+        msg = TrialsRecorded()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.run_id = self.run_id
+        msg.pose_pair_ids, msg.grippers, msg.errored = [result.pose_pair_id], [result.gripper], [errored]
+        self.pub_recorded.publish(msg)
 
     def _on_status(self, msg: RunStatus) -> None:
         if msg.run_id != self.run_id:

@@ -4,7 +4,8 @@ Dataset mode: a BOP dataset and one or more BOP results CSVs are matched into po
 (pose_pairs.py). Each pair is sent, when a simulator worker has a free slot (dispatch.py),
 as a PoseEstimate on /grasp_eval/estimates plus the two PoseStamped on
 /grasp_eval/pose/{estimated,ground_truth}. The run ends explicitly: RunStatus DONE once every
-pair has a result for every gripper. Live mode is in live.py (the pure core) and
+pair has a result for every gripper and the metrics node has acknowledged each of those
+trials as recorded (/grasp_eval/trials_recorded). Live mode is in live.py (the pure core) and
 live_node.py (the node; same dispatching).
 
 Run: python -m pose_estimate_bridge.node --ros-args -p dataset:=DIR -p results:="['a.csv']"
@@ -25,7 +26,7 @@ from geometry_msgs.msg import TransformStamped
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
-from grasp_eval_msgs.msg import GraspTrialResult, PoseEstimate, RunStatus, WorkerStatus
+from grasp_eval_msgs.msg import GraspTrialResult, PoseEstimate, RunStatus, TrialsRecorded, WorkerStatus
 
 from .bop import BopDataset
 from .dispatch import Dispatcher
@@ -34,8 +35,9 @@ from .pose_pairs import camera_k, pose_pair_id, pose_pairs_from_results
 from .markers import ESTIMATE_COLOR, GT_COLOR, camera_marker, display_triangles, mesh_marker
 from .ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_MARKERS,
                          TOPIC_POSE_ESTIMATED, TOPIC_POSE_GROUND_TRUTH, TOPIC_RUN_STATUS,
-                         TOPIC_TF, TOPIC_TRIAL_RESULTS, TOPIC_WORKERS, run_node)
-from .trials import TrialRow, read_trials, trial_keys
+                         TOPIC_TF, TOPIC_TRIAL_RESULTS, TOPIC_TRIALS_RECORDED, TOPIC_WORKERS,
+                         run_node)
+from .trials import TrialRow, read_trials
 
 # Test hook, for the integration tests only (tests/integration/graph_run.py, BridgeHold).
 # When this variable names a file that holds one of the points below, the bridge that
@@ -44,7 +46,7 @@ from .trials import TrialRow, read_trials, trial_keys
 # it. Removing the file is what claims it: it holds once (a restarted bridge finds nothing),
 # and a test that removes it first has disarmed it.
 TEST_HOLD_ENV = "GRASP_EVAL_TEST_HOLD_BRIDGE"
-HOLD_DONE = "done"   # every trial is in the table; RunStatus DONE is not published yet
+HOLD_DONE = "done"   # every trial is acknowledged as in the table; RunStatus DONE is not published yet
 HOLD_EXIT = "exit"   # DONE was published and acknowledged; the bridge is about to exit
 
 
@@ -82,8 +84,9 @@ class BridgeNode(Node):
         self.min_subscribers = int(p("min_subscribers", 1).value)      # on /grasp_eval/estimates
         self.min_pose_subscribers = int(p("min_pose_subscribers", 0).value)  # e.g. the recorder
         self.limit = int(p("limit", 0).value)                   # 0 = all pose pairs
-        # The run is done when every trial is in the durable table (resume_from), not merely
-        # answered: a result the metrics node missed (it was down) is run again after this.
+        # With a trials table (resume_from) the run is done when the metrics node has
+        # acknowledged every trial as recorded in it, not merely answered: a trial answered
+        # but not acknowledged this long (the metrics node was down) is run again.
         self.verify_grace_s = float(p("verify_grace_s", 10.0).value)
         self.visualize = bool(p("visualize", True).value)       # camera + meshes for Foxglove
 
@@ -98,16 +101,19 @@ class BridgeNode(Node):
         self.dataset = None
         self.create_subscription(WorkerStatus, TOPIC_WORKERS, self._on_worker, QOS_RELIABLE)
         self.create_subscription(GraspTrialResult, TOPIC_TRIAL_RESULTS, self._on_result, QOS_RELIABLE)
+        self.sub_recorded = self.create_subscription(TrialsRecorded, TOPIC_TRIALS_RECORDED,
+                                                     self._on_recorded, QOS_RELIABLE)
 
         self.dispatcher = Dispatcher(self.window, self.worker_timeout)
         self.messages: dict[str, PoseEstimate] = {}
         self.state = RunStatus.STATE_STARTING
+        # (pose pair, gripper) accounted for by the metrics node: in the table when this
+        # bridge started, or acknowledged since (recorded, or counted as errored).
+        self.recorded: set[tuple[str, str]] = set()
         self.done = self._done_trials()
         self.input_done = False  # no more pose pairs will come (dataset read / live input ended)
         self.rejected = 0        # live mode: estimates not evaluated
-        self.errored: set[tuple[str, str]] = set()  # (pose pair, gripper) that could not run
         self._verify: tuple[float, int] | None = None  # since when, how many trials missing
-        self._last_verify = -1e9
         self.load_pairs()
         self._publish_status("loaded")
         self.create_timer(0.05, self._tick)
@@ -156,9 +162,13 @@ class BridgeNode(Node):
         return pid
 
     def _done_trials(self) -> dict[str, set[str]]:
+        """The trials table, read once at start (a resumed run, or this bridge restarted):
+        its trials are recorded, and those with an outcome are not run again. After this the
+        bridge learns what is recorded from the metrics node's acknowledgements only."""
         done: dict[str, set[str]] = {}
         if self.resume_from and Path(self.resume_from).exists():
             for row in read_trials(self.resume_from):
+                self.recorded.add((pose_pair_id(row), row.gripper))
                 if row.success is not None:
                     done.setdefault(pose_pair_id(row), set()).add(row.gripper)
         return done
@@ -174,9 +184,12 @@ class BridgeNode(Node):
     def _on_result(self, msg: GraspTrialResult) -> None:
         if msg.run_id != self.run_id:
             return
-        if msg.status != GraspTrialResult.STATUS_OK:
-            self.errored.add((msg.pose_pair_id, msg.gripper))  # reported, never in the table
         self.dispatcher.result(msg.pose_pair_id, msg.gripper, msg.worker)
+
+    def _on_recorded(self, msg: TrialsRecorded) -> None:
+        if msg.run_id != self.run_id:
+            return
+        self.recorded.update(zip(msg.pose_pair_ids, msg.grippers))
 
     def _tick(self) -> None:
         now = time.monotonic()
@@ -184,7 +197,9 @@ class BridgeNode(Node):
             if (self.pub_estimates.get_subscription_count() < self.min_subscribers
                     or self.pub_est_pose.get_subscription_count() < self.min_pose_subscribers
                     or self.pub_gt_pose.get_subscription_count() < self.min_pose_subscribers
-                    or self.pub_status.get_subscription_count() < self.min_pose_subscribers):
+                    or self.pub_status.get_subscription_count() < self.min_pose_subscribers
+                    # the metrics node's acknowledgements must reach us before any trial runs
+                    or (self.resume_from and self.sub_recorded.get_publisher_count() < 1)):
                 return
             self.state = RunStatus.STATE_RUNNING
             self._publish_status("running")
@@ -212,17 +227,15 @@ class BridgeNode(Node):
             self._publish_status("every pose pair has its results")
 
     def _all_recorded(self, now: float) -> bool:
-        """Every answered trial is in the trials table (checked every second at the end)."""
+        """Every answered trial is accounted for by the metrics node: in the table at start,
+        or acknowledged since (its row flushed, or its error counted). Without resume_from
+        the bridge waits for no acknowledgement: answered is enough."""
         if not self.resume_from:
             return True
-        if now - self._last_verify < 1.0:
-            return False
-        self._last_verify = now
-        recorded = {"/".join(str(v) for v in k[:-1]) + "|" + k[-1] for k in trial_keys(self.resume_from)}
         missing: dict[str, set[str]] = {}
         for pid, state in self.dispatcher.pairs.items():
             for g in state.grippers:
-                if (pid, g) not in self.errored and f"{pid}|{g}" not in recorded:
+                if (pid, g) not in self.recorded:
                     missing.setdefault(pid, set()).add(g)
         n = sum(len(g) for g in missing.values())
         if n == 0:
@@ -231,8 +244,8 @@ class BridgeNode(Node):
             self._verify = (now, n)  # still arriving: give the metrics node time
             return False
         if now - self._verify[0] >= self.verify_grace_s:
-            self.get_logger().warning(f"{n} trials were answered but never reached the trials "
-                                      "table (was the metrics node down?): running them again")
+            self.get_logger().warning(f"{n} trials were answered but the metrics node never "
+                                      "acknowledged them as recorded (was it down?): running them again")
             for pid, grippers in missing.items():
                 self.dispatcher.reopen(pid, grippers)
             self._verify = None

@@ -25,6 +25,8 @@ TOPIC_ESTIMATES = "/grasp_eval/estimates"
 TOPIC_TRIAL_RESULTS = "/grasp_eval/trial_results"
 TOPIC_TRIAL_METRICS = "/grasp_eval/trial_metrics"
 TOPIC_SUMMARY = "/grasp_eval/summary"
+# The metrics node acknowledges each trial it has recorded (row flushed) or counted as errored.
+TOPIC_TRIALS_RECORDED = "/grasp_eval/trials_recorded"
 TOPIC_WORKERS = "/grasp_eval/workers"
 TOPIC_RUN_STATUS = "/grasp_eval/run_status"
 TOPIC_CAMERA_INFO = "/grasp_eval/camera/camera_info"
@@ -35,7 +37,8 @@ TOPIC_TF_STATIC = "/tf_static"
 TOPIC_RUN_INFO = "/grasp_eval/run_info"
 
 # Trial traffic: reliable and never silently overwritten. Flow control (a bounded window of
-# trials in flight) keeps the queues far below Fast DDS's resource limits.
+# trials in flight) keeps the queues far below Fast DDS's resource limits. The metrics node's
+# acknowledgements (/grasp_eval/trials_recorded, one per result) use it too.
 QOS_RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                           history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
 # Latest-state topics (summary, run status, /tf_static): a late subscriber gets the last one.

@@ -290,12 +290,6 @@ def _read_keys(path: Path) -> tuple[tuple[str, ...], set[TrialKey]]:
     return tuple(header), keys
 
 
-def trial_keys(path: Path | str) -> set[TrialKey]:
-    """Keys of the trials already in a table (empty if there is no table yet)."""
-    path = Path(path)
-    return _read_keys(path)[1] if path.is_file() and path.stat().st_size else set()
-
-
 def read_trials(path: Path | str) -> list[TrialRow]:
     """Read and validate a whole trials table. Extra columns are ignored."""
     path = Path(path)
