@@ -44,20 +44,38 @@ def _rows(trials, candidate: str, sim_of) -> list[dict]:
              "sim": int(sim_of(t)), "te_mm": t.te_mm, "re_deg": t.re_deg} for t in trials]
 
 
+def test_the_global_setting_is_chosen_per_gripper_on_the_tuning_part() -> None:
+    zebra = _published("zebrapose", 5, "parallel", 10, 0.3) + _published("zebrapose", 5, "underactuated", 10, 0.9)
+    gdr = _published("gdrnpp", 5, "parallel", 10, 0.3)
+    rows = (_rows(zebra, "as_configured/reference", lambda t: 1)
+            + _rows(zebra, "grip_25N/reference", lambda t: t.success if t.gripper == "parallel" else 0)
+            # on the held-out part a weaker grip would look even better: it is not looked at
+            + _rows(gdr, "grip_10N/reference", lambda t: t.success))
+    assert calibration.chosen_settings(rows, "zebrapose") == {"parallel": "grip_25N",
+                                                               "underactuated": "as_configured"}
+
+
 def test_holdout_tunes_on_its_own_part_only() -> None:
     zebra = _published("zebrapose", 5, "parallel", 20, 0.5)
     gdr = _published("gdrnpp", 5, "parallel", 20, 0.5)
+    ref, deeper = "as_configured/reference", "as_configured/deeper_5mm"
     rows = (
-        # "reference" agrees with ZebraPose's outcomes, "deeper_5mm" with GDRNPP's opposite
-        _rows(zebra, "reference", lambda t: t.success) + _rows(gdr, "reference", lambda t: 1 - t.success)
-        + _rows(zebra, "deeper_5mm", lambda t: 1 - t.success) + _rows(gdr, "deeper_5mm", lambda t: t.success))
+        # the reference placement agrees with ZebraPose's outcomes, the deeper one with
+        # GDRNPP's, and each is always wrong on the other estimator
+        _rows(zebra, ref, lambda t: t.success) + _rows(gdr, ref, lambda t: 1 - t.success)
+        + _rows(zebra, deeper, lambda t: 1 - t.success) + _rows(gdr, deeper, lambda t: t.success)
+        # a weaker grip that is always wrong: never chosen (a tie with the reference
+        # placement's 0 on GDRNPP goes to the configuration as written)
+        + _rows(zebra, "grip_10N/reference", lambda t: 1 - t.success)
+        + _rows(gdr, "grip_10N/reference", lambda t: 1 - t.success))
     fold = holdout(rows, zebra + gdr, tune_on="zebrapose")
     (cell,) = fold["cells"]
     # chosen on ZebraPose, scored on GDRNPP, where that choice is always wrong
-    assert cell["chosen"] == "reference" and cell["tune_agreement"] == 1.0
+    assert fold["settings"] == {"parallel": "as_configured"}
+    assert cell["chosen"] == ref and cell["tune_agreement"] == 1.0
     assert cell["sim"]["agreement"] == 0.0 and fold["pooled"]["sim"]["kappa"] == pytest.approx(-1.0)
     other = holdout(rows, zebra + gdr, tune_on="gdrnpp")
-    assert other["cells"][0]["chosen"] == "deeper_5mm" and other["cells"][0]["sim"]["agreement"] == 0.0
+    assert other["cells"][0]["chosen"] == deeper and other["cells"][0]["sim"]["agreement"] == 0.0
     # baselines fitted on the tuning part: success iff te <= 9 separates both parts exactly
     assert cell["threshold"]["agreement"] == 1.0 and cell["threshold_te_mm"] == pytest.approx(9.0)
     assert cell["constant"]["agreement"] == 0.5 and cell["constant"]["kappa"] == 0.0
@@ -72,7 +90,7 @@ def _fake_run_one(task):
 
 def test_an_interrupted_run_resumes_without_redoing_a_trial(tmp_path, monkeypatch) -> None:
     trials = _published("zebrapose", 1, "underactuated", 6, 0.5)
-    tasks = [(t, "reference") for t in trials]
+    tasks = [(t, "as_configured/reference") for t in trials]
     checkpoint = tmp_path / "report.json.trials.jsonl"
     done = [_fake_run_one(task) for task in tasks[:3]]
     done[1]["sim"] = 0  # marks the row as the one from the first run

@@ -9,10 +9,14 @@ The protocol cannot flatter itself:
 - a cell is (dataset, object, gripper); the published data has two estimators per cell,
   ZebraPose and GDRNPP: one is the tuning part, the other the held-out part, then the
   other way round (two folds);
-- the only thing tuned is per cell: which of a few reference-grasp placements
-  (``CANDIDATES``: the grasp as in the YAML, or moved 5 mm deeper or shallower along its
-  approach) agrees best with the tuning part; the held-out part is then scored with that
-  choice, never seen by it;
+- two things are tuned, both on the tuning part only: per gripper one global physical
+  setting (``GLOBAL_CANDIDATES``: the grip force as configured, or weaker; the authors'
+  hands are not published, and a weaker grip is what the public MuJoCo Franka model
+  has), chosen by the pooled agreement of the gripper's cells; then per cell which of
+  six reference-grasp placements (``PLACEMENTS``: as in the YAML, moved 5 mm deeper,
+  5 or 15 mm shallower along the approach, or 5 mm to either side along the closing axis)
+  agrees best. The held-out part is then scored with
+  those choices, never seen by them;
 - beside it, on the same held-out trials, two baselines fitted on the tuning part: the
   constant predictor (the tuning part's majority outcome in the cell) and a threshold rule
   (success iff translation error <= a and rotation error <= b, the (a, b) that agrees best
@@ -20,7 +24,7 @@ The protocol cannot flatter itself:
 
     python -m mujoco_grasp_sim.calibration --published DIR --dataset ycbv|lmo --out FILE.json
         [--dataset-dir BOP_DIR] [--per-cell N] [--seed S] [--jobs J] [--gripper G,...]
-        [--objects 1,5,...] [--no-candidates]
+        [--objects 1,5,...] [--no-tuning]
     python -m mujoco_grasp_sim.calibration --markdown FILE.json ...   # tables for docs/
 
 Simulated trials are appended to ``FILE.json.trials.jsonl`` as they finish; a run that is
@@ -48,9 +52,50 @@ from . import config as cfg
 # eight LM-O objects.
 STUDY_OBJECTS: dict[str, tuple[int, ...]] = {"ycbv": (2, 3, 4, 5, 8, 9, 12),
                                              "lmo": (1, 5, 6, 8, 9, 10, 11, 12)}
-# Reference-grasp placements a cell may choose from on its tuning part: the grasp centre
-# moved this far (mm) along the approach (+: deeper into the object).
-CANDIDATES: dict[str, float] = {"reference": 0.0, "deeper_5mm": 5.0, "shallower_5mm": -5.0}
+# Global settings a gripper may choose from on its tuning part (gripper YAML overrides).
+# The range spans the datasheet grip (Franka Hand 70 N continuous; our tendon hand 60 N) down
+# to the few newtons of a soft position servo (the public MuJoCo Franka model's ~100 N/m
+# servo squeezes a 70 mm object with ~7 N).
+GLOBAL_CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
+    "as_configured": {},
+    "grip_25N": {"parallel": {"actuator": {"force_limit_n": 25.0}},
+                 "underactuated": {"actuator": {"max_tendon_force_n": 25.0}}},
+    "grip_10N": {"parallel": {"actuator": {"force_limit_n": 10.0}},
+                 "underactuated": {"actuator": {"max_tendon_force_n": 10.0}}},
+}
+# Reference-grasp placements a cell may choose from on its tuning part: the hand moved by
+# this offset (mm) in its own frame (z: along the approach, +: deeper into the object; y:
+# along the closing axis). Why sideways too: the published outcomes of some cells depend
+# on the sign of the error (e.g. the mustard bottle with the Franka Hand fails when the
+# estimate is off towards +y of the model), which a grasp centred between the fingers
+# cannot show and a grasp nearer one side does.
+PLACEMENTS: dict[str, tuple[float, float, float]] = {
+    "reference": (0.0, 0.0, 0.0), "deeper_5mm": (0.0, 0.0, 5.0), "shallower_5mm": (0.0, 0.0, -5.0),
+    "shallower_15mm": (0.0, 0.0, -15.0), "closing_+5mm": (0.0, 5.0, 0.0),
+    "closing_-5mm": (0.0, -5.0, 0.0)}
+
+
+def candidate_name(setting: str, placement: str) -> str:
+    """A simulated variant: global setting and placement, e.g. ``grip_25N/deeper_5mm``."""
+    return f"{setting}/{placement}"
+
+
+def _agreement(rows: Iterable[dict[str, Any]]) -> float:
+    rows = list(rows)
+    return float(np.mean([r["sim"] == r["published"] for r in rows])) if rows else -1.0
+
+
+def chosen_settings(rows: list[dict[str, Any]], tune_on: str) -> dict[str, str]:
+    """Per gripper, the global setting whose reference placement agrees best with the
+    tuning part, pooled over the gripper's cells (ties: GLOBAL_CANDIDATES order)."""
+    out = {}
+    for grip in sorted({r["gripper"] for r in rows}):
+        tune = [r for r in rows if r["gripper"] == grip and r["estimator"] == tune_on]
+        agree = {g: _agreement(r for r in tune if r["candidate"] == candidate_name(g, "reference"))
+                 for g in GLOBAL_CANDIDATES}
+        out[grip] = max((g for g in agree if agree[g] >= 0),
+                        key=lambda g: (agree[g], -list(GLOBAL_CANDIDATES).index(g)))
+    return out
 
 
 @dataclass
@@ -153,6 +198,7 @@ def holdout(rows: list[dict[str, Any]], published: list[PublishedTrial], tune_on
     ``rows``: simulated trials (estimator, obj_id, gripper, index, candidate, sim,
     published, te_mm, re_deg); ``published``: every published trial (the baselines' fit).
     """
+    settings = chosen_settings(rows, tune_on)
     by_cell: dict[tuple[int, str], list[dict]] = defaultdict(list)
     for r in rows:
         by_cell[(r["obj_id"], r["gripper"])].append(r)
@@ -166,10 +212,12 @@ def holdout(rows: list[dict[str, Any]], published: list[PublishedTrial], tune_on
         test = [r for r in rs if r["estimator"] != tune_on]
         if not tune or not test:
             continue
-        # the candidate that agrees best on the tuning part (ties: CANDIDATES order)
-        agree = {c: np.mean([r["sim"] == r["published"] for r in tune if r["candidate"] == c])
-                 for c in CANDIDATES if any(r["candidate"] == c for r in tune)}
-        chosen = max(agree, key=lambda c: (agree[c], -list(CANDIDATES).index(c)))
+        # the placement that agrees best on the tuning part (ties: PLACEMENTS order)
+        names = {p: candidate_name(settings[grip], p) for p in PLACEMENTS}
+        agree = {p: _agreement(r for r in tune if r["candidate"] == c) for p, c in names.items()}
+        placement = max((p for p in agree if agree[p] >= 0),
+                        key=lambda p: (agree[p], -list(PLACEMENTS).index(p)))
+        chosen = names[placement]
         test = sorted((r for r in test if r["candidate"] == chosen),
                       key=lambda r: (r["estimator"], r["index"]))
         truth = np.array([r["published"] for r in test], dtype=bool)
@@ -181,7 +229,7 @@ def holdout(rows: list[dict[str, Any]], published: list[PublishedTrial], tune_on
                                   [t.success for t in fit])
         rule = np.array([r["te_mm"] <= a and r["re_deg"] <= b for r in test], dtype=bool)
         cell = {"obj_id": obj, "gripper": grip, "n": len(test), "chosen": chosen,
-                "tune_agreement": float(agree[chosen]), "published_rate": float(truth.mean()),
+                "tune_agreement": float(agree[placement]), "published_rate": float(truth.mean()),
                 "sim": _scores(sim, truth), "constant": _scores(const, truth),
                 "threshold": _scores(rule, truth), "threshold_te_mm": a, "threshold_re_deg": b}
         cells.append(cell)
@@ -193,7 +241,8 @@ def holdout(rows: list[dict[str, Any]], published: list[PublishedTrial], tune_on
         truth = np.concatenate([t for _, t in parts])
         total[name] = _scores(pred, truth)
     within = sum(abs(c["sim"]["rate"] - c["published_rate"]) <= 0.10 for c in cells)
-    return {"tune_on": tune_on, "cells": cells, "pooled": total, "n_cells": len(cells),
+    return {"tune_on": tune_on, "settings": settings, "cells": cells, "pooled": total,
+            "n_cells": len(cells),
             "cells_rate_within_0.10": int(within),
             "n_trials": int(sum(c["n"] for c in cells))}
 
@@ -208,11 +257,11 @@ def _init_worker(dataset_dir: str, overrides: dict[str, Any]) -> None:
     _WORKER_CFG.update(dataset_dir=dataset_dir, overrides=overrides)
 
 
-def _moved_grasps(runner: Any, depth_mm: float) -> dict[tuple[int, str], Any]:
-    """The runner's reference grasps with the grasp centre moved along the approach."""
+def _moved_grasps(runner: Any, offset_mm: Sequence[float]) -> dict[tuple[int, str], Any]:
+    """The runner's reference grasps with the hand moved by ``offset_mm`` in its own frame."""
     from dataclasses import replace
 
-    shift = make_T(np.eye(3), [0.0, 0.0, depth_mm / 1000.0])
+    shift = make_T(np.eye(3), np.asarray(offset_mm, dtype=float) / 1000.0)
     return {k: (ref if ref.infeasible else replace(ref, T_obj_hand=ref.T_obj_hand @ shift))
             for k, ref in runner._refs.items()}
 
@@ -223,12 +272,15 @@ def _runner(gripper: str, candidate: str) -> Any:
 
         from .trial import TrialRunner
 
+        setting, placement = candidate.split("/")
         dataset = BopDataset(Path(_WORKER_CFG["dataset_dir"]), models_only=True)
-        runner = TrialRunner(dataset, gripper, config=_WORKER_CFG["overrides"])
-        if CANDIDATES[candidate]:
+        overrides = dict(_WORKER_CFG["overrides"])
+        overrides["gripper"] = cfg.deep_update(overrides.get("gripper") or {},
+                                               GLOBAL_CANDIDATES[setting].get(gripper, {}))
+        runner = TrialRunner(dataset, gripper, config=overrides)
+        if any(PLACEMENTS[placement]):
             runner = TrialRunner(dataset, gripper, config=dict(
-                _WORKER_CFG["overrides"],
-                reference_grasps=_moved_grasps(runner, CANDIDATES[candidate])))
+                overrides, reference_grasps=_moved_grasps(runner, PLACEMENTS[placement])))
         _RUNNERS[(gripper, candidate)] = runner
     return _RUNNERS[(gripper, candidate)]
 
@@ -304,7 +356,9 @@ def markdown(report: dict[str, Any]) -> str:
     for fold in report["folds"]:
         held = ", ".join(sorted({r for r in report["estimators"] if r != fold["tune_on"]}))
         p = fold["pooled"]
-        lines += [f"Tuned on {fold['tune_on']}, held out: {held} ({fold['n_trials']} trials). "
+        chosen = ", ".join(f"{g} {v}" for g, v in sorted(fold["settings"].items()))
+        lines += [f"Tuned on {fold['tune_on']} (global setting: {chosen}), held out: {held} "
+                  f"({fold['n_trials']} trials). "
                   f"Pooled agreement / kappa: simulator {_fmt(p['sim']['agreement'])} / "
                   f"{_fmt(p['sim']['kappa'])}, constant {_fmt(p['constant']['agreement'])} / "
                   f"{_fmt(p['constant']['kappa'])}, threshold rule "
@@ -340,8 +394,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--gripper", default=",".join(cfg.GRIPPERS))
     ap.add_argument("--objects", help="comma-separated object ids (default: all study objects)")
-    ap.add_argument("--no-candidates", action="store_true",
-                    help="only the reference grasps as written (no placement choice)")
+    ap.add_argument("--no-tuning", action="store_true",
+                    help="only the configuration and reference grasps as written")
     ap.add_argument("--config", type=Path, help="YAML overrides for TrialRunner (sim/gripper/objects)")
     ap.add_argument("--dataset-dir", type=Path, help="BOP dataset with the object meshes "
                     "(default for ycbv: the demo dataset's proxies, made under the cache)")
@@ -366,15 +420,27 @@ def main(argv: list[str] | None = None) -> int:
         keep = {int(x) for x in args.objects.split(",")}
         published = [t for t in published if t.obj_id in keep]
     sample = subsample(published, args.per_cell, args.seed)
-    candidates = ["reference"] if args.no_candidates else list(CANDIDATES)
-    tasks = [(t, c) for t in sample for c in candidates]
-    t0 = time.perf_counter()
-    rows = run_trials(tasks, dataset_dir, args.jobs, Path(f"{args.out}.trials.jsonl"), overrides)
     estimators = sorted({t.estimator for t in sample})
+    checkpoint = Path(f"{args.out}.trials.jsonl")
+    t0 = time.perf_counter()
+    # Phase 1: every global setting with the reference placement; phase 2: the placements
+    # under the settings some fold chose (the others are never needed).
+    settings = ["as_configured"] if args.no_tuning else list(GLOBAL_CANDIDATES)
+    tasks = [(t, candidate_name(g, "reference")) for t in sample for g in settings]
+    rows = run_trials(tasks, dataset_dir, args.jobs, checkpoint, overrides)
+    if not args.no_tuning:
+        chosen = {(est, grip): g for est in estimators
+                  for grip, g in chosen_settings(rows, est).items()}
+        tasks += [(t, candidate_name(chosen[(est, t.gripper)], p)) for t in sample
+                  for est in estimators for p in PLACEMENTS if p != "reference"
+                  if (est, t.gripper) in chosen]
+        tasks = list({trial_key(*task): task for task in tasks}.values())
+        rows = run_trials(tasks, dataset_dir, args.jobs, checkpoint, overrides)
     report = {"dataset": args.dataset, "meshes": args.label or (args.dataset_dir.name if args.dataset_dir
-                                                         else "the demo proxies"),
+                                                                 else "the demo proxies"),
               "per_cell": args.per_cell, "seed": args.seed, "n_sampled": len(sample),
-              "candidates": candidates, "estimators": estimators, "overrides": overrides,
+              "n_simulated": len(rows), "estimators": estimators, "overrides": overrides,
+              "tuned": not args.no_tuning,
               "folds": [holdout(rows, published, est) for est in estimators],
               "wall_s": time.perf_counter() - t0}
     args.out.parent.mkdir(parents=True, exist_ok=True)
