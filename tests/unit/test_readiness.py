@@ -15,6 +15,21 @@ def test_the_study_objects_of_ycbv_can_be_simulated_with_both_grippers() -> None
     assert check_can_simulate("ycbv_demo", [2], ["parallel"]) == "ycbv"  # a copy's name
 
 
+def test_the_study_objects_of_lmo_can_be_simulated_and_the_egg_box_parallel_cell_says_why_not() -> None:
+    from mujoco_grasp_sim.config import gripper_params
+    from mujoco_grasp_sim.objects import object_params
+    from mujoco_grasp_sim.plan import load_reference_grasps
+
+    lmo = [1, 5, 6, 8, 9, 10, 11, 12]
+    assert check_can_simulate("lmo", lmo, ["parallel", "underactuated"]) == "lmo"
+    assert all(object_params("lmo", o)["mass_kg"] > 0 for o in lmo)
+    refs = load_reference_grasps("lmo", {g: float(gripper_params(g)["tcp_offset_m"])
+                                         for g in ("parallel", "underactuated")})
+    infeasible = {k for k, r in refs.items() if r.infeasible}
+    assert infeasible == {(10, "parallel")} and "stroke" in refs[(10, "parallel")].infeasible
+    assert {k for k in refs} == {(o, g) for o in lmo for g in ("parallel", "underactuated")}
+
+
 def test_a_dataset_without_parameters_is_named_with_how_to_add_it() -> None:
     with pytest.raises(InputError, match=r"cannot simulate dataset 'tless': no simulator parameters "
                                          r"for dataset 'tless' \(known: lmo, ycbv\); to add it, "

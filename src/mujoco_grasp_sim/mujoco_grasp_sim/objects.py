@@ -153,8 +153,13 @@ def canonical_pose(vertices_m: np.ndarray, com_m: np.ndarray, rpy_deg: Any) -> n
 def build_object_model(mesh_mm: trimesh.Trimesh, obj_id: int, params: dict[str, Any],
                        cache: Path | str | None = None) -> ObjectModel:
     """ObjectModel from a BOP mesh in millimetres and the object's YAML parameters."""
-    mesh = trimesh.Trimesh(np.asarray(mesh_mm.vertices, dtype=float) / 1000.0,
-                           np.asarray(mesh_mm.faces), process=True)
+    verts_m, faces = np.asarray(mesh_mm.vertices, dtype=float) / 1000.0, np.asarray(mesh_mm.faces)
+    # Mass properties need a closed surface. Merging near-duplicate vertices (trimesh's
+    # processing) can open one: the LM-O hole punch's file is watertight as stored, merged it
+    # is not, and its centroid would come from the convex hull, 7 mm off.
+    mesh = trimesh.Trimesh(verts_m, faces, process=False)
+    if not mesh.is_watertight:
+        mesh = trimesh.Trimesh(verts_m, faces, process=True)
     if len(mesh.faces) == 0:
         raise InputError(f"object {obj_id}: the mesh has no faces")
     solid = mesh if mesh.is_watertight else mesh.convex_hull
