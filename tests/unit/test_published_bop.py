@@ -79,3 +79,20 @@ def test_lmo_pose_pairs_with_a_models_folder(tmp_path) -> None:
     (models / "obj_000012.ply").unlink()
     with pytest.raises(InputError, match=r"some_models: objects \[12\] .* no mesh"):
         write_bop_inputs(rows, tmp_path / "out2", dataset="lmo", models=models)
+
+
+def test_import_published_lmo_needs_a_models_folder(tmp_path) -> None:
+    import argparse
+
+    from pose_estimate_bridge.commands import import_published
+
+    parser = argparse.ArgumentParser()
+    import_published.add_arguments(parser)
+    args = parser.parse_args([str(tmp_path), "--out", str(tmp_path / "t.csv"), "--bop",
+                              str(tmp_path / "bop"), "--dataset", "lmo"])
+    with pytest.raises(InputError, match=r"--dataset lmo: give --models \(its BOP models folder\); "
+                                         "only YCB-V has proxy solids"):
+        import_published.run(args)
+    args = parser.parse_args([str(tmp_path), "--out", str(tmp_path / "t.csv"), "--models", str(tmp_path)])
+    with pytest.raises(InputError, match="--models is used with --bop"):
+        import_published.run(args)

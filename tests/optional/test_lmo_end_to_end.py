@@ -1,0 +1,77 @@
+"""Optional, end to end on real LM-O data: the whole graph on the official LM-O meshes.
+
+Needs ../shared/data (skips otherwise): the real BOP LM-O folder (``lmo/``), the real MegaPose
+LM-O submission (``bop_toolkit_results/``) and the authors' published pose pairs
+(``joyce2025/``). Each run takes the first pose pairs only (``--limit``), both grippers,
+so the test stays at a few minutes; ``./grasp-eval run`` without ``--limit`` is the same
+command on the whole submission.
+"""
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import REPO_ROOT
+from pose_estimate_bridge.bop import BopDataset
+from pose_estimate_bridge.pose_pairs import pose_pairs_from_results
+from pose_estimate_bridge.published import read_published
+from pose_estimate_bridge.trials import read_trials
+
+GRASP_EVAL = str(REPO_ROOT / "grasp-eval")
+PAIRS = 12
+
+
+def _run(dataset: Path, results: list[Path], bags: Path) -> tuple[subprocess.CompletedProcess, Path]:
+    proc = subprocess.run([GRASP_EVAL, "run", "--dataset", str(dataset), "--results",
+                           *map(str, results), "--limit", str(PAIRS), "--bags-dir", str(bags),
+                           "--bag", "lmo_run", "--quiet"],
+                          capture_output=True, text=True, timeout=900)
+    return proc, bags / "lmo_run"
+
+
+def _check_run(proc: subprocess.CompletedProcess, run_dir: Path) -> list:
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    rows = read_trials(run_dir / "trials.csv")
+    assert len(rows) == 2 * PAIRS
+    assert {r.gripper for r in rows} == {"parallel", "underactuated"}
+    assert all(r.success is not None and r.mssd_mm is not None for r in rows)
+    for name in ("summary.csv", "tables.md"):
+        assert (run_dir / "report" / name).is_file(), name
+    assert "could not run" not in proc.stderr
+    return rows
+
+
+@pytest.mark.shared_data
+def test_run_on_the_real_lmo_folder_with_the_megapose_submission(shared_data, tmp_path) -> None:
+    (results,) = sorted((shared_data / "bop_toolkit_results").glob("cnos-fastsammegapose_lmo-test_*.csv"))
+    proc, run_dir = _run(shared_data / "lmo", [results], tmp_path / "bags")
+    rows = _check_run(proc, run_dir)
+    # MegaPose is good on LM-O: some of its estimates are grasped, and not all of them
+    assert 0 < sum(r.success for r in rows) < len(rows)
+
+
+@pytest.mark.shared_data
+def test_import_published_lmo_as_bop_inputs_and_run_them(shared_data, tmp_path) -> None:
+    out = tmp_path / "published"
+    proc = subprocess.run([GRASP_EVAL, "import-published", str(shared_data / "joyce2025"),
+                           "--out", str(tmp_path / "trials.csv"), "--bop", str(out),
+                           "--dataset", "lmo", "--models", str(shared_data / "lmo" / "models")],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    root, results = out / "lmo", sorted(out.glob("*_lmo-test.csv"))
+    assert [p.name for p in results] == ["gdrnpp_lmo-test.csv", "zebrapose_lmo-test.csv"]
+    # the written inputs give back exactly the published LM-O pose pairs
+    published = {(r.estimator, r.scene_id, r.im_id, r.obj_id): r
+                 for r in read_published(shared_data / "joyce2025") if r.dataset == "lmo"}
+    pairs, _ = pose_pairs_from_results(BopDataset(root), results, min_visib=0.0)
+    got = {(p.estimator, p.scene_id, p.im_id, p.obj_id): p for p in pairs}
+    assert got.keys() == published.keys()
+    for k in list(got)[::50]:
+        np.testing.assert_allclose(got[k].est_t, published[k].est_t, atol=1e-6)
+        np.testing.assert_allclose(got[k].gt_R, published[k].gt_R, atol=1e-9)
+    # and they run through the graph on the real meshes
+    proc, run_dir = _run(root, results[:1], tmp_path / "bags")
+    _check_run(proc, run_dir)
