@@ -79,8 +79,10 @@ grasps:
        # z 40), open space under its front half. Nothing else is narrower than the stroke.
        # Parallel: pinch the lever's front edge across its thickness, approaching along the
        # lever from the front and above; closing tilted 35 deg from vertical (11 deg steeper
-       # than the plate) so the housing's lower end stays ~25 mm above the table.
+       # than the plate) so the housing's lower end stays ~25 mm above the table; 5 mm back
+       # along the approach from the first design, the placement both held-out calibration
+       # folds chose (docs/calibration.md).
        # Underactuated: power grasp from above across the whole punch (x): thumb behind the
        # back, the pair over the lever's front edge; palm 30 mm over the lever tip.
-    parallel:      {tcp_mm: [30, 0, 35.8], approach: [-0.819, 0, -0.574], closing: [-0.574, 0, 0.819], standoff_mm: 60, lift_mm: 100}
+    parallel:      {tcp_mm: [34.1, 0, 38.7], approach: [-0.819, 0, -0.574], closing: [-0.574, 0, 0.819], standoff_mm: 60, lift_mm: 100}
     underactuated: {tcp_mm: [4, 0, 30], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}

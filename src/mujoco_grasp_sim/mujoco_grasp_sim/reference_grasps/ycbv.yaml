@@ -13,8 +13,11 @@
 # Franka Hand: 80 mm stroke, so the box grasps close across the thin side (cracker box:
 # 71.7 mm). The housing is 45 mm behind the pad centres; the reference grasps go deep, the
 # housing stopping a few mm short of the object (cracker box 12 mm, sugar and gelatin box
-# 10 mm, potted meat can 6 mm, soup can, mustard and bleach bottles 4 mm): placement tuned
-# once, for all trials, against the published outcomes (calibration.py, see the report).
+# 10 mm, potted meat can 6 mm, soup can and mustard bottle 4 mm, bleach bottle 19 mm).
+# Three Franka Hand grasps carry the placement that both held-out calibration folds chose
+# on the real meshes (calibration.py, docs/calibration.md): the soup can and the mustard
+# bottle 5 mm off-centre along the closing axis (their published outcomes depend on the
+# side the estimate errs to), the bleach bottle 15 mm shallower.
 dataset: ycbv
 grasps:
   2:   # cracker box 71.7 (x) x 164 (y) x 213.5 (z) mm, upright
@@ -27,10 +30,10 @@ grasps:
     parallel:      {tcp_mm: [0, 0, 53], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
     underactuated: {tcp_mm: [0, 12, 0], approach: [0, -1, 0], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
   4:   # tomato soup can d 68 x 102 mm, upright
-    parallel:      {tcp_mm: [0, 0, 10], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
+    parallel:      {tcp_mm: [5, 0, 10], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
     underactuated: {tcp_mm: [0, 0, 16], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
   5:   # mustard bottle 97 x 67 x 191 mm, upright: side grasp across its 67 mm depth
-    parallel:      {tcp_mm: [8, 0, -10], approach: [-1, 0, 0], closing: [0, 1, 0], standoff_mm: 60, lift_mm: 100}
+    parallel:      {tcp_mm: [8, 5, -10], approach: [-1, 0, 0], closing: [0, 1, 0], standoff_mm: 60, lift_mm: 100}
     underactuated: {tcp_mm: [14, 0, -10], approach: [-1, 0, 0], closing: [0, 1, 0], standoff_mm: 60, lift_mm: 100}
   8:   # gelatin box 89 x 101 x 30 mm, standing on its 89 x 30 edge (model y up)
     parallel:      {tcp_mm: [0, 16, 0], approach: [0, -1, 0], closing: [0, 0, 1], standoff_mm: 60, lift_mm: 100}
@@ -39,5 +42,5 @@ grasps:
     parallel:      {tcp_mm: [0, 0, 3], approach: [0, 0, -1], closing: [0, 1, 0], standoff_mm: 60, lift_mm: 100}
     underactuated: {tcp_mm: [0, 0, 17], approach: [0, 0, -1], closing: [0, 1, 0], standoff_mm: 60, lift_mm: 100}
   12:  # bleach cleanser 102 x 68 x 251 mm, upright: side grasp across its 68 mm depth
-    parallel:      {tcp_mm: [10, 0, -20], approach: [-1, 0, 0], closing: [0, 1, 0], standoff_mm: 60, lift_mm: 100}
+    parallel:      {tcp_mm: [25, 0, -20], approach: [-1, 0, 0], closing: [0, 1, 0], standoff_mm: 60, lift_mm: 100}
     underactuated: {tcp_mm: [16, 0, -20], approach: [-1, 0, 0], closing: [0, 1, 0], standoff_mm: 60, lift_mm: 100}
