@@ -654,3 +654,94 @@ def test_config_object_without_reference_grasp(dataset):
     msg = str(exc.value)
     assert msg.startswith("object 1 has no reference grasp for the parallel gripper in dataset")
     assert "objects with one: 2, 3, 4, 5, 8, 9, 12" in msg
+
+
+# Typed configuration (sim.yaml, gripper YAMLs; keys of object and grasp entries): every
+# key required, no unknown key, errors naming the file (or the override) and the key.
+
+
+def test_config_misspelt_sim_override_key(dataset):
+    from mujoco_grasp_sim.trial import TrialRunner
+
+    with pytest.raises(InputError) as exc:
+        TrialRunner(dataset, "parallel", config={"sim": {"trial": {"hold_ss": 1.0}}})
+    assert str(exc.value) == ("TrialRunner config['sim'] (override of sim.yaml): "
+                              "unknown key trial.hold_ss (did you mean hold_s?)")
+
+
+def test_config_sim_override_with_wrong_type():
+    from mujoco_grasp_sim import config
+
+    with pytest.raises(InputError) as exc:
+        config.sim_config({"physics": {"timestep": "fast"}})
+    assert str(exc.value) == ("override (override of sim.yaml): physics.timestep: "
+                              "expected float, got 'fast'")
+
+
+def test_config_missing_key_in_sim_yaml(tmp_path, monkeypatch):
+    from mujoco_grasp_sim import config
+
+    text = (config.PACKAGE_DIR / "sim.yaml").read_text()
+    assert "\n  hold_s: 15.0" in text
+    (tmp_path / "sim.yaml").write_text(text.replace("\n  hold_s: 15.0", "\n"))
+    monkeypatch.setattr(config, "PACKAGE_DIR", tmp_path)
+    with pytest.raises(InputError) as exc:
+        config.sim_config({"trial": {"hold_settled_window_s": 0.0}})
+    assert str(exc.value) == f"{tmp_path / 'sim.yaml'}: trial.hold_s: missing"
+
+
+def test_config_unknown_key_in_gripper_override(dataset):
+    from mujoco_grasp_sim.trial import TrialRunner
+
+    with pytest.raises(InputError) as exc:
+        TrialRunner(dataset, "parallel", config={"gripper": {"actuator": {"force_limt_n": 25.0}}})
+    assert str(exc.value) == ("TrialRunner config['gripper'] (override of franka_hand.yaml): "
+                              "unknown key actuator.force_limt_n (did you mean force_limit_n?)")
+    # a key of the other gripper is unknown too
+    with pytest.raises(InputError, match=r"override of underactuated_hand.yaml\): unknown key "
+                                         r"actuator.force_limit_n"):
+        TrialRunner(dataset, "underactuated",
+                    config={"gripper": {"actuator": {"force_limit_n": 25.0}}})
+
+
+def test_config_gripper_override_that_is_valid_still_works():
+    from mujoco_grasp_sim import config
+
+    p = config.gripper_params("parallel", {"actuator": {"force_limit_n": 25.0}})
+    assert p.actuator.force_limit_n == 25.0 and p.actuator.kp == 10000.0
+
+
+def test_config_unknown_key_in_object_entry(tmp_path, monkeypatch):
+    from mujoco_grasp_sim import config
+    from mujoco_grasp_sim.objects import object_params
+
+    path = tmp_path / "toy.yaml"
+    monkeypatch.setattr(config, "dataset_file", lambda kind, dataset: path)
+    path.write_text("defaults: {friction: [0.6, 0.005, 0.0001]}\n"
+                    "objects:\n  5: {name: box, mass_kgg: 0.2}\n")
+    with pytest.raises(InputError) as exc:
+        object_params("toy", 5)
+    assert str(exc.value) == f"{path}: object 5: unknown key mass_kgg (did you mean mass_kg?)"
+
+
+def test_config_unknown_key_in_object_override(dataset):
+    from mujoco_grasp_sim.trial import TrialRunner
+
+    runner = TrialRunner(dataset, "parallel", config={"objects": {2: {"frction": [1, 0, 0]}}})
+    with pytest.raises(InputError) as exc:
+        runner.object_model(2)
+    assert str(exc.value) == ("TrialRunner config['objects']: object 2: unknown key frction "
+                              "(did you mean friction?)")
+
+
+def test_config_unknown_key_in_grasp_entry(tmp_path, monkeypatch):
+    from mujoco_grasp_sim import config, plan
+
+    path = tmp_path / "toy.yaml"
+    monkeypatch.setattr(config, "dataset_file", lambda kind, dataset: path)
+    path.write_text("grasps:\n  10:\n    parallel: {tcp_mm: [0, 0, 10], approach: [0, 0, -1], "
+                    "closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100, lift_m: 0.1}\n")
+    with pytest.raises(InputError) as exc:
+        plan.load_reference_grasps("toy", {"parallel": 0.1})
+    assert str(exc.value) == (f"{path}: object 10, gripper parallel: unknown key lift_m "
+                              "(did you mean lift_mm?)")

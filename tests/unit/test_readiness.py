@@ -23,7 +23,7 @@ def test_the_study_objects_of_lmo_can_be_simulated_and_the_egg_box_parallel_cell
     lmo = [1, 5, 6, 8, 9, 10, 11, 12]
     assert check_can_simulate("lmo", lmo, ["parallel", "underactuated"]) == "lmo"
     assert all(object_params("lmo", o)["mass_kg"] > 0 for o in lmo)
-    refs = load_reference_grasps("lmo", {g: float(gripper_params(g)["tcp_offset_m"])
+    refs = load_reference_grasps("lmo", {g: float(gripper_params(g).tcp_offset_m)
                                          for g in ("parallel", "underactuated")})
     infeasible = {k for k, r in refs.items() if r.infeasible}
     assert infeasible == {(10, "parallel")} and "stroke" in refs[(10, "parallel")].infeasible

@@ -112,7 +112,7 @@ def _plan(runner: Any, obj_id: int) -> Any:
 
     scene, _ = runner.scene(obj_id)
     return make_plan(runner.reference_grasp(obj_id), scene.obj.canonical_pose, np.eye(4),
-                     np.eye(4), float(runner.sim["trial"]["stage0_clearance_m"]))
+                     np.eye(4), float(runner.sim.trial.stage0_clearance_m))
 
 
 def overhead(runner: Any, obj_id: int, repeats: int) -> dict[str, float]:
@@ -147,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
 
     dataset = BopDataset(args.dataset or demo_dataset_dir(), models_only=True)
     n_dt = args.trials or (40 if args.quick else 200)
-    dt = float(cfg.sim_config()["physics"]["timestep"])
+    dt = float(cfg.sim_config().physics.timestep)
     report: dict[str, Any] = {"timestep_s": dt, "grippers": {}}
     if args.dataset:
         report["side_by_side"] = side_by_side(dataset, BopDataset(demo_dataset_dir(), models_only=True),

@@ -9,7 +9,10 @@ Every physical number the simulator uses lives in a YAML file next to this modul
 from __future__ import annotations
 
 import copy
+import dataclasses
+import difflib
 import os
+import typing
 from pathlib import Path
 from typing import Any
 
@@ -51,22 +54,11 @@ def deep_update(base: dict[str, Any], override: dict[str, Any] | None) -> dict[s
     return out
 
 
-def sim_config(override: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Physics and trial settings (sim.yaml), optionally overridden (e.g. a timestep)."""
-    return deep_update(load_yaml(PACKAGE_DIR / "sim.yaml"), override)
-
-
 def check_gripper(gripper: str) -> str:
     """The gripper name, or InputError listing the known ones."""
     if gripper not in GRIPPERS:
         raise InputError(f"unknown gripper {gripper!r}; known grippers: {', '.join(GRIPPERS)}")
     return gripper
-
-
-def gripper_params(gripper: str, override: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Parameters of one gripper (grippers/<file>.yaml)."""
-    check_gripper(gripper)
-    return deep_update(load_yaml(PACKAGE_DIR / "grippers" / GRIPPER_FILES[gripper]), override)
 
 
 def dataset_file(kind: str, dataset: str) -> Path:
@@ -100,3 +92,266 @@ def cache_dir(explicit: Path | str | None = None) -> Path:
     if root is not None:
         return root / ".cache"
     return Path.home() / ".cache" / "grasp_eval"
+
+
+# --- typed configuration ----------------------------------------------------------------
+# Every key of sim.yaml and of the gripper YAMLs is a required field of a frozen dataclass
+# below: the YAML is the one source of every value (no defaults in code). An unknown or a
+# missing key, in the file or in an override merged into it, is an InputError naming the
+# file (or the override) and the dotted key.
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _convert(tp: Any, value: Any, key: str, where: Any) -> Any:
+    """``value`` checked against the field type ``tp`` (lists become tuples)."""
+    if dataclasses.is_dataclass(tp):
+        return value  # handled by the caller (nested section)
+    origin = typing.get_origin(tp)
+    if origin is tuple:
+        (item, _) = typing.get_args(tp)
+        if not isinstance(value, (list, tuple)):
+            raise InputError(f"{key}: expected a list, got {type(value).__name__}", source=where)
+        return tuple(_convert(item, v, f"{key}[{k}]", where) for k, v in enumerate(value))
+    ok = {float: _is_number, int: lambda v: isinstance(v, int) and not isinstance(v, bool),
+          bool: lambda v: isinstance(v, bool), str: lambda v: isinstance(v, str)}[tp](value)
+    if not ok:
+        raise InputError(f"{key}: expected {tp.__name__}, got {value!r}", source=where)
+    return value
+
+
+def _in_override(override: Any, path: tuple[str, ...]) -> bool:
+    for part in path:
+        if not isinstance(override, dict) or part not in override:
+            return False
+        override = override[part]
+    return True
+
+
+def build_typed(cls: type, data: Any, source: Path | str, override: dict[str, Any] | None = None,
+                override_source: str = "override", _path: tuple[str, ...] = ()) -> Any:
+    """Frozen dataclass ``cls`` from the merged mapping ``data`` (every key required, no
+    unknown key); errors name ``source``, or ``override_source`` for a key of the override."""
+    name = Path(source).name
+    dotted = ".".join(_path)
+
+    def where(path: tuple[str, ...]) -> str:
+        return (f"{override_source} (override of {name})"
+                if override is not None and _in_override(override, path) else str(source))
+
+    if not isinstance(data, dict):
+        raise InputError(f"{dotted or 'top level'}: expected a mapping, got "
+                         f"{type(data).__name__}", source=where(_path))
+    hints = typing.get_type_hints(cls)
+    fields = [f.name for f in dataclasses.fields(cls)]
+    for key in data:
+        if key not in fields:
+            close = difflib.get_close_matches(str(key), fields, n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            raise InputError(f"unknown key {'.'.join((*_path, str(key)))}{hint}",
+                             source=where((*_path, str(key))))
+    values = {}
+    for key in fields:
+        full = ".".join((*_path, key))
+        if key not in data:
+            raise InputError(f"{full}: missing", source=str(source))
+        tp = hints[key]
+        if dataclasses.is_dataclass(tp):
+            values[key] = build_typed(tp, data[key], source, override, override_source,
+                                      (*_path, key))
+        else:
+            values[key] = _convert(tp, data[key], full, where((*_path, key)))
+    return cls(**values)
+
+
+Vec = tuple[float, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class Physics:
+    timestep: float
+    integrator: str
+    cone: str
+    impratio: float
+    noslip_iterations: int
+    iterations: int
+    ls_iterations: int
+    gravity: Vec
+
+
+@dataclasses.dataclass(frozen=True)
+class Table:
+    friction: Vec
+
+
+@dataclasses.dataclass(frozen=True)
+class HandBase:
+    weld_solref: Vec
+
+
+@dataclasses.dataclass(frozen=True)
+class TrialSettings:
+    stage0_clearance_m: float
+    stage0_settle_s: float
+    stage1_to_pregrasp_s: float
+    stage1_to_grasp_s: float
+    stage2_close_s: float
+    stage3_lift_s: float
+    hold_s: float
+    hold_settled_window_s: float
+    hold_settled_motion_m: float
+    hold_settled_turn_deg: float
+    success_tolerance_m: float
+    approach_object_shift_m: float
+    approach_object_turn_deg: float
+    approach_push_force_n: float
+    approach_collision_is_failure: bool
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """sim.yaml."""
+    physics: Physics
+    table: Table
+    hand_base: HandBase
+    trial: TrialSettings
+
+
+def sim_config(override: dict[str, Any] | None = None,
+               override_source: str = "override") -> SimConfig:
+    """Physics and trial settings (sim.yaml), optionally overridden (e.g. a timestep)."""
+    path = PACKAGE_DIR / "sim.yaml"
+    return build_typed(SimConfig, deep_update(load_yaml(path), override), path, override,
+                       override_source)
+
+
+@dataclasses.dataclass(frozen=True)
+class Box:
+    half_size: Vec
+    pos: Vec
+
+
+@dataclasses.dataclass(frozen=True)
+class Pad:
+    half_size: Vec
+    pos: Vec
+    friction: Vec
+
+
+@dataclasses.dataclass(frozen=True)
+class FrankaHandBody:
+    mass_kg: float
+    housing: Box
+    rgba: Vec
+
+
+@dataclasses.dataclass(frozen=True)
+class FrankaFinger:
+    mass_kg: float
+    joint_z: float
+    travel_m: float
+    block: Box
+    pad: Pad
+    damping: float
+    armature: float
+    rgba: Vec
+
+
+@dataclasses.dataclass(frozen=True)
+class FrankaActuator:
+    kp: float
+    kv: float
+    force_limit_n: float
+    open_command: float
+
+
+@dataclasses.dataclass(frozen=True)
+class FrankaHand:
+    """grippers/franka_hand.yaml (the parallel gripper)."""
+    name: str
+    hand: FrankaHandBody
+    finger: FrankaFinger
+    actuator: FrankaActuator
+    tcp_offset_m: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Palm:
+    mass_kg: float
+    half_size: Vec
+    pos: Vec
+    rgba: Vec
+
+
+@dataclasses.dataclass(frozen=True)
+class Phalanx:
+    length_m: float
+    mass_kg: float
+    range_deg: Vec
+    pulley_radius_m: float
+    stiffness_nm_rad: float
+    springref_deg: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Fingers:
+    base_z: float
+    base_y: float
+    thumb_pulley_scale: float
+    pair_x: float
+    link_half_width: float
+    link_half_thickness: float
+    proximal: Phalanx
+    distal: Phalanx
+    damping: float
+    armature: float
+    pad_friction: Vec
+    rgba: Vec
+
+
+@dataclasses.dataclass(frozen=True)
+class TendonActuator:
+    max_tendon_force_n: float
+
+
+@dataclasses.dataclass(frozen=True)
+class UnderactuatedHand:
+    """grippers/underactuated_hand.yaml."""
+    name: str
+    palm: Palm
+    fingers: Fingers
+    actuator: TendonActuator
+    tcp_offset_m: float
+
+
+GRIPPER_TYPES: dict[str, type] = {"parallel": FrankaHand, "underactuated": UnderactuatedHand}
+
+
+def gripper_params(gripper: str, override: dict[str, Any] | None = None,
+                   override_source: str = "gripper override") -> FrankaHand | UnderactuatedHand:
+    """Parameters of one gripper (grippers/<file>.yaml), optionally overridden."""
+    check_gripper(gripper)
+    path = PACKAGE_DIR / "grippers" / GRIPPER_FILES[gripper]
+    return build_typed(GRIPPER_TYPES[gripper], deep_update(load_yaml(path), override), path,
+                       override, override_source)
+
+
+# Keys an object entry (or ``defaults``) of objects/<dataset>.yaml and a reference grasp of
+# reference_grasps/<dataset>.yaml may have (these files are checked for keys, not typed).
+OBJECT_KEYS: tuple[str, ...] = ("name", "mass_kg", "density_kg_m3", "friction",
+                                "canonical_rpy_deg", "priority", "condim",
+                                "convex_hull_within_mm")
+GRASP_KEYS: tuple[str, ...] = ("tcp_mm", "approach", "closing", "standoff_mm", "lift_mm",
+                               "close", "tcp_offset_m")
+
+
+def check_keys(entry: Any, allowed: tuple[str, ...], what: str, source: Path | str) -> None:
+    """InputError naming ``source``, ``what`` (e.g. "object 5") and the first unknown key."""
+    if not isinstance(entry, dict):
+        raise InputError(f"{what}: expected a mapping, got {type(entry).__name__}", source=source)
+    for key in entry:
+        if key not in allowed:
+            close = difflib.get_close_matches(str(key), allowed, n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            raise InputError(f"{what}: unknown key {key}{hint}", source=source)

@@ -50,30 +50,31 @@ def _finish_body(body: mujoco.MjsBody) -> None:
     body.gravcomp = 1.0  # the arm carries the hand: no sag under gravity
 
 
-def add_franka_hand(parent: mujoco.MjsBody, spec: mujoco.MjSpec, p: dict[str, Any]) -> GripperInfo:
+def add_franka_hand(parent: mujoco.MjsBody, spec: mujoco.MjSpec,
+                    p: config.FrankaHand) -> GripperInfo:
     """Franka Hand: two coupled slide fingers, a force-limited position servo on the width."""
     hand = parent.add_body(name="hand")
     hand.add_freejoint(name="hand_free")
     _finish_body(hand)
-    h = p["hand"]
-    hand_geoms = [_box(hand, "hand_housing", h["housing"]["half_size"], h["housing"]["pos"],
-                       h["rgba"], mass=h["mass_kg"])]
-    f = p["finger"]
+    h = p.hand
+    hand_geoms = [_box(hand, "hand_housing", h.housing.half_size, h.housing.pos,
+                       h.rgba, mass=h.mass_kg)]
+    f = p.finger
     fingers, finger_geoms, joints = [], [], []
     for side, sign in (("left", 1.0), ("right", -1.0)):
-        body = hand.add_body(name=f"finger_{side}", pos=[0.0, 0.0, f["joint_z"]])
+        body = hand.add_body(name=f"finger_{side}", pos=[0.0, 0.0, f.joint_z])
         _finish_body(body)
         joint = body.add_joint(name=f"finger_{side}_slide", type=mujoco.mjtJoint.mjJNT_SLIDE,
-                               axis=[0.0, sign, 0.0], range=[0.0, f["travel_m"]],
-                               damping=f["damping"], armature=f["armature"])
+                               axis=[0.0, sign, 0.0], range=[0.0, f.travel_m],
+                               damping=f.damping, armature=f.armature)
         joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         mirror = np.array([1.0, sign, 1.0])
-        block, pad = f["block"], f["pad"]
+        block, pad = f.block, f.pad
         # The finger's mass sits in its block; the pad is a thin massless rubber layer.
-        _box(body, f"finger_{side}_block", block["half_size"], mirror * block["pos"], f["rgba"],
-             mass=f["mass_kg"])
-        finger_geoms.append(_box(body, f"finger_{side}_pad", pad["half_size"], mirror * pad["pos"],
-                                 [0.1, 0.1, 0.1, 1.0], friction=pad["friction"], mass=0.0))
+        _box(body, f"finger_{side}_block", block.half_size, mirror * block.pos, f.rgba,
+             mass=f.mass_kg)
+        finger_geoms.append(_box(body, f"finger_{side}_pad", pad.half_size, mirror * pad.pos,
+                                 [0.1, 0.1, 0.1, 1.0], friction=pad.friction, mass=0.0))
         finger_geoms.append(f"finger_{side}_block")
         fingers.append(f"finger_{side}")
         joints.append(f"finger_{side}_slide")
@@ -84,72 +85,72 @@ def add_franka_hand(parent: mujoco.MjsBody, spec: mujoco.MjSpec, p: dict[str, An
     width = spec.add_tendon(name="finger_width")
     for j in joints:
         width.wrap_joint(j, 1.0)
-    a = p["actuator"]
+    a = p.actuator
     act = spec.add_actuator(name="grip", target="finger_width",
                             trntype=mujoco.mjtTrn.mjTRN_TENDON)
     act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
     act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
-    act.gainprm[0] = a["kp"]
-    act.biasprm[:3] = [0.0, -a["kp"], -a["kv"]]
+    act.gainprm[0] = a.kp
+    act.biasprm[:3] = [0.0, -a.kp, -a.kv]
     act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-    act.ctrlrange = [0.0, 2.0 * f["travel_m"]]
+    act.ctrlrange = [0.0, 2.0 * f.travel_m]
     act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-    act.forcerange = [-a["force_limit_n"], a["force_limit_n"]]
+    act.forcerange = [-a.force_limit_n, a.force_limit_n]
     return GripperInfo(name="parallel", base_body="hand", finger_bodies=fingers,
                        finger_geoms=finger_geoms, hand_geoms=hand_geoms, actuator="grip",
-                       open_ctrl=float(a["open_command"]), close_ctrl=0.0,
-                       tcp_offset=float(p["tcp_offset_m"]), joints=joints)
+                       open_ctrl=float(a.open_command), close_ctrl=0.0,
+                       tcp_offset=float(p.tcp_offset_m), joints=joints)
 
 
 def add_underactuated_hand(parent: mujoco.MjsBody, spec: mujoco.MjSpec,
-                           p: dict[str, Any]) -> GripperInfo:
+                           p: config.UnderactuatedHand) -> GripperInfo:
     """Three two-phalanx fingers, one tendon over all six joints, preloaded return springs."""
     hand = parent.add_body(name="hand")
     hand.add_freejoint(name="hand_free")
     _finish_body(hand)
-    palm = p["palm"]
-    hand_geoms = [_box(hand, "palm", palm["half_size"], palm["pos"], palm["rgba"],
-                       mass=palm["mass_kg"])]
-    f = p["fingers"]
-    hw, ht = f["link_half_width"], f["link_half_thickness"]
+    palm = p.palm
+    hand_geoms = [_box(hand, "palm", palm.half_size, palm.pos, palm.rgba,
+                       mass=palm.mass_kg)]
+    f = p.fingers
+    hw, ht = f.link_half_width, f.link_half_thickness
     # (name, x, y, hinge axis): the thumb flexes towards +y, the pair towards -y.
-    layout = [("thumb", 0.0, -f["base_y"], [-1.0, 0.0, 0.0]),
-              ("finger_a", f["pair_x"], f["base_y"], [1.0, 0.0, 0.0]),
-              ("finger_b", -f["pair_x"], f["base_y"], [1.0, 0.0, 0.0])]
+    layout = [("thumb", 0.0, -f.base_y, [-1.0, 0.0, 0.0]),
+              ("finger_a", f.pair_x, f.base_y, [1.0, 0.0, 0.0]),
+              ("finger_b", -f.pair_x, f.base_y, [1.0, 0.0, 0.0])]
     tendon = spec.add_tendon(name="flexor")
     fingers, finger_geoms, joints = [], [], []
     for name, x, y, axis in layout:
         body = hand
-        pos = [x, y, f["base_z"]]
+        pos = [x, y, f.base_z]
         for link in ("proximal", "distal"):
-            lp = f[link]
+            lp = getattr(f, link)
             body = body.add_body(name=f"{name}_{link}", pos=pos)
             _finish_body(body)
             joint = body.add_joint(
                 name=f"{name}_{link}_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=axis,
-                range=list(np.radians(lp["range_deg"])), stiffness=lp["stiffness_nm_rad"],
-                springref=float(np.radians(lp["springref_deg"])), damping=f["damping"],
-                armature=f["armature"])
+                range=list(np.radians(lp.range_deg)), stiffness=lp.stiffness_nm_rad,
+                springref=float(np.radians(lp.springref_deg)), damping=f.damping,
+                armature=f.armature)
             joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-            half_len = lp["length_m"] / 2.0
+            half_len = lp.length_m / 2.0
             finger_geoms.append(_box(body, f"{name}_{link}_link", [hw, ht, half_len],
-                                     [0.0, 0.0, half_len], f["rgba"],
-                                     friction=f["pad_friction"], mass=lp["mass_kg"]))
-            scale = float(f.get("thumb_pulley_scale", 1.0)) if name == "thumb" else 1.0
-            tendon.wrap_joint(f"{name}_{link}_hinge", scale * lp["pulley_radius_m"])
+                                     [0.0, 0.0, half_len], f.rgba,
+                                     friction=f.pad_friction, mass=lp.mass_kg))
+            scale = float(f.thumb_pulley_scale) if name == "thumb" else 1.0
+            tendon.wrap_joint(f"{name}_{link}_hinge", scale * lp.pulley_radius_m)
             fingers.append(f"{name}_{link}")
             joints.append(f"{name}_{link}_hinge")
-            pos = [0.0, 0.0, lp["length_m"]]
-    a = p["actuator"]
+            pos = [0.0, 0.0, lp.length_m]
+    a = p.actuator
     act = spec.add_actuator(name="grip", target="flexor", trntype=mujoco.mjtTrn.mjTRN_TENDON)
     act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
     act.biastype = mujoco.mjtBias.mjBIAS_NONE
-    act.gainprm[0] = a["max_tendon_force_n"]
+    act.gainprm[0] = a.max_tendon_force_n
     act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
     act.ctrlrange = [0.0, 1.0]  # pull only: a tendon cannot push
     return GripperInfo(name="underactuated", base_body="hand", finger_bodies=fingers,
                        finger_geoms=finger_geoms, hand_geoms=hand_geoms, actuator="grip",
-                       open_ctrl=0.0, close_ctrl=1.0, tcp_offset=float(p["tcp_offset_m"]),
+                       open_ctrl=0.0, close_ctrl=1.0, tcp_offset=float(p.tcp_offset_m),
                        joints=joints)
 
 

@@ -65,6 +65,8 @@ def object_params(dataset: str, obj_id: int) -> dict[str, Any]:
     if entry is None:
         raise InputError(f"object {obj_id} has no physical parameters (known objects: "
                          f"{', '.join(str(k) for k in objects)})", source=path)
+    config.check_keys(data.get("defaults") or {}, config.OBJECT_KEYS, "defaults", path)
+    config.check_keys(entry, config.OBJECT_KEYS, f"object {obj_id}", path)
     params = config.deep_update(data.get("defaults") or {}, entry)
     params["coacd"] = dict(data.get("coacd") or {})
     params.setdefault("name", f"obj_{obj_id:06d}")

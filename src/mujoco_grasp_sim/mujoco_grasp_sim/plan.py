@@ -74,6 +74,7 @@ def load_reference_grasps(dataset: str, tcp_offsets: dict[str, float]) -> dict[t
                     obj_id=int(key), gripper=gripper, T_obj_hand=np.eye(4), standoff=0.0,
                     close_ctrl=None, lift=0.0, infeasible=reason.strip())
                 continue
+            config.check_keys(g, config.GRASP_KEYS, f"object {key}, gripper {gripper}", path)
             try:
                 R = hand_frame(g["approach"], g["closing"])
                 tcp = np.asarray(g["tcp_mm"], dtype=float) / 1000.0

@@ -31,7 +31,7 @@ def check_can_simulate(dataset_name: str, obj_ids: Iterable[int], grippers: Sequ
             object_params(params, obj)
         except InputError:
             no_params.append(obj)
-    tcp = {g: float(config.gripper_params(g)["tcp_offset_m"]) for g in grippers}
+    tcp = {g: float(config.gripper_params(g).tcp_offset_m) for g in grippers}
     grasps = load_reference_grasps(params, tcp)
     no_grasp = {g: [o for o in objects if (o, g) not in grasps] for g in grippers}
     problems = []

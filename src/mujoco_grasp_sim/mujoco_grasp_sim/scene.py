@@ -44,17 +44,17 @@ def wxyz(R: np.ndarray) -> list[float]:
     return [float(w), float(x), float(y), float(z)]
 
 
-def set_physics(spec: mujoco.MjSpec, physics: dict[str, Any]) -> None:
+def set_physics(spec: mujoco.MjSpec, physics: config.Physics) -> None:
     """Apply sim.yaml's physics options."""
     opt = spec.option
-    opt.timestep = float(physics["timestep"])
-    opt.integrator = INTEGRATORS[physics["integrator"]]
-    opt.cone = CONES[physics["cone"]]
-    opt.impratio = float(physics["impratio"])
-    opt.noslip_iterations = int(physics.get("noslip_iterations", 0))
-    opt.iterations = int(physics.get("iterations", 100))
-    opt.ls_iterations = int(physics.get("ls_iterations", 50))
-    opt.gravity = list(physics.get("gravity", [0.0, 0.0, -9.81]))
+    opt.timestep = float(physics.timestep)
+    opt.integrator = INTEGRATORS[physics.integrator]
+    opt.cone = CONES[physics.cone]
+    opt.impratio = float(physics.impratio)
+    opt.noslip_iterations = int(physics.noslip_iterations)
+    opt.iterations = int(physics.iterations)
+    opt.ls_iterations = int(physics.ls_iterations)
+    opt.gravity = list(physics.gravity)
 
 
 def add_object(spec: mujoco.MjSpec, obj: ObjectModel) -> None:
@@ -76,7 +76,7 @@ def add_object(spec: mujoco.MjSpec, obj: ObjectModel) -> None:
                       rgba=[0.85, 0.55, 0.25, 1.0])
 
 
-def build_scene(obj: ObjectModel, gripper: str, sim: dict[str, Any] | None = None,
+def build_scene(obj: ObjectModel, gripper: str, sim: config.SimConfig | None = None,
                 gripper_override: dict[str, Any] | None = None) -> Scene:
     """Compile table + object + hand for one (object, gripper) pair."""
     sim = sim or config.sim_config()
@@ -84,12 +84,12 @@ def build_scene(obj: ObjectModel, gripper: str, sim: dict[str, Any] | None = Non
     spec.modelname = f"{obj.name}_{gripper}"
     spec.compiler.degree = False  # every angle in the code is in radians
     spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_AUTO
-    set_physics(spec, sim["physics"])
+    set_physics(spec, sim.physics)
     spec.visual.global_.offwidth = 640
     spec.visual.global_.offheight = 480
     spec.worldbody.add_light(name="sun", pos=[0.3, -0.5, 1.5], dir=[-0.2, 0.3, -1.0])
     spec.worldbody.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1.0, 1.0, 0.01],
-                            friction=list(sim["table"]["friction"]), rgba=[0.55, 0.45, 0.35, 1.0])
+                            friction=list(sim.table.friction), rgba=[0.55, 0.45, 0.35, 1.0])
     add_object(spec, obj)
     target = spec.worldbody.add_body(name="hand_target", mocap=True, pos=[0.0, 0.0, 1.0])
     info = add_gripper(spec, gripper, gripper_override)
@@ -99,7 +99,7 @@ def build_scene(obj: ObjectModel, gripper: str, sim: dict[str, Any] | None = Non
                              objtype=mujoco.mjtObj.mjOBJ_BODY, name1="hand_target", name2="hand")
     # anchor 0, relpose identity, torquescale 1: the hand base sits exactly on the target.
     weld.data[:11] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-    weld.solref = list(sim["hand_base"]["weld_solref"])
+    weld.solref = list(sim.hand_base.weld_solref)
     del target
     model = spec.compile()
     name2id = lambda kind, n: mujoco.mj_name2id(model, kind, n)  # noqa: E731

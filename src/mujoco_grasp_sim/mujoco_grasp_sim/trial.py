@@ -273,9 +273,10 @@ class TrialRunner:
         self.dataset = dataset
         self.config = dict(config or {})
         self.params_name = param_set_name(self.config.get("dataset") or getattr(dataset, "name", None))
-        self.sim = cfg.sim_config(self.config.get("sim"))
-        gp = cfg.gripper_params(gripper, self.config.get("gripper"))
-        self._refs = load_reference_grasps(self.params_name, {gripper: float(gp["tcp_offset_m"])})
+        self.sim = cfg.sim_config(self.config.get("sim"), "TrialRunner config['sim']")
+        gp = cfg.gripper_params(gripper, self.config.get("gripper"),
+                               "TrialRunner config['gripper']")
+        self._refs = load_reference_grasps(self.params_name, {gripper: float(gp.tcp_offset_m)})
         self._refs.update(self.config.get("reference_grasps") or {})
         self._scenes: dict[int, tuple[Scene, mujoco.MjData]] = {}
 
@@ -291,7 +292,11 @@ class TrialRunner:
 
     def object_model(self, obj_id: int) -> ObjectModel:
         params = object_params(self.params_name, int(obj_id))
-        params = cfg.deep_update(params, (self.config.get("objects") or {}).get(int(obj_id)))
+        override = (self.config.get("objects") or {}).get(int(obj_id))
+        if override is not None:
+            cfg.check_keys(override, cfg.OBJECT_KEYS, f"object {obj_id}",
+                           "TrialRunner config['objects']")
+        params = cfg.deep_update(params, override)
         meshes = self.config.get("meshes") or {}
         if int(obj_id) in meshes:
             mesh = meshes[int(obj_id)]
@@ -337,9 +342,9 @@ class TrialRunner:
                 final_object_pose=np.eye(4), sim_time_s=0.0,
                 wall_time_s=time.perf_counter() - wall0, stage_times={})
         scene, data = self.scene(obj_id)
-        tr = self.sim["trial"]
+        tr = self.sim.trial
         C = scene.obj.canonical_pose
-        plan = make_plan(ref, C, T_gt, T_est, float(tr["stage0_clearance_m"]))
+        plan = make_plan(ref, C, T_gt, T_est, float(tr.stage0_clearance_m))
         close_ctrl = scene.gripper.close_ctrl if ref.close_ctrl is None else ref.close_ctrl
         self._reset(scene, data, plan)
         sim = _Sim(scene, data, record_motion_hz)
@@ -349,16 +354,16 @@ class TrialRunner:
         stage_times: dict[str, float] = {}
 
         # Stage 0: hand open and clear; the object settles on the table.
-        sim.wait(float(tr["stage0_settle_s"]), MOTION_CHUNK_S)
+        sim.wait(float(tr.stage0_settle_s), MOTION_CHUNK_S)
         stage_times["stage0"] = data.time
         hook("stage0", scene.model, data)
         body = scene.object_body
         p_obj0, q_obj0 = data.xpos[body].copy(), data.xquat[body].copy()
         # sim.yaml is the one source of the thresholds (no code default to drift from it).
-        shift_max_sq = float(tr["approach_object_shift_m"]) ** 2
+        shift_max_sq = float(tr.approach_object_shift_m) ** 2
         # turned by more than a: |q0 . q| < cos(a / 2) (unit quaternions; no matrices per check)
-        cos_half_turn = float(np.cos(np.radians(float(tr["approach_object_turn_deg"])) / 2.0))
-        push_max = float(tr["approach_push_force_n"])
+        cos_half_turn = float(np.cos(np.radians(float(tr.approach_object_turn_deg)) / 2.0))
+        push_max = float(tr.approach_push_force_n)
         collided = [False]
 
         def check_approach() -> None:
@@ -370,12 +375,12 @@ class TrialRunner:
                 collided[0] = True
 
         # Stage I: to the pre-grasp pose, then to the grasp pose (T_plan).
-        sim.move(plan.start, plan.pregrasp, float(tr["stage1_to_pregrasp_s"]), check_approach)
+        sim.move(plan.start, plan.pregrasp, float(tr.stage1_to_pregrasp_s), check_approach)
         hook("pregrasp", scene.model, data)
-        sim.move(plan.pregrasp, plan.grasp, float(tr["stage1_to_grasp_s"]), check_approach)
+        sim.move(plan.pregrasp, plan.grasp, float(tr.stage1_to_grasp_s), check_approach)
         stage_times["stage1"] = data.time
         hook("stage1", scene.model, data)
-        if collided[0] and bool(tr.get("approach_collision_is_failure", False)):
+        if collided[0] and tr.approach_collision_is_failure:
             # The plan hit the object or the table: a real controller would abort here.
             d_now = sim.hand_object_distance()
             return TrialOutcome(
@@ -388,7 +393,7 @@ class TrialRunner:
                 step_wall_s=sim.step_wall, motion=sim.motion)
 
         # Stage II: ramp the command to "closed" over the first 30%, then let the fingers settle.
-        t_close = float(tr["stage2_close_s"])
+        t_close = float(tr.stage2_close_s)
         ramp_steps = sim.steps(0.3 * t_close)
         open_ctrl = scene.gripper.open_ctrl
         chunk = max(1, sim.steps(MOTION_CHUNK_S))
@@ -403,7 +408,7 @@ class TrialRunner:
         hook("stage2", scene.model, data)
 
         # Stage III: lift.
-        sim.move(plan.grasp, plan.lift, float(tr["stage3_lift_s"]))
+        sim.move(plan.grasp, plan.lift, float(tr.stage3_lift_s))
         stage_times["stage3"] = data.time
         hook("stage3", scene.model, data)
         lift_ok, lift_height = self._judge(sim, d_ref, rest, ref.lift)
@@ -411,13 +416,13 @@ class TrialRunner:
         # Hold 15 s; stop early once the object is back on the table (no way to recover) or
         # has come to rest in the hand (the hand is still, so nothing changes any more).
         on_table = lambda: sim.object_centroid()[2] < rest + 0.01  # noqa: E731
-        settled = _Settled(sim, float(tr.get("hold_settled_window_s", 0.0)), HOLD_CHUNK_S,
-                           float(tr.get("hold_settled_motion_m", 0.0)),
-                           np.radians(float(tr.get("hold_settled_turn_deg", 0.0))),
-                           hold_end_s=float(data.time) + float(tr["hold_s"]),
+        settled = _Settled(sim, float(tr.hold_settled_window_s), HOLD_CHUNK_S,
+                           float(tr.hold_settled_motion_m),
+                           np.radians(float(tr.hold_settled_turn_deg)),
+                           hold_end_s=float(data.time) + float(tr.hold_s),
                            deviation=lambda: abs(sim.hand_object_distance() - d_ref),
-                           tolerance_m=float(tr["success_tolerance_m"]))
-        sim.wait(float(tr["hold_s"]), HOLD_CHUNK_S, lambda: on_table() or settled())
+                           tolerance_m=float(tr.success_tolerance_m))
+        sim.wait(float(tr.hold_s), HOLD_CHUNK_S, lambda: on_table() or settled())
         stage_times["hold"] = data.time
         hook("hold", scene.model, data)
         success, _ = self._judge(sim, d_ref, rest, ref.lift)
@@ -444,7 +449,7 @@ class TrialRunner:
 
     def _judge(self, sim: _Sim, d_ref: float, rest: float, lift: float) -> tuple[bool, float]:
         """The paper's success test at this instant, and the centroid's height above rest."""
-        tol = float(self.sim["trial"]["success_tolerance_m"])
+        tol = float(self.sim.trial.success_tolerance_m)
         dev = abs(sim.hand_object_distance() - d_ref)
         height = float(sim.object_centroid()[2] - rest)
         return bool(dev <= tol and height > 0.5 * lift), height

@@ -152,7 +152,7 @@ def _check_reference_grasps(rows: list[Any], dataset_dir: Path) -> None:
 
     name = param_set_name(BopDataset(dataset_dir, models_only=True).name)
     grippers = sorted({r.gripper for r in rows})
-    refs = load_reference_grasps(name, {g: float(gripper_params(g)["tcp_offset_m"]) for g in grippers})
+    refs = load_reference_grasps(name, {g: float(gripper_params(g).tcp_offset_m) for g in grippers})
     missing = sorted({(r.obj_id, r.gripper) for r in rows} - set(refs))
     if missing:
         raise InputError("no reference grasp for " + ", ".join(f"object {o} ({g})" for o, g in missing)

@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"--gripper: unknown gripper {g!r} (known: {', '.join(GRIPPERS)})")
     dataset = BopDataset(args.dataset, models_only=True)
     refs = load_reference_grasps(param_set_name(dataset.name),
-                                 {g: float(gripper_params(g)["tcp_offset_m"]) for g in grippers})
+                                 {g: float(gripper_params(g).tcp_offset_m) for g in grippers})
     objs = set(dataset.models_info)
     tasks = [(str(args.dataset), g, o, not args.no_margins, args.max_offset_mm / 1000.0,
               np.radians(args.max_angle_deg), args.iterations)
