@@ -9,6 +9,8 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>grasp_eval_msgs</exec_depend>
+  <exec_depend>grasp_eval_core</exec_depend>
+  <exec_depend>pose_estimate_bridge</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -3,12 +3,13 @@
 <package format="3">
   <name>pose_estimate_bridge</name>
   <version>0.1.0</version>
-  <description>BOP dataset and results I/O, estimate-to-ground-truth matching, and the bridge node that publishes pose pairs.</description>
+  <description>Pose pairs from BOP results (through grasp_eval_core), and the bridge node that publishes them.</description>
   <maintainer email="grasp-eval@example.org">grasp_eval developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>grasp_eval_msgs</exec_depend>
+  <exec_depend>grasp_eval_core</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

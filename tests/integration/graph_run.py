@@ -15,7 +15,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from conftest import REPO_ROOT
-from pose_estimate_bridge.bop import BopDataset
+from grasp_eval_core.bop import BopDataset
 from pose_estimate_bridge.demo_dataset import make_demo_dataset
 from pose_estimate_bridge.node import HOLD_DONE, HOLD_EXIT, TEST_HOLD_ENV
 

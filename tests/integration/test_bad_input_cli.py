@@ -10,9 +10,9 @@ import subprocess
 import pytest
 
 from conftest import REPO_ROOT
-from pose_estimate_bridge.bop import BopDataset
+from grasp_eval_core.bop import BopDataset
 from pose_estimate_bridge.demo_dataset import make_demo_dataset
-from pose_estimate_bridge.results import HEADER
+from grasp_eval_core.results import HEADER
 
 pytestmark = pytest.mark.ros
 GRASP_EVAL = str(REPO_ROOT / "grasp-eval")

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from conftest import REPO_ROOT
-from pose_estimate_bridge.trials import read_trials
+from grasp_eval_core.trials import read_trials
 
 pytestmark = pytest.mark.ros
 

@@ -24,7 +24,7 @@ import pytest
 from graph_run import (HOLD_DONE, HOLD_EXIT, BridgeHold, exactly_once, make_tiny, node_pids,
                        run_cmd, run_pids, wait_rows)
 from graph_run import bridge_hold  # noqa: F401 - a fixture, used by its name
-from pose_estimate_bridge.trials import read_trials
+from grasp_eval_core.trials import read_trials
 
 pytestmark = pytest.mark.ros
 GRIPPERS = ("parallel",)

@@ -21,7 +21,7 @@ import pytest
 
 from graph_run import GRASP_EVAL, HOLD_DONE, BridgeHold, exactly_once, make_tiny, run_cmd, wait_rows
 from graph_run import bridge_hold  # noqa: F401 - a fixture, used by its name
-from pose_estimate_bridge.trials import read_trials
+from grasp_eval_core.trials import read_trials
 
 pytestmark = pytest.mark.ros
 

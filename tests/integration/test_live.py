@@ -18,10 +18,10 @@ import numpy as np
 import pytest
 
 from grasp_eval.graph import Graph, Proc
-from pose_estimate_bridge.bop import BopDataset
+from grasp_eval_core.bop import BopDataset
 from pose_estimate_bridge.demo_dataset import make_demo_dataset
 from pose_estimate_bridge.live import NS, frame_list, stamp_ns
-from pose_estimate_bridge.trials import read_trials
+from grasp_eval_core.trials import read_trials
 
 pytestmark = pytest.mark.ros
 

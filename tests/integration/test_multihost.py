@@ -23,7 +23,7 @@ import pytest
 from graph_run import GRASP_EVAL, HOLD_DONE, BridgeHold, make_tiny, run_cmd
 from graph_run import bridge_hold  # noqa: F401 - a fixture, used by its name
 from grasp_eval.netns import HostsUnavailable, TestHosts
-from pose_estimate_bridge.trials import read_trials
+from grasp_eval_core.trials import read_trials
 
 pytestmark = pytest.mark.ros
 HEAD, HOST_A, HOST_B = 0, 1, 2

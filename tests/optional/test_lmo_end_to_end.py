@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 
 from conftest import REPO_ROOT
-from pose_estimate_bridge.bop import BopDataset
+from grasp_eval_core.bop import BopDataset
 from pose_estimate_bridge.pose_pairs import pose_pairs_from_results
 from pose_estimate_bridge.published import read_published
-from pose_estimate_bridge.trials import read_trials
+from grasp_eval_core.trials import read_trials
 
 GRASP_EVAL = str(REPO_ROOT / "grasp-eval")
 PAIRS = 12

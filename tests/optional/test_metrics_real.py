@@ -37,7 +37,7 @@ def test_megapose_lmo_submission_equals_the_bop_definitions(shared_data: Path, t
 
     from metrics_node import reference
     from metrics_node.symmetry import symmetry_transformations
-    from pose_estimate_bridge.bop import BopDataset
+    from grasp_eval_core.bop import BopDataset
 
     lmo = shared_data / "lmo"
     results = shared_data / "bop_toolkit_results" / MEGAPOSE_LMO

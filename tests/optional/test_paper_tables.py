@@ -166,7 +166,7 @@ def test_rotation_and_translation_errors_of_every_published_pose_pair(shared_dat
     import numpy as np
 
     from metrics_node.pose_error import rotation_error_deg, translation_error_mm
-    from pose_estimate_bridge.bop import ModelInfo
+    from grasp_eval_core.bop import ModelInfo
 
     raw = json.loads((shared_data / "derived" / "lmo_models_info_reconstructed.json").read_text())
     lmo = {int(k): ModelInfo(obj_id=int(k), diameter_mm=float(v["diameter"]),

@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
 from pose_estimate_bridge.published import read_published
-from pose_estimate_bridge.results import read_bop_results
-from pose_estimate_bridge.se3 import make_T
+from grasp_eval_core.results import read_bop_results
+from grasp_eval_core.se3 import make_T
 
 
 # Success rates (parallel, underactuated) the data README quotes.

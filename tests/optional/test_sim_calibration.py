@@ -10,7 +10,7 @@ import pytest
 
 from mujoco_grasp_sim import calibration
 from mujoco_grasp_sim.trial import TrialRunner
-from pose_estimate_bridge.bop import BopDataset
+from grasp_eval_core.bop import BopDataset
 from pose_estimate_bridge.demo_dataset import make_demo_dataset
 
 

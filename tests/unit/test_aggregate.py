@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from metrics_node.aggregate import SUMMARY_COLUMNS, auc_failure, summarize, write_summary_csv
-from pose_estimate_bridge.errors import InputError
-from pose_estimate_bridge.trials import TrialRow
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.trials import TrialRow
 
 
 def trial(obj_id=5, gripper="parallel", success=True, estimator="est", dataset="ycbv",

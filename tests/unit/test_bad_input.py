@@ -19,12 +19,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pose_estimate_bridge.bop import BopDataset, ModelWarning, load_model_mesh
+from grasp_eval_core.bop import BopDataset, ModelWarning, load_model_mesh
 from pose_estimate_bridge.demo_dataset import make_demo_dataset
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
 from pose_estimate_bridge.live import FramePlayer, LiveEstimate, LivePairing, RejectionLog
-from pose_estimate_bridge.results import HEADER, read_bop_results
-from pose_estimate_bridge.trials import TRIAL_COLUMNS, TrialRow, read_trials, write_trials
+from grasp_eval_core.results import HEADER, read_bop_results
+from grasp_eval_core.trials import TRIAL_COLUMNS, TrialRow, read_trials, write_trials
 
 HEAD = ",".join(HEADER)
 SCENE, IM = 48, 1  # the demo dataset's first scene and image
@@ -237,7 +237,7 @@ def test_results_long_bad_header_message_is_bounded(tmp_path, dataset):
 # not do, a child forked from pytest starts with the parent's peak.
 _RSS_CHILD = textwrap.dedent("""
     import os, sys, time
-    from pose_estimate_bridge.results import iter_bop_results
+    from grasp_eval_core.results import iter_bop_results
     page = os.sysconf("SC_PAGE_SIZE")
     def rss_mb():
         with open("/proc/self/statm") as f:
@@ -571,7 +571,7 @@ def pairing(dataset: BopDataset) -> LivePairing:
 
 def _live(gt, *, stamp: int = 10 * 10**9, frame_id: str = "camera", quat=None, pos=None,
           obj: int | None = None) -> LiveEstimate:
-    from pose_estimate_bridge.se3 import make_T, pos_quat_xyzw
+    from grasp_eval_core.se3 import make_T, pos_quat_xyzw
 
     p, q = pos_quat_xyzw(make_T(gt.R, gt.t_mm / 1000.0))
     return LiveEstimate(obj_id=gt.obj_id if obj is None else obj,

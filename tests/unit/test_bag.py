@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from grasp_eval import bag as bagmod
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 OWN_TYPES = [f"grasp_eval_msgs/msg/{p.stem}"

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from pose_estimate_bridge.ros_common import TOPIC_ESTIMATES, TOPIC_TRIAL_RESULTS
-from pose_estimate_bridge.trials import TrialRow
+from grasp_eval_core.trials import TrialRow
 
 K = np.array([[1066.8, 0.0, 312.99], [0.0, 1067.5, 241.31], [0.0, 0.0, 1.0]])
 

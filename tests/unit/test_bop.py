@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pose_estimate_bridge.bop import BopDataset, ModelWarning, load_model_mesh
+from grasp_eval_core.bop import BopDataset, ModelWarning, load_model_mesh
 from pose_estimate_bridge.demo_dataset import STUDY_OBJECTS, make_demo_dataset
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
 
 
 @pytest.fixture(scope="module")

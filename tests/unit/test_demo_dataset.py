@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pose_estimate_bridge.bop import BopDataset
+from grasp_eval_core.bop import BopDataset
 from pose_estimate_bridge.demo_dataset import STUDY_OBJECTS, make_demo_dataset
 
 

@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pose_estimate_bridge.bop import BopDataset
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.bop import BopDataset
+from grasp_eval_core.errors import InputError
 from pose_estimate_bridge.live import (NS, FramePlayer, LiveEstimate, LivePairing, RejectionLog,
                                        frame_list, parse_estimate_topics, stamp_ns, stamp_parts,
                                        write_stats)
-from pose_estimate_bridge.se3 import pos_quat_xyzw, make_T
+from grasp_eval_core.se3 import pos_quat_xyzw, make_T
 
 I9 = [1, 0, 0, 0, 1, 0, 0, 0, 1]
 K9 = [1066.778, 0, 312.9869, 0, 1067.487, 241.3109, 0, 0, 1]

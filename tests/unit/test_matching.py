@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pose_estimate_bridge.bop import BopDataset
-from pose_estimate_bridge.errors import InputError
-from pose_estimate_bridge.matching import match_estimates
-from pose_estimate_bridge.results import Estimate
+from grasp_eval_core.bop import BopDataset
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.matching import match_estimates
+from grasp_eval_core.results import Estimate
 
 I9 = [1, 0, 0, 0, 1, 0, 0, 0, 1]
 K9 = [1066.778, 0, 312.9869, 0, 1067.487, 241.3109, 0, 0, 1]

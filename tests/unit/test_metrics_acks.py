@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pose_estimate_bridge.trials import TrialRow, read_trials
+from grasp_eval_core.trials import TrialRow, read_trials
 
 K = np.array([[1066.8, 0.0, 312.99], [0.0, 1067.5, 241.31], [0.0, 0.0, 1.0]])
 

@@ -17,7 +17,7 @@ from scipy.spatial.transform import Rotation
 
 from metrics_node import reference
 from metrics_node.symmetry import symmetry_transformations
-from pose_estimate_bridge.bop import BopDataset
+from grasp_eval_core.bop import BopDataset
 from pose_estimate_bridge.demo_dataset import _write_ply, write_bop_json, write_bop_scene
 
 K = np.array([[572.4, 0.0, 325.3], [0.0, 573.6, 242.0], [0.0, 0.0, 1.0]])
@@ -104,7 +104,7 @@ def test_metrics_command_uses_the_gt_as_written(tmp_path: Path) -> None:
 def test_the_message_round_trip_keeps_the_gt_as_written(tmp_path: Path) -> None:
     from metrics_node.node import MetricsEngine
     from pose_estimate_bridge.messages import pose_estimate_msg, pose_pair_from_msg
-    from pose_estimate_bridge.trials import TrialRow
+    from grasp_eval_core.trials import TrialRow
 
     rng = np.random.default_rng(5)
     dataset, poses = _dataset(tmp_path, rng)
@@ -133,7 +133,7 @@ def test_the_message_round_trip_keeps_the_gt_as_written(tmp_path: Path) -> None:
 
 def test_the_simulator_plans_with_the_nearest_rotation() -> None:
     from mujoco_grasp_sim.plan import delta_object
-    from pose_estimate_bridge.se3 import make_T, orthonormalize, rigid
+    from grasp_eval_core.se3 import make_T, orthonormalize, rigid
 
     rng = np.random.default_rng(6)
     R_g = Rotation.random(random_state=rng).as_matrix() @ (np.eye(3) + rng.uniform(-8e-3, 8e-3, (3, 3)))

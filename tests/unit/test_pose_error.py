@@ -10,8 +10,8 @@ from scipy.spatial.transform import Rotation
 from metrics_node import pose_error as pe
 from metrics_node import reference as ref
 from metrics_node.symmetry import symmetry_transformations
-from pose_estimate_bridge.bop import ModelInfo
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.bop import ModelInfo
+from grasp_eval_core.errors import InputError
 
 K = np.array([[1066.8, 0.0, 312.99], [0.0, 1067.5, 241.31], [0.0, 0.0, 1.0]])
 T_GT = np.array([30.0, -20.0, 700.0])

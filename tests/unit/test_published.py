@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
 from pose_estimate_bridge.published import read_published
-from pose_estimate_bridge.se3 import make_T
+from grasp_eval_core.se3 import make_T
 
 
 def _fake_layout(root: Path, n: int = 3, results_lines: int | None = None) -> None:

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pose_estimate_bridge.bop import BopDataset
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.bop import BopDataset
+from grasp_eval_core.errors import InputError
 from pose_estimate_bridge.pose_pairs import pose_pairs_from_results
 from pose_estimate_bridge.published_bop import write_bop_inputs
-from pose_estimate_bridge.trials import TrialRow
+from grasp_eval_core.trials import TrialRow
 
 
 def _rows(rng: np.random.Generator) -> list[TrialRow]:

@@ -6,8 +6,8 @@ from pathlib import Path
 import pytest
 
 from mujoco_grasp_sim.readiness import check_can_simulate
-from pose_estimate_bridge.errors import InputError
-from pose_estimate_bridge.results import results_obj_ids
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.results import results_obj_ids
 
 
 def test_the_study_objects_of_ycbv_can_be_simulated_with_both_grippers() -> None:

@@ -13,7 +13,7 @@ from grasp_eval.cli import main as cli
 from metrics_node.aggregate import summarize
 from metrics_node.commands.report import write_report
 from metrics_node.tables import latex_tables, markdown_auc_tables, markdown_error_tables
-from pose_estimate_bridge.trials import TrialRow, write_trials
+from grasp_eval_core.trials import TrialRow, write_trials
 
 
 def make_rows(seed: int = 0, n: int = 30) -> list[TrialRow]:
@@ -117,7 +117,7 @@ def test_report_of_no_trials_is_a_clear_error(tmp_path, capsys):
 
 
 def test_metrics_command_on_the_demo_dataset(tmp_path, capsys):
-    from pose_estimate_bridge.bop import BopDataset
+    from grasp_eval_core.bop import BopDataset
     from pose_estimate_bridge.demo_dataset import make_demo_dataset
 
     root = make_demo_dataset(tmp_path / "data", n_scenes=1, images_per_scene=2)

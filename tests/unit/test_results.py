@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pose_estimate_bridge.bop import BopDataset
+from grasp_eval_core.bop import BopDataset
 from pose_estimate_bridge.demo_dataset import make_demo_dataset
-from pose_estimate_bridge.errors import InputError
-from pose_estimate_bridge.results import (ReadReport, estimator_name_from_path,
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.results import (ReadReport, estimator_name_from_path,
                                           iter_bop_results, read_bop_results)
 
 HEADER = "scene_id,im_id,obj_id,score,R,t,time"

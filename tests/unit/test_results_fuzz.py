@@ -18,10 +18,10 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from pose_estimate_bridge.bop import BopDataset
+from grasp_eval_core.bop import BopDataset
 from pose_estimate_bridge.demo_dataset import make_demo_dataset
-from pose_estimate_bridge.errors import InputError
-from pose_estimate_bridge.results import HEADER, ReadReport, iter_bop_results
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.results import HEADER, ReadReport, iter_bop_results
 
 HEAD = ",".join(HEADER)
 FUZZ = settings(max_examples=300, deadline=None,

@@ -10,8 +10,8 @@ import pytest
 
 from mujoco_grasp_sim.commands import simulate, trial, validate_grasps
 from pose_estimate_bridge.demo_dataset import make_demo_dataset
-from pose_estimate_bridge.errors import InputError
-from pose_estimate_bridge.trials import TrialRow, read_trials, write_trials
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.trials import TrialRow, read_trials, write_trials
 
 
 @pytest.fixture(scope="module")

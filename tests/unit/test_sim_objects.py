@@ -7,7 +7,7 @@ import trimesh
 
 from mujoco_grasp_sim import objects
 from mujoco_grasp_sim.objects import build_object_model, object_params
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
 
 
 def l_shape_mm() -> trimesh.Trimesh:

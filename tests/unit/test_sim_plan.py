@@ -6,7 +6,7 @@ from scipy.spatial.transform import Rotation
 
 from mujoco_grasp_sim.plan import (ReferenceGrasp, delta_object, delta_sim, delta_world,
                                    hand_frame, make_plan, planned_hand_pose)
-from pose_estimate_bridge.se3 import inv_T, make_T
+from grasp_eval_core.se3 import inv_T, make_T
 
 RNG = np.random.default_rng(7)
 
@@ -96,7 +96,7 @@ def test_an_infeasible_cell_is_read_with_its_reason(tmp_path, monkeypatch) -> No
     import pytest
 
     from mujoco_grasp_sim import config, plan
-    from pose_estimate_bridge.errors import InputError
+    from grasp_eval_core.errors import InputError
 
     path = tmp_path / "toy.yaml"
     monkeypatch.setattr(config, "dataset_file", lambda kind, dataset: path)

@@ -9,10 +9,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from mujoco_grasp_sim.trial import GRIPPERS, TrialRunner
-from pose_estimate_bridge.bop import BopDataset
+from grasp_eval_core.bop import BopDataset
 from pose_estimate_bridge.demo_dataset import make_demo_dataset
-from pose_estimate_bridge.errors import InputError
-from pose_estimate_bridge.se3 import make_T
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.se3 import make_T
 
 STUDY = (2, 3, 4, 5, 8, 9, 12)
 # A camera-from-object GT pose as a dataset would have it (metres).
@@ -126,7 +126,7 @@ def test_an_infeasible_grasp_fails_without_simulating(dataset, tmp_path) -> None
     out = runner.run(3, T_GT, T_GT)
     assert (out.success, out.fail_stage, out.sim_time_s) == (False, "infeasible_grasp", 0.0)
     assert not runner._scenes, "no model is built for an infeasible cell"
-    from pose_estimate_bridge.trials import final_dev_mm_from_m
+    from grasp_eval_core.trials import final_dev_mm_from_m
     assert final_dev_mm_from_m(out.final_dev_m) is None
 
 

@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 from mujoco_grasp_sim.trial import TrialRunner
-from pose_estimate_bridge.se3 import make_T
+from grasp_eval_core.se3 import make_T
 
 MESHES = {4: trimesh.creation.cylinder(radius=34.0, height=102.0, sections=48),  # soup-can-like
           3: trimesh.creation.box([49.5, 94.0, 176.0])}  # sugar-box-like

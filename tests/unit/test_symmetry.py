@@ -8,8 +8,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from metrics_node.symmetry import continuous_steps, symmetry_transformations
-from pose_estimate_bridge.bop import ModelInfo
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.bop import ModelInfo
+from grasp_eval_core.errors import InputError
 
 
 def info(obj_id: int = 1, disc=None, cont=()) -> ModelInfo:

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pose_estimate_bridge.errors import InputError
-from pose_estimate_bridge.trials import (TRIAL_COLUMNS, TRIAL_KEY, DuplicateTrialError,
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.trials import (TRIAL_COLUMNS, TRIAL_KEY, DuplicateTrialError,
                                          TrialRow, TrialsWriter, read_trials, write_trials)
 
 

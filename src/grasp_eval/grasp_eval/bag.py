@@ -25,7 +25,7 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
 
 # The run's parameters: a custom_data key of metadata.yaml, a topic and a file beside the MCAP.
 RUN_INFO_KEY = "grasp_eval.run_info"

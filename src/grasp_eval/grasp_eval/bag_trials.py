@@ -13,9 +13,9 @@ import math
 from pathlib import Path
 from typing import Any, Iterator
 
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
 from pose_estimate_bridge.ros_common import TOPIC_ESTIMATES, TOPIC_TRIAL_METRICS, TOPIC_TRIAL_RESULTS
-from pose_estimate_bridge.trials import TrialRow, final_dev_mm_from_m
+from grasp_eval_core.trials import TrialRow, final_dev_mm_from_m
 
 from .bag import read_ros_messages
 

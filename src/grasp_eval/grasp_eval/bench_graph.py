@@ -39,7 +39,7 @@ def _inputs(published: Path | None) -> tuple[Path, list[Path], str]:
         else:
             root, results = out / "ycbv", sorted(out.glob("*_ycbv-test.csv"))
         return root, results, f"published YCB-V pose pairs ({published})"
-    from pose_estimate_bridge.bop import BopDataset
+    from grasp_eval_core.bop import BopDataset
     from pose_estimate_bridge.demo_dataset import make_demo_dataset
     from pose_estimate_bridge.synthetic import write_synthetic_results
 
@@ -83,7 +83,7 @@ def timed_run(dataset: Path, results: list[Path], workers: int, name: str, *, li
     last = samples[-1] if samples else None
     rate = ((last[1] - first[1]) / (last[0] - first[0])
             if first and last and last[0] > first[0] else float("nan"))
-    from pose_estimate_bridge.trials import read_trials
+    from grasp_eval_core.trials import read_trials
 
     rows = read_trials(csv)
     report: dict[str, Any] = {"workers": workers, "trials": len(rows), "wall_s": wall,
@@ -96,7 +96,7 @@ def timed_run(dataset: Path, results: list[Path], workers: int, name: str, *, li
 
 def _agreement(rows: list, published_csv: Path) -> dict[str, Any]:
     """Per-gripper share of trials whose outcome equals the authors' (matched by image and object)."""
-    from pose_estimate_bridge.trials import read_trials
+    from grasp_eval_core.trials import read_trials
 
     theirs = {(r.estimator, r.scene_id, r.im_id, r.obj_id, r.gripper): r.success
               for r in read_trials(published_csv) if r.dataset == "ycbv"}
@@ -131,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     published_trials = None
     if args.which == "paper-scale":
         from pose_estimate_bridge.published import read_published
-        from pose_estimate_bridge.trials import write_trials
+        from grasp_eval_core.trials import write_trials
 
         published_trials = CACHE / "published_trials.csv"
         if not published_trials.exists():

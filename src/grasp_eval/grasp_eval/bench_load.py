@@ -72,7 +72,7 @@ class BurstPublisher:
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import CameraInfo
 
-        from pose_estimate_bridge.bop import BopDataset
+        from grasp_eval_core.bop import BopDataset
         from pose_estimate_bridge.live import FramePlayer, ScheduleFollower, frame_list, parse_estimate_topics
         from pose_estimate_bridge.ros_common import TOPIC_CAMERA_INFO
 
@@ -159,7 +159,7 @@ class BurstPublisher:
         import numpy as np
 
         from pose_estimate_bridge.live import NS, stamp_ns
-        from pose_estimate_bridge.se3 import make_T
+        from grasp_eval_core.se3 import make_T
 
         gts = self.dataset.gt(frame.scene_id, frame.im_id)
         plan, visible = [], []
@@ -287,6 +287,7 @@ def seq_publisher_main(argv: list[str] | None = None) -> int:
 
     import rclpy
 
+    from grasp_eval_core.study import GRIPPERS
     from grasp_eval_msgs.msg import PoseEstimate
     from pose_estimate_bridge.ros_common import QOS_RELIABLE, node_session, wait_until
 
@@ -296,7 +297,7 @@ def seq_publisher_main(argv: list[str] | None = None) -> int:
             print("seq-publisher: the recorder did not subscribe", file=sys.stderr)
             return 1
         msg = PoseEstimate()
-        msg.header.frame_id, msg.run_id, msg.grippers = "camera", "bench", ["parallel", "underactuated"]
+        msg.header.frame_id, msg.run_id, msg.grippers = "camera", "bench", list(GRIPPERS)
         msg.estimator, msg.dataset, msg.obj_id, msg.gt_id = "bench", "ycbv", 5, 0
         msg.camera_k = [1066.778, 0.0, 312.9869, 0.0, 1067.487, 241.3109, 0.0, 0.0, 1.0]
         msg.estimate.orientation.w = msg.ground_truth.orientation.w = 1.0
@@ -343,7 +344,7 @@ def make_burst_dataset(out: Path) -> Path:
 def burst_objects(dataset_dir: Path, min_visib: float) -> list[int]:
     """The burst's topics' objects: two seen in the frames, preferably partly hidden (so
     that some valid-looking estimates fall below min_visib), and one in no frame."""
-    from pose_estimate_bridge.bop import BopDataset
+    from grasp_eval_core.bop import BopDataset
 
     ds = BopDataset(dataset_dir)
     gts = [g for s in ds.scene_ids() for i in ds.image_ids(s) for g in ds.gt(s, i)]
@@ -410,7 +411,7 @@ def live_burst_once(work: Path, n: int, fps: float = 4.0, min_visib: float = 0.5
     except (OSError, ValueError) as exc:
         res["error"] = f"no counts: {exc}"
         return res
-    from pose_estimate_bridge.trials import read_trials
+    from grasp_eval_core.trials import read_trials
 
     rows = read_trials(run_dir / "trials.csv") if (run_dir / "trials.csv").exists() else []
     rejected = {r: n for r, n in stats["rejected"].items() if n}

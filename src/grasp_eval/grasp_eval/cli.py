@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     cmd_parser = argparse.ArgumentParser(prog=f"grasp-eval {name}", description=help_text)
     module.add_arguments(cmd_parser)
     args = cmd_parser.parse_args(argv[1:])
-    from pose_estimate_bridge.errors import InputError
+    from grasp_eval_core.errors import InputError
 
     try:
         return int(module.run(args) or 0)

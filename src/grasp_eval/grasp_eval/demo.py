@@ -36,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pose_estimate_bridge.bop import BopDataset
+    from grasp_eval_core.bop import BopDataset
     from pose_estimate_bridge.demo_dataset import make_demo_dataset
     from pose_estimate_bridge.synthetic import DEMO_PROFILES, write_synthetic_results
 

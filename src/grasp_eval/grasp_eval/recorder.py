@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from grasp_eval import bag as bagmod
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
 
 # The topics of the graph (ros_common's TOPIC_* all live under /grasp_eval/) plus the
 # transforms. fnmatch's `*` also matches `/`, so "/grasp_eval/*" covers nested names.

@@ -16,7 +16,7 @@ from collections.abc import Iterable
 from datetime import datetime, timezone
 from pathlib import Path
 
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
 
 from .run_graph import add_graph_arguments, parse_grippers, run_dir_for, run_graph
 

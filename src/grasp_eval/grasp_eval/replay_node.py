@@ -12,8 +12,8 @@ import sys
 import time
 
 from grasp_eval_msgs.msg import RunStatus
-from pose_estimate_bridge.bop import BopDataset
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.bop import BopDataset
+from grasp_eval_core.errors import InputError
 from pose_estimate_bridge.node import BridgeNode
 from pose_estimate_bridge.node import main as bridge_main
 from pose_estimate_bridge.ros_common import TOPIC_ESTIMATES

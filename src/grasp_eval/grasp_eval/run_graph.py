@@ -20,12 +20,12 @@ from pathlib import Path
 from typing import Any
 
 from pose_estimate_bridge.commands import add_results_options
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.study import GRIPPERS
 
 from .graph import Graph, Proc
 from .run_bag import merge_segments, next_segment
 
-GRIPPERS = ("parallel", "underactuated")
 METRICS_GRACE_S = 15.0  # a metrics node still running this long after the bridge's end gets replaced
 REPO_ROOT = Path(__file__).resolve().parents[3]
 
@@ -147,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     if args.live:
         return run_live(args, grippers)[0]
     from mujoco_grasp_sim.readiness import check_can_simulate
-    from pose_estimate_bridge.results import results_obj_ids
+    from grasp_eval_core.results import results_obj_ids
 
     # Before anything starts: every object the inputs name must be one the simulator can run.
     check_can_simulate(args.dataset.resolve().name,
@@ -165,7 +165,7 @@ def run_live(args: argparse.Namespace, grippers: list[str], extra_procs: list[Pr
              extra_info: dict[str, Any] | None = None) -> tuple[int, Path]:
     """Live mode: the live bridge plays frames and pairs estimates from running estimators.
     Returns the exit code and the run directory."""
-    from pose_estimate_bridge.bop import BopDataset
+    from grasp_eval_core.bop import BopDataset
     from pose_estimate_bridge.live import parse_estimate_topics
 
     if not args.estimate_topic:
@@ -326,7 +326,7 @@ def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: 
             if time.monotonic() - bridge_done_at > METRICS_GRACE_S:
                 graph.stop(["grasp_eval_metrics"])
                 from metrics_node.commands.report import write_report
-                from pose_estimate_bridge.trials import read_trials
+                from grasp_eval_core.trials import read_trials
 
                 write_report(read_trials(trials_csv), report_dir)
                 print("\ngrasp-eval: the metrics node was restarted after the end of the run; "

@@ -19,7 +19,7 @@ import socket
 import sys
 from pathlib import Path
 
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
 
 from .run_graph import GRIPPERS, parse_grippers
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,62}")
@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
 
-    from pose_estimate_bridge.bop import BopDataset
+    from grasp_eval_core.bop import BopDataset
 
     dataset = BopDataset(args.dataset)  # bad datasets fail here, with the file that is wrong
     from mujoco_grasp_sim.node import SimWorkerNode

@@ -25,11 +25,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.study import GRIPPERS
 
 # Paper order of the four AUC metrics (Table III) and the trial-table column each uses.
 AUC_METRICS: dict[str, str] = {"re": "re_deg", "te": "te_mm", "add_s": "add_s_mm", "mssd": "mssd_mm"}
-GRIPPER_ORDER = ("parallel", "underactuated")
+GRIPPER_ORDER = GRIPPERS
 # The paper's order (Tables I-III); names not listed follow in order of first appearance.
 DATASET_ORDER = ("ycbv", "lmo")
 ESTIMATOR_ORDER = ("dope", "ncf", "epos", "gdrnpp", "zebrapose")

@@ -154,7 +154,7 @@ def _bench_submission(dataset: Path, results: Path) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from pose_estimate_bridge.bop import BopDataset, ModelInfo
+    from grasp_eval_core.bop import BopDataset, ModelInfo
 
     p = argparse.ArgumentParser(prog="grasp-eval bench metrics", description=__doc__.split("\n")[0])
     p.add_argument("--vertices", type=int, default=20000, help="vertices of the cylinder model")
@@ -193,7 +193,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.results is not None:
             _bench_submission(args.dataset, args.results)
     if args.models is not None:
-        from pose_estimate_bridge.bop import load_model_vertices, load_models_info
+        from grasp_eval_core.bop import load_model_vertices, load_models_info
 
         infos = load_models_info(args.models / "models_info.json")
         for obj in args.obj_id or sorted(infos):

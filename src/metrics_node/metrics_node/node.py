@@ -25,13 +25,13 @@ from rclpy.node import Node
 
 from grasp_eval_msgs.msg import (EvalSummary, EvalSummaryRow, GraspTrialResult, PoseEstimate,
                                  RunStatus, TrialMetrics, TrialsRecorded)
-from pose_estimate_bridge.bop import BopDataset
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.bop import BopDataset
+from grasp_eval_core.errors import InputError
 from pose_estimate_bridge.messages import camera_k_from_msg, pose_pair_from_msg
 from pose_estimate_bridge.ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES,
                                              TOPIC_RUN_STATUS, TOPIC_SUMMARY, TOPIC_TRIAL_METRICS,
                                              TOPIC_TRIAL_RESULTS, TOPIC_TRIALS_RECORDED, run_node)
-from pose_estimate_bridge.trials import TrialRow, TrialsWriter, final_dev_mm_from_m, read_trials
+from grasp_eval_core.trials import TrialRow, TrialsWriter, final_dev_mm_from_m, read_trials
 
 from .aggregate import SummaryRow, summarize
 from .pose_error import METRIC_KEYS, pose_errors

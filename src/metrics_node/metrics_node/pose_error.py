@@ -41,7 +41,7 @@ from scipy.spatial import cKDTree
 
 from metrics_node import kernels
 from metrics_node.symmetry import discrete_symmetries, symmetry_transformations
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
 
 Array = NDArray[np.float64]
 Symmetries = tuple[Array, Array]

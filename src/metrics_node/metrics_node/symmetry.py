@@ -31,13 +31,13 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
 
 DEFAULT_MAX_SYM_DISC_STEP = 0.01  # the BOP toolkit's default (fraction of a half-turn)
 
 
 class SymmetricModel(Protocol):
-    """What this module needs of ``pose_estimate_bridge.bop.ModelInfo``."""
+    """What this module needs of ``grasp_eval_core.bop.ModelInfo``."""
 
     obj_id: int
     symmetries_discrete: Any  # (K, 4, 4), translation in mm

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from metrics_node.aggregate import GRIPPER_ORDER, SummaryRow
-from pose_estimate_bridge.object_names import object_name
+from grasp_eval_core.object_names import object_name
 
 DATASET_TITLES = {"ycbv": "YCB-V", "lmo": "LM-O", "tless": "T-LESS", "lm": "LM"}
 ESTIMATOR_TITLES = {"dope": "DOPE", "ncf": "NCF", "epos": "EPOS", "gdrnpp": "GDRNPP",

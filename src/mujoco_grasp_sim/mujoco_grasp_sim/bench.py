@@ -28,11 +28,12 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from pose_estimate_bridge.se3 import make_T
+from grasp_eval_core.se3 import make_T
+from grasp_eval_core.study import YCBV_OBJECTS
 
 from . import config as cfg
 
-OBJECTS = (2, 3, 4, 5, 8, 9, 12)
+OBJECTS = YCBV_OBJECTS
 
 
 def perturbations(n: int, seed: int, t_sigma: float = 0.012, r_sigma_deg: float = 6.0,
@@ -48,7 +49,7 @@ def perturbations(n: int, seed: int, t_sigma: float = 0.012, r_sigma_deg: float 
 
 def simulated_objects(runner: Any, dataset: Any) -> tuple[int, ...]:
     """The dataset's objects that have a reference grasp to simulate with this runner."""
-    from pose_estimate_bridge.errors import InputError
+    from grasp_eval_core.errors import InputError
 
     objs = []
     for o in dataset.obj_ids():
@@ -140,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, help="write the numbers as JSON")
     args = ap.parse_args(argv)
-    from pose_estimate_bridge.bop import BopDataset
+    from grasp_eval_core.bop import BopDataset
 
     from .calibration import demo_dataset_dir
     from .trial import TrialRunner

@@ -44,14 +44,14 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from pose_estimate_bridge.se3 import make_T
+from grasp_eval_core.se3 import make_T
+from grasp_eval_core import study
 
 from . import config as cfg
 
 # The paper's study objects (Sec. IV): the seven YCB-V objects of DOPE's selection and the
 # eight LM-O objects.
-STUDY_OBJECTS: dict[str, tuple[int, ...]] = {"ycbv": (2, 3, 4, 5, 8, 9, 12),
-                                             "lmo": (1, 5, 6, 8, 9, 10, 11, 12)}
+STUDY_OBJECTS: dict[str, tuple[int, ...]] = study.STUDY_OBJECTS
 # Global settings a gripper may choose from on its tuning part (gripper YAML overrides).
 # The range spans the datasheet grip (Franka Hand 70 N continuous; our tendon hand 60 N) down
 # to the few newtons of a soft position servo (the public MuJoCo Franka model's ~100 N/m
@@ -268,7 +268,7 @@ def _moved_grasps(runner: Any, offset_mm: Sequence[float]) -> dict[tuple[int, st
 
 def _runner(gripper: str, candidate: str) -> Any:
     if (gripper, candidate) not in _RUNNERS:
-        from pose_estimate_bridge.bop import BopDataset
+        from grasp_eval_core.bop import BopDataset
 
         from .trial import TrialRunner
 

@@ -18,11 +18,12 @@ from typing import Any
 
 import yaml
 
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
+from grasp_eval_core import study
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 
-GRIPPERS: tuple[str, ...] = ("parallel", "underactuated")
+GRIPPERS: tuple[str, ...] = study.GRIPPERS
 GRIPPER_FILES: dict[str, str] = {"parallel": "franka_hand.yaml",
                                  "underactuated": "underactuated_hand.yaml"}
 

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from pose_estimate_bridge.se3 import inv_T, make_T
+from grasp_eval_core.se3 import inv_T, make_T
 
 AXES = ("x", "y", "z")
 

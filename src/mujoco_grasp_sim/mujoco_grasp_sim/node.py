@@ -23,8 +23,9 @@ import uuid
 from rclpy.node import Node
 
 from grasp_eval_msgs.msg import GraspTrialResult, PoseEstimate, WorkerStatus
-from pose_estimate_bridge.bop import BopDataset
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.bop import BopDataset
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.study import GRIPPERS
 from pose_estimate_bridge.ros_common import (QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_TRIAL_RESULTS,
                                              TOPIC_WORKERS, T_to_pose, pose_to_T, run_node)
 
@@ -40,7 +41,7 @@ class SimWorkerNode(Node):
         self.worker = p("worker_name", f"{socket.gethostname()}-{os.getpid()}").value
         self.run_id = p("run_id", "").value               # "" = serve any run
         self.dataset_dir = p("dataset", "").value
-        self.grippers = list(p("grippers", ["parallel", "underactuated"]).value)
+        self.grippers = list(p("grippers", list(GRIPPERS)).value)
         self.capacity = int(p("capacity", 1).value)
         self.motion_hz = float(p("motion_hz", 0.0).value)  # 0 = no motion for Foxglove
         # Results go to the bridge, the metrics node and the recorder: a result published

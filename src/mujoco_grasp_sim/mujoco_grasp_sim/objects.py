@@ -24,8 +24,8 @@ import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from pose_estimate_bridge.errors import InputError
-from pose_estimate_bridge.se3 import make_T
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.se3 import make_T
 
 from . import config
 

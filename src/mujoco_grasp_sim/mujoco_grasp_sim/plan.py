@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from pose_estimate_bridge.errors import InputError
-from pose_estimate_bridge.se3 import inv_T, make_T, rigid
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.se3 import inv_T, make_T, rigid
 
 from . import config
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
 
 from . import config
 from .objects import object_params

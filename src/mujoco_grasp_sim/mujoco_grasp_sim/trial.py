@@ -36,8 +36,8 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from pose_estimate_bridge.errors import InputError
-from pose_estimate_bridge.se3 import make_T, rotation_angle
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.se3 import make_T, rotation_angle
 
 from . import config as cfg
 from .config import GRIPPERS
@@ -260,7 +260,7 @@ class _Settled:
 class TrialRunner:
     """Runs trials for one gripper; compiled models are cached per object.
 
-    ``dataset`` is a ``pose_estimate_bridge.bop.BopDataset`` (meshes in mm). Without one,
+    ``dataset`` is a ``grasp_eval_core.bop.BopDataset`` (meshes in mm). Without one,
     ``config["meshes"]`` maps obj_id to a trimesh in mm. Other ``config`` keys (all
     optional): ``dataset`` (parameter set name, default the dataset's name or "ycbv"),
     ``sim`` (overrides of sim.yaml), ``gripper`` (overrides of the gripper YAML),

@@ -1,1 +1,1 @@
-"""BOP dataset and results I/O, estimate-to-ground-truth matching, and the bridge node that publishes pose pairs."""
+"""Pose pairs from BOP results (through grasp_eval_core), and the bridge node that publishes them."""

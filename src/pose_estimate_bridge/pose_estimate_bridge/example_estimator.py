@@ -43,11 +43,11 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import CameraInfo
 
-from .bop import BopDataset
-from .errors import InputError
+from grasp_eval_core.bop import BopDataset
+from grasp_eval_core.errors import InputError
 from .live import NS, FramePlayer, ScheduleFollower, frame_list, parse_estimate_topics, stamp_ns, stamp_parts
 from .ros_common import TOPIC_CAMERA_INFO, T_to_pose, run_node
-from .se3 import make_T
+from grasp_eval_core.se3 import make_T
 
 MM = 1e-3
 

@@ -60,10 +60,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .bop import BopDataset, GtInstance
-from .errors import InputError
-from .se3 import T_from_pos_quat_xyzw
-from .trials import TrialRow
+from grasp_eval_core.bop import BopDataset, GtInstance
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.se3 import T_from_pos_quat_xyzw
+from grasp_eval_core.trials import TrialRow
 
 NS = 1_000_000_000
 MM_PER_M = 1000.0

@@ -25,8 +25,8 @@ from grasp_eval_msgs.msg import RunStatus
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 
-from .bop import BopDataset
-from .errors import InputError
+from grasp_eval_core.bop import BopDataset
+from grasp_eval_core.errors import InputError
 from .live import (DRAIN_BATCH, NS, Frame, FramePlayer, LiveEstimate, LivePairing, PairingOutcome,
                    RejectionLog, frame_list, parse_estimate_topics, stamp_ns, stamp_parts,
                    write_stats)

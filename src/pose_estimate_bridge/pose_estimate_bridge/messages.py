@@ -11,8 +11,8 @@ from grasp_eval_msgs.msg import PoseEstimate
 
 from .pose_pairs import pose_pair_id
 from .ros_common import T_to_pose, pose_to_T
-from .se3 import make_T
-from .trials import TrialRow
+from grasp_eval_core.se3 import make_T
+from grasp_eval_core.trials import TrialRow
 
 MM = 1e-3
 

@@ -28,7 +28,7 @@ from visualization_msgs.msg import MarkerArray
 
 from grasp_eval_msgs.msg import GraspTrialResult, PoseEstimate, RunStatus, TrialsRecorded, WorkerStatus
 
-from .bop import BopDataset
+from grasp_eval_core.bop import BopDataset
 from .dispatch import Dispatcher
 from .messages import pose_estimate_msg, pose_stamped
 from .pose_pairs import camera_k, pose_pair_id, pose_pairs_from_results
@@ -37,7 +37,8 @@ from .ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_MARKE
                          TOPIC_POSE_ESTIMATED, TOPIC_POSE_GROUND_TRUTH, TOPIC_RUN_STATUS,
                          TOPIC_TF, TOPIC_TRIAL_RESULTS, TOPIC_TRIALS_RECORDED, TOPIC_WORKERS,
                          run_node)
-from .trials import TrialRow, read_trials
+from grasp_eval_core.trials import TrialRow, read_trials
+from grasp_eval_core.study import GRIPPERS
 
 # Test hook, for the integration tests only (tests/integration/graph_run.py, BridgeHold).
 # When this variable names a file that holds one of the points below, the bridge that
@@ -74,7 +75,7 @@ class BridgeNode(Node):
         self.dataset_dir = p("dataset", "").value
         self.results = list(p("results", [""]).value)
         self.estimators = [e for e in p("estimators", [""]).value if e]
-        self.grippers = list(p("grippers", ["parallel", "underactuated"]).value)
+        self.grippers = list(p("grippers", list(GRIPPERS)).value)
         self.min_visib = float(p("min_visib", 0.0).value)
         self.on_bad_row = p("on_bad_row", "error").value
         self.ortho_tol = float(p("ortho_tol", 1e-3).value)

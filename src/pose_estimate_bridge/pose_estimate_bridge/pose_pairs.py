@@ -10,11 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .bop import BopDataset
-from .matching import match_estimates
-from .results import ORTHO_TOL, ReadReport, estimator_name_from_path, iter_bop_results
-from .trials import TrialRow
-from .errors import InputError
+from grasp_eval_core.bop import BopDataset
+from grasp_eval_core.matching import match_estimates
+from grasp_eval_core.results import ORTHO_TOL, ReadReport, estimator_name_from_path, iter_bop_results
+from grasp_eval_core.trials import TrialRow
+from grasp_eval_core.errors import InputError
 
 
 def pose_pair_id(row: TrialRow) -> str:

@@ -36,8 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .trials import TrialRow
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.trials import TrialRow
 
 GRIPPERS = (("Parallel-Gripper", "parallel"), ("Underactuated-Gripper", "underactuated"))
 _NPZ = re.compile(r"^pose_data_([a-z0-9]+)-(\d+)-([A-Za-z0-9]+)\.npz$")

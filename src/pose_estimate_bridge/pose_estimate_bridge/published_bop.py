@@ -21,8 +21,8 @@ import numpy as np
 
 from .demo_dataset import (DEPTH_SCALE, STUDY_OBJECTS, YCBV_K, flat, write_bop_json, write_bop_scene,
                            write_proxy_models)
-from .errors import InputError
-from .trials import TrialRow
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.trials import TrialRow
 
 README = """BOP-format inputs made by grasp-eval import-published from the paper authors' published
 pose pairs: ground truth and estimates are theirs; the object models are {models}.
@@ -38,7 +38,7 @@ CAMERA_K = {"ycbv": YCBV_K, "lmo": LMO_K}
 
 def _copy_models(models: Path, dest: Path, obj_ids: set[int]) -> None:
     """The given BOP models folder's models_info.json and the meshes of ``obj_ids``."""
-    from .bop import load_models_info
+    from grasp_eval_core.bop import load_models_info
 
     info = load_models_info(models / "models_info.json")  # errors name the file
     missing = sorted(o for o in obj_ids if o not in info or not (models / f"obj_{o:06d}.ply").is_file())

@@ -15,7 +15,7 @@ import numpy as np
 from geometry_msgs.msg import Pose
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from pose_estimate_bridge.se3 import T_from_pos_quat_xyzw, pos_quat_xyzw
+from grasp_eval_core.se3 import T_from_pos_quat_xyzw, pos_quat_xyzw
 
 # Topics of the graph (see DESIGN.md). Relative names would let a user remap by namespace,
 # but fixed absolute names keep bags and the Foxglove layout unambiguous.
@@ -130,7 +130,7 @@ def run_node(make_node: Callable[[], object], name: str, argv: list[str] | None 
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    from .errors import InputError
+    from grasp_eval_core.errors import InputError
 
     rclpy.init(args=argv)
     try:

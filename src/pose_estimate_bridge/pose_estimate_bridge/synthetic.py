@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .bop import BopDataset
-from .results import HEADER
+from grasp_eval_core.bop import BopDataset
+from grasp_eval_core.results import HEADER
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """``./grasp-eval metrics``: pose errors of a BOP results CSV against a BOP dataset.
 
-Each estimate is matched to a GT instance (pose_estimate_bridge.matching); every matched
+Each estimate is matched to a GT instance (grasp_eval_core.matching); every matched
 instance gives one output row with all six metrics of :func:`metrics_node.pose_error.pose_errors`
 (MSPD with the image's own cam_K). Counts of matches, false positives, misses, instances
 below the visibility threshold and skipped / re-orthonormalised rows go to stderr.
@@ -44,10 +44,10 @@ def run(args: argparse.Namespace) -> int:
     from metrics_node.pose_error import (pose_errors, rotation_error_deg, surface_errors,
                                          translation_error_mm, translation_error_view_mm)
     from metrics_node.symmetry import symmetry_transformations
-    from pose_estimate_bridge.bop import BopDataset
-    from pose_estimate_bridge.errors import InputError
-    from pose_estimate_bridge.matching import match_estimates
-    from pose_estimate_bridge.results import read_bop_results
+    from grasp_eval_core.bop import BopDataset
+    from grasp_eval_core.errors import InputError
+    from grasp_eval_core.matching import match_estimates
+    from grasp_eval_core.results import read_bop_results
 
     if not 0.0 <= args.min_visib <= 1.0:
         raise InputError(f"--min-visib must be in [0, 1], got {args.min_visib}")

@@ -13,11 +13,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("trials", type=Path, help="trials CSV (pose_estimate_bridge.trials format)")
+    parser.add_argument("trials", type=Path, help="trials CSV (grasp_eval_core.trials format)")
     parser.add_argument("--out", type=Path, required=True, help="output directory (created)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
 
@@ -48,7 +48,7 @@ def write_report(rows: Sequence[Any], out_dir: Path | str, plots: bool = True) -
 
 
 def run(args: argparse.Namespace) -> int:
-    from pose_estimate_bridge.trials import read_trials
+    from grasp_eval_core.trials import read_trials
 
     rows = read_trials(args.trials)
     paths = write_report(rows, args.out, plots=not args.no_plots)

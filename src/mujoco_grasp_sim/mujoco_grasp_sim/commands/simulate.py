@@ -18,10 +18,10 @@ from pathlib import Path
 from typing import Any
 
 
-from pose_estimate_bridge.errors import InputError
-from pose_estimate_bridge.trials import final_dev_mm_from_m
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.trials import final_dev_mm_from_m
+from grasp_eval_core.study import GRIPPERS
 
-GRIPPERS = ("parallel", "underactuated")
 UNASSIGNED = "any"
 
 
@@ -68,7 +68,7 @@ def _init(dataset_dir: str) -> None:
 def _runner(gripper: str) -> Any:
     key = f"runner_{gripper}"
     if key not in _STATE:
-        from pose_estimate_bridge.bop import BopDataset
+        from grasp_eval_core.bop import BopDataset
 
         from ..trial import TrialRunner
 
@@ -89,7 +89,7 @@ def simulate_row(row: Any) -> tuple[Any, float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pose_estimate_bridge.trials import TrialsWriter, read_trials
+    from grasp_eval_core.trials import TrialsWriter, read_trials
 
     grippers = parse_grippers(args.gripper)
     if not args.dataset.is_dir():
@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--jobs must be at least 1 (got {args.jobs})")
     if args.out.resolve() == args.trials.resolve():
         raise InputError("--out must not be the input table", source=args.out)
-    from pose_estimate_bridge.bop import BopDataset
+    from grasp_eval_core.bop import BopDataset
 
     name = BopDataset(args.dataset, models_only=True).name
     rows = read_trials(args.trials)
@@ -144,7 +144,7 @@ def _results(rows: list[Any], jobs: int, dataset_dir: str):  # type: ignore[no-u
 
 def _check_reference_grasps(rows: list[Any], dataset_dir: Path) -> None:
     """Fail before any work if an (object, gripper) of the table has no reference grasp."""
-    from pose_estimate_bridge.bop import BopDataset
+    from grasp_eval_core.bop import BopDataset
 
     from ..config import gripper_params
     from ..plan import load_reference_grasps

@@ -12,9 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.study import GRIPPERS
 
-GRIPPER_CHOICES = ("parallel", "underactuated")
+GRIPPER_CHOICES = GRIPPERS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -48,7 +49,7 @@ def parse_pose(values: list[str], what: str) -> np.ndarray:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pose_estimate_bridge.bop import BopDataset
+    from grasp_eval_core.bop import BopDataset
 
     from ..trial import TrialRunner, check_pose
 

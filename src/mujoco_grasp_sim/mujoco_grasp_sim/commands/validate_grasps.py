@@ -21,9 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from pose_estimate_bridge.errors import InputError
+from grasp_eval_core.errors import InputError
+from grasp_eval_core.study import GRIPPERS
 
-GRIPPERS = ("parallel", "underactuated")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _check(task: tuple[str, str, int, bool, float, float, int]) -> dict[str, Any]:
     dataset_dir, gripper, obj_id, margins, max_off, max_ang, iters = task
-    from pose_estimate_bridge.bop import BopDataset
+    from grasp_eval_core.bop import BopDataset
 
     from ..margins import grasp_margins
     from ..trial import TrialRunner
@@ -74,7 +74,7 @@ def _line(r: dict[str, Any]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pose_estimate_bridge.bop import BopDataset
+    from grasp_eval_core.bop import BopDataset
 
     from ..config import gripper_params
     from ..plan import load_reference_grasps

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..results import ORTHO_TOL
+from grasp_eval_core.results import ORTHO_TOL
 
 
 def add_results_options(parser: argparse.ArgumentParser) -> None:

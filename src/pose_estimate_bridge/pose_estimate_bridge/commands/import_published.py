@@ -25,9 +25,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pose_estimate_bridge.errors import InputError
+    from grasp_eval_core.errors import InputError
     from pose_estimate_bridge.published import read_published
-    from pose_estimate_bridge.trials import write_trials
+    from grasp_eval_core.trials import write_trials
 
     def log(msg: str) -> None:
         print(msg, file=sys.stderr)
