@@ -302,6 +302,21 @@ def test_received_is_paired_plus_rejected_on_mixed_input(dataset: BopDataset) ->
     assert s["rejected"]["late"] == 2 and s["rejected"]["malformed"] == 2
 
 
+def test_an_estimate_whose_queueing_failed_leaves_its_instance_free(dataset: BopDataset) -> None:
+    # The instance was never evaluated: the next estimate of it pairs, not "duplicate".
+    player, pairing = started(dataset, publish=False)
+    s0 = player.frame(0).stamp_ns
+    pairing.mark_published(0, s0)
+
+    def full(outcome):
+        raise RuntimeError("queue full")
+
+    first = pairing.receive(lambda: est(1, (0, 0, 800), s0), s0, accept=full)
+    again = pairing.receive(lambda: est(1, (0, 0, 800), s0), s0)
+    assert first.reason == "error" and again.paired
+    assert pairing.stats()["paired"] == 1 and pairing.stats()["rejected"]["error"] == 1
+
+
 def test_importing_the_core_imports_no_ros() -> None:
     code = ("import sys, pose_estimate_bridge.live as live; "
             "ros = sorted(m for m in sys.modules if m.split('.')[0] in "

@@ -299,8 +299,9 @@ class LivePairing:
                     accept(outcome)
             return outcome
         except Exception as exc:  # noqa: BLE001 - one bad estimate must not end the run
-            if paired:
-                self.counts["paired"] -= 1   # paired but never handed on
+            if paired:  # paired but never handed on: the instance is still free to pair
+                self.counts["paired"] -= 1
+                self._paired.discard(_pair_key(outcome))
             return self._reject("error", f"{source}: {exc!r}" if source else repr(exc))
 
     def pair(self, est: LiveEstimate, now_ns: int) -> PairingOutcome:
@@ -339,7 +340,7 @@ class LivePairing:
         if gt.visib_fract is not None and gt.visib_fract < self.min_visib:
             return self._reject("below_min_visib", f"GT instance {gt.gt_id} is {gt.visib_fract:.2f} "
                                 f"visible (< {self.min_visib})")
-        key = (est.estimator, frame.index, est.obj_id, gt.gt_id)
+        key = (est.estimator, frame.index, est.obj_id, gt.gt_id)  # = _pair_key of the outcome
         if key in self._paired:
             return self._reject("duplicate", f"GT instance {gt.gt_id} of object {est.obj_id} in "
                                 f"frame {frame.index} is already paired")
@@ -372,6 +373,12 @@ class LivePairing:
                 "rejected_total": self.rejected,
                 "rejected": {r: self.counts[r] for r in REJECTION_REASONS},
                 "rejected_examples": {r: list(v) for r, v in self.examples.items()}}
+
+
+def _pair_key(outcome: PairingOutcome) -> tuple[str, int, int, int]:
+    """What makes a pose pair unique in live mode: (estimator, frame, object, GT instance)."""
+    row = outcome.row
+    return (row.estimator, outcome.frame.index, row.obj_id, row.gt_id)
 
 
 def _fmt_stamp(ns: int) -> str:
