@@ -122,3 +122,20 @@ class _SerialPool:
 
     def imap_unordered(self, fn, items, chunksize=1):
         return map(lambda item: calibration._run_one(item), items)
+
+
+def test_a_placement_moves_the_hand_in_its_own_frame_and_leaves_infeasible_cells() -> None:
+    from mujoco_grasp_sim.plan import ReferenceGrasp, hand_frame
+    from grasp_eval_core.se3 import make_T
+
+    side = ReferenceGrasp(5, "parallel", make_T(hand_frame([-1, 0, 0], [0, 1, 0]), [0.1, 0, 0]),
+                          0.06, None, 0.1)
+    none = ReferenceGrasp(10, "parallel", np.eye(4), 0.0, None, 0.0, infeasible="too wide")
+    moved = calibration._moved_grasps({(5, "parallel"): side, (10, "parallel"): none},
+                                      calibration.PLACEMENTS["deeper_5mm"])
+    # deeper along the approach (model -x here), rotation unchanged
+    np.testing.assert_allclose(moved[(5, "parallel")].T_obj_hand[:3, 3], [0.095, 0, 0], atol=1e-12)
+    np.testing.assert_array_equal(moved[(5, "parallel")].T_obj_hand[:3, :3], side.T_obj_hand[:3, :3])
+    assert moved[(10, "parallel")] is none
+    sideways = calibration._moved_grasps({(5, "parallel"): side}, calibration.PLACEMENTS["closing_+5mm"])
+    np.testing.assert_allclose(sideways[(5, "parallel")].T_obj_hand[:3, 3], [0.1, 0.005, 0], atol=1e-12)

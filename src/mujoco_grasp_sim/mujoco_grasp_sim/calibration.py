@@ -257,13 +257,14 @@ def _init_worker(dataset_dir: str, overrides: dict[str, Any]) -> None:
     _WORKER_CFG.update(dataset_dir=dataset_dir, overrides=overrides)
 
 
-def _moved_grasps(runner: Any, offset_mm: Sequence[float]) -> dict[tuple[int, str], Any]:
-    """The runner's reference grasps with the hand moved by ``offset_mm`` in its own frame."""
+def _moved_grasps(grasps: dict[tuple[int, str], Any],
+                  offset_mm: Sequence[float]) -> dict[tuple[int, str], Any]:
+    """The reference grasps with the hand moved by ``offset_mm`` in its own frame."""
     from dataclasses import replace
 
     shift = make_T(np.eye(3), np.asarray(offset_mm, dtype=float) / 1000.0)
     return {k: (ref if ref.infeasible else replace(ref, T_obj_hand=ref.T_obj_hand @ shift))
-            for k, ref in runner._refs.items()}
+            for k, ref in grasps.items()}
 
 
 def _runner(gripper: str, candidate: str) -> Any:
@@ -277,11 +278,11 @@ def _runner(gripper: str, candidate: str) -> Any:
         overrides = dict(_WORKER_CFG["overrides"])
         overrides["gripper"] = cfg.deep_update(overrides.get("gripper") or {},
                                                GLOBAL_CANDIDATES[setting].get(gripper, {}))
-        runner = TrialRunner(dataset, gripper, config=overrides)
         if any(PLACEMENTS[placement]):
-            runner = TrialRunner(dataset, gripper, config=dict(
-                overrides, reference_grasps=_moved_grasps(runner, PLACEMENTS[placement])))
-        _RUNNERS[(gripper, candidate)] = runner
+            # the placement is an override of the grasps as written (no scene is built yet)
+            written = TrialRunner(dataset, gripper, config=overrides).reference_grasps
+            overrides["reference_grasps"] = _moved_grasps(written, PLACEMENTS[placement])
+        _RUNNERS[(gripper, candidate)] = TrialRunner(dataset, gripper, config=overrides)
     return _RUNNERS[(gripper, candidate)]
 
 

@@ -281,6 +281,11 @@ class TrialRunner:
         self._scenes: dict[int, tuple[Scene, mujoco.MjData]] = {}
 
     # --- models ---------------------------------------------------------------------
+    @property
+    def reference_grasps(self) -> dict[tuple[int, str], ReferenceGrasp]:
+        """Every reference grasp this runner uses, by (obj_id, gripper) (a copy)."""
+        return dict(self._refs)
+
     def reference_grasp(self, obj_id: int) -> ReferenceGrasp:
         ref = self._refs.get((int(obj_id), self.gripper))
         if ref is None:

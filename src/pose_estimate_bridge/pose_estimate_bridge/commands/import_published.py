@@ -8,6 +8,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from grasp_eval_core.study import STUDY_OBJECTS
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("dir", type=Path,
@@ -17,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bop", type=Path, metavar="OUTDIR",
                         help="also write one dataset's pose pairs as a BOP dataset and one "
                              "results CSV per estimator, to run them through the graph")
-    parser.add_argument("--dataset", default="ycbv", choices=("ycbv", "lmo"),
+    parser.add_argument("--dataset", default="ycbv", choices=sorted(STUDY_OBJECTS),
                         help="which dataset's pose pairs --bop writes (default ycbv)")
     parser.add_argument("--models", type=Path, metavar="MODELS_DIR",
                         help="BOP models folder (obj_NNNNNN.ply, models_info.json) whose meshes "
