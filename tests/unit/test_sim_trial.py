@@ -138,6 +138,8 @@ def test_a_models_only_folder_is_enough_to_simulate(dataset, tmp_path) -> None:
     with pytest.raises(InputError, match="no split directory"):
         BopDataset(root)
     models = BopDataset(root, models_only=True)
-    assert models.name == "ycbv" and models.split is None
+    assert models.name == "ycbv" and models.split is None and models.scene_ids() == []
+    with pytest.raises(InputError, match="scene 48: this folder has models only"):
+        models.gt(48, 1)
     runner = TrialRunner(models, "parallel", config={"cache_dir": tmp_path / "cache"})
     assert runner.run(3, T_GT, T_GT).success

@@ -309,6 +309,9 @@ class BopDataset:
     def _scene(self, scene_id: int) -> _Scene:
         scene = self._scenes.get(scene_id)
         if scene is None:
+            if self.split is None:
+                raise InputError(f"scene {scene_id}: this folder has models only (no split "
+                                 "with scenes)", source=self.root)
             if scene_id not in self._scene_ids:
                 raise InputError(f"scene {scene_id} is not in split {self.split!r}",
                                  source=self.split_dir)
