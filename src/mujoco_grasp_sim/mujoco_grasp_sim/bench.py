@@ -48,54 +48,42 @@ def perturbations(n: int, seed: int, t_sigma: float = 0.012, r_sigma_deg: float 
 
 
 def simulated_objects(runner: Any, dataset: Any) -> tuple[int, ...]:
-    """The dataset's objects that have a reference grasp to simulate with this runner."""
-    from grasp_eval_core.errors import InputError
-
-    objs = []
-    for o in dataset.obj_ids():
-        try:
-            if not runner.reference_grasp(o).infeasible:
-                objs.append(o)
-        except InputError:  # no grasp for it: not simulated, not timed
-            continue
-    return tuple(objs)
+    """The dataset's objects that have a (feasible) reference grasp for this runner's gripper."""
+    with_grasp = {o for (o, g), ref in runner.reference_grasps.items()
+                  if g == runner.gripper and not ref.infeasible}
+    return tuple(o for o in dataset.obj_ids() if o in with_grasp)
 
 
-def throughput(runner: Any, cases: list[tuple[int, np.ndarray]]) -> dict[str, float]:
-    """Trials per second on one core over the cases (models built beforehand), and the
-    overhead of the trials over their own mj_step calls, summed over all of them."""
+def throughput(runner: Any, cases: list[tuple[int, np.ndarray]]) -> tuple[dict[str, float], list[Any]]:
+    """Trials per second on one core over the cases (models built beforehand), the overhead
+    of the trials over their own mj_step calls summed over all of them; and the outcomes."""
     for o, _ in cases:
         runner.scene(o)
     t0 = time.perf_counter()
     outs = [runner.run(o, np.eye(4), E) for o, E in cases]
     wall = time.perf_counter() - t0
     step = sum(out.step_wall_s for out in outs)
-    return {"n": len(cases), "trials_per_s_per_core": len(cases) / wall,
+    return {"n": len(cases), "wall_s": wall, "trials_per_s_per_core": len(cases) / wall,
             "overhead": sum(out.wall_time_s for out in outs) / step - 1.0,
-            "success_rate": float(np.mean([out.success for out in outs]))}
+            "success_rate": float(np.mean([out.success for out in outs]))}, outs
 
 
-def side_by_side(dataset: Any, proxies: Any, n: int, seed: int) -> dict[str, Any]:
-    """Throughput and overhead on the given meshes and on the demo proxies, in one run."""
+def side_by_side(name: str, on_dataset: dict[str, float], proxies: Any, gripper: str,
+                 n: int, seed: int) -> dict[str, Any]:
+    """The dataset's throughput (measured by the caller) beside the proxies' on as many
+    perturbed trials, with the same gripper, in the same run."""
     from .trial import TrialRunner
 
-    out: dict[str, Any] = {}
-    for gripper in cfg.GRIPPERS:
-        row = {}
-        for name, ds in (("dataset", dataset), ("proxies", proxies)):
-            runner = TrialRunner(ds, gripper)
-            cases = perturbations(n, seed, objects=simulated_objects(runner, ds))
-            row[name] = throughput(runner, cases)
-        row["proxies_over_dataset_speed"] = (row["proxies"]["trials_per_s_per_core"]
-                                             / row["dataset"]["trials_per_s_per_core"])
-        out[gripper] = row
-        d, p = row["dataset"], row["proxies"]
-        print(f"{gripper:13s} {dataset.name} meshes {d['trials_per_s_per_core']:.2f} trials/s/core "
-              f"(overhead {100 * d['overhead']:.1f}%, success {d['success_rate']:.2f}) | proxies "
-              f"{p['trials_per_s_per_core']:.2f} trials/s/core (overhead {100 * p['overhead']:.1f}%, "
-              f"success {p['success_rate']:.2f}) | proxies / meshes {row['proxies_over_dataset_speed']:.2f}x "
-              f"({n} perturbed trials each)", flush=True)
-    return out
+    runner = TrialRunner(proxies, gripper)
+    on_proxies, _ = throughput(runner, perturbations(n, seed, objects=simulated_objects(runner, proxies)))
+    ratio = on_proxies["trials_per_s_per_core"] / on_dataset["trials_per_s_per_core"]
+    d, p = on_dataset, on_proxies
+    print(f"{gripper:13s} {name} meshes {d['trials_per_s_per_core']:.2f} trials/s/core "
+          f"(overhead {100 * d['overhead']:.1f}%, success {d['success_rate']:.2f}) | proxies "
+          f"{p['trials_per_s_per_core']:.2f} trials/s/core (overhead {100 * p['overhead']:.1f}%, "
+          f"success {p['success_rate']:.2f}) | proxies / meshes {ratio:.2f}x "
+          f"({n} perturbed trials each)", flush=True)
+    return {"dataset": d, "proxies": p, "proxies_over_dataset_speed": ratio}
 
 
 def bare_step_time(runner: Any, obj_id: int, n_steps: int) -> float:
@@ -150,9 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     n_dt = args.trials or (40 if args.quick else 200)
     dt = float(cfg.sim_config().physics.timestep)
     report: dict[str, Any] = {"timestep_s": dt, "grippers": {}}
-    if args.dataset:
-        report["side_by_side"] = side_by_side(dataset, BopDataset(demo_dataset_dir(), models_only=True),
-                                              n_dt // len(cfg.GRIPPERS), args.seed)
+    proxies = BopDataset(demo_dataset_dir(), models_only=True) if args.dataset else None
     for gripper in cfg.GRIPPERS:
         runner = TrialRunner(dataset, gripper)
         fine = TrialRunner(dataset, gripper, config={"sim": {"physics": {"timestep": dt / 2}}})
@@ -162,9 +148,8 @@ def main(argv: list[str] | None = None) -> int:
             fine.scene(o)
         ov = overhead(runner, 5 if 5 in objects else objects[0], 2 if args.quick else 5)
         cases = perturbations(n_dt // len(cfg.GRIPPERS), args.seed, objects=objects)
-        t0 = time.perf_counter()
-        coarse_out = [runner.run(o, np.eye(4), E) for o, E in cases]
-        t_coarse = time.perf_counter() - t0
+        coarse, coarse_out = throughput(runner, cases)
+        t_coarse = coarse["wall_s"]
         fine_out = [fine.run(o, np.eye(4), E) for o, E in cases]
         agree = [a.success == b.success for a, b in zip(coarse_out, fine_out)]
         full = TrialRunner(dataset, gripper, config={"sim": {"trial": {"hold_settled_window_s": 0.0}}})
@@ -188,6 +173,9 @@ def main(argv: list[str] | None = None) -> int:
                            "speedup": t_full / t_coarse,
                            "full_hold_trials_per_s_per_core": len(cases) / t_full,
                            "disagreements": [int(i) for i, a in enumerate(hold_agree) if not a]}}
+        if proxies is not None:
+            report.setdefault("side_by_side", {})[gripper] = side_by_side(
+                dataset.name, coarse, proxies, gripper, len(cases), args.seed)
         g = report["grippers"][gripper]
         print(f"{gripper:13s} dt {dt * 1000:.1f} ms: trial {ov['trial_wall_s']:.3f} s vs its "
               f"mj_step calls {ov['mj_step_wall_s']:.3f} s ({ov['steps']} steps; bare from rest "
