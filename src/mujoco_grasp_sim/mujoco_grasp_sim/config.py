@@ -101,6 +101,11 @@ def cache_dir(explicit: Path | str | None = None) -> Path:
 # missing key, in the file or in an override merged into it, is an InputError naming the
 # file (or the override) and the dotted key.
 
+def _did_you_mean(key: Any, known: Any) -> str:
+    close = difflib.get_close_matches(str(key), list(known), n=1)
+    return f" (did you mean {close[0]}?)" if close else ""
+
+
 def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
@@ -148,9 +153,7 @@ def build_typed(cls: type, data: Any, source: Path | str, override: dict[str, An
     fields = [f.name for f in dataclasses.fields(cls)]
     for key in data:
         if key not in fields:
-            close = difflib.get_close_matches(str(key), fields, n=1)
-            hint = f" (did you mean {close[0]}?)" if close else ""
-            raise InputError(f"unknown key {'.'.join((*_path, str(key)))}{hint}",
+            raise InputError(f"unknown key {'.'.join((*_path, str(key)))}{_did_you_mean(key, fields)}",
                              source=where((*_path, str(key))))
     values = {}
     for key in fields:
@@ -353,6 +356,4 @@ def check_keys(entry: Any, allowed: tuple[str, ...], what: str, source: Path | s
         raise InputError(f"{what}: expected a mapping, got {type(entry).__name__}", source=source)
     for key in entry:
         if key not in allowed:
-            close = difflib.get_close_matches(str(key), allowed, n=1)
-            hint = f" (did you mean {close[0]}?)" if close else ""
-            raise InputError(f"{what}: unknown key {key}{hint}", source=source)
+            raise InputError(f"{what}: unknown key {key}{_did_you_mean(key, allowed)}", source=source)
