@@ -242,6 +242,33 @@ def test_bad_poses_raise_input_error(args, match):
         pe.pose_errors(*args, ASYM, PTS_ASYM, K)
 
 
+@pytest.mark.parametrize("bad", ["R_est", "t_est", "R_gt", "t_gt"])
+@pytest.mark.parametrize("metric", ["add", "adi", "mssd", "mspd"])
+def test_each_metric_names_a_non_finite_pose_input(metric, bad):
+    # Float arrays of the right shapes take the fast path, whose finiteness check is in the
+    # compiled kernels: a NaN or inf anywhere must still be named, not returned as a number.
+    syms = symmetry_transformations(DISC)
+    pose = {"R_est": np.eye(3), "t_est": T_GT.copy(), "R_gt": np.eye(3), "t_gt": T_GT + 1.0}
+    pose[bad] = pose[bad].copy()
+    pose[bad].flat[1] = np.nan if bad.startswith("t") else np.inf
+    extra = {"add": (), "adi": (), "mssd": (syms,), "mspd": (syms, K)}[metric]
+    with pytest.raises(InputError, match=f"{bad} contains NaN"):
+        getattr(pe, metric)(*pose.values(), PTS_ASYM, *extra)
+
+
+def test_metrics_take_any_array_layout_of_a_pose():
+    # A transposed (non-contiguous) or integer rotation and a 3x1 column translation give the
+    # values of their contiguous float copies.
+    syms = symmetry_transformations(DISC)
+    R_e = Rotation.from_rotvec([0.1, -0.2, 0.3]).as_matrix()
+    t_e = T_GT + np.array([3.0, -2.0, 5.0])
+    for metric, extra in (("add", ()), ("adi", ()), ("mssd", (syms,)), ("mspd", (syms, K))):
+        fn = getattr(pe, metric)
+        plain = fn(R_e, t_e, np.eye(3), T_GT, PTS_ASYM, *extra)
+        assert fn(np.ascontiguousarray(R_e.T).T, t_e[:, None], np.eye(3, dtype=int), T_GT,
+                  PTS_ASYM, *extra) == pytest.approx(plain, rel=1e-15), metric
+
+
 def test_bad_points_camera_and_symmetries_raise_input_error():
     R, t = np.eye(3), T_GT
     syms = symmetry_transformations(ASYM)

@@ -109,11 +109,13 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
     on it. A neighbour n of the
     current site c at edge length L is at least L - |y - c| from y, so the scan of c's neighbours stops at the first ``L >= (1 + kappa) |y - c| + slack``:
     none beyond can be closer, nor within ``kappa`` of c (near the surface a few are read,
-    not the whole list). The second-nearest site is a Delaunay neighbour of the nearest, so
-    the last scan also tells whether another site is within ``kappa`` (plus ``slack``) of the
-    nearest: then the camera-frame nearest could be that one, and the vertex is returned as
-    unsure for the caller to settle. Returns the sum of camera-frame distances to the chosen
-    sites, the unsure vertices and the site counted for each of them.
+    not the whole list). The walk moves on at the first closer neighbour (fewer reads than
+    finding the closest one first); the last scan, which finds none, is complete. The
+    second-nearest site is a Delaunay neighbour of the nearest, so that scan also tells
+    whether another site is within ``kappa`` (plus ``slack``) of the nearest: then the
+    camera-frame nearest could be that one, and the vertex is returned as unsure for the
+    caller to settle. Returns the sum of camera-frame distances to the chosen sites, the
+    unsure vertices and the site counted for each of them.
     """
     n = x.shape[0]
     gx, gy, gz = grid.shape
@@ -158,20 +160,19 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
                 cur, dc = g, dg
         while True:
             limit2 = stop_a * dc + stop_b  # >= ((1 + kappa) |y - c| + slack)^2
-            best, db, second = cur, dc, np.inf
+            second, moved = np.inf, False
             for e in range(indptr[cur], indptr[cur + 1]):
                 if length2[e] >= limit2:
                     break
                 j = indices[e]
                 p, q, r = sites[j, 0] - y0, sites[j, 1] - y1, sites[j, 2] - y2
                 dj = p * p + q * q + r * r
-                # Branch-free (selects): which of these wins is unpredictable.
-                second = min(second, max(dj, db))
-                best = j if dj < db else best
-                db = min(db, dj)
-            if best == cur:
+                if dj < dc:
+                    cur, dc, moved = j, dj, True
+                    break
+                second = min(second, dj)
+            if not moved:
                 break
-            cur, dc = best, db
         prev = cur
         # The camera-frame distance, computed as the metric defines it.
         s0, s1, s2 = sites[cur, 0], sites[cur, 1], sites[cur, 2]
@@ -236,3 +237,84 @@ def mspd_many(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray, buf: np.ndarray,
             proj_sq_dists(xT, P_e[k], P_g[k, s], buf)
             best = min(best, proj_dist_at(xT, argmax_nonneg(buf), P_e[k], P_g[k, s]))
         out[k] = best
+
+
+# --------------------------------------------------------------------------- one pose
+# One call per metric and pose with the poses as given: the GT side under each symmetry is
+# formed here, and the inputs' finiteness is checked here (a negative result says "not
+# finite": the caller then names the bad input). A call costs a few microseconds instead
+# of the dozen numpy operations it would take in Python, which dominate a small model's.
+
+@njit(cache=True, nogil=True)
+def poses_finite(R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray, t_g: np.ndarray) -> bool:
+    """Whether all 24 numbers of two poses are finite (no fastmath here: NaN must count)."""
+    for i in range(3):
+        if not (math.isfinite(t_e[i]) and math.isfinite(t_g[i])):
+            return False
+        for j in range(3):
+            if not (math.isfinite(R_e[i, j]) and math.isfinite(R_g[i, j])):
+                return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _gt_under_symmetry(R_g: np.ndarray, t_g: np.ndarray, R_s: np.ndarray, t_s: np.ndarray,
+                       A: np.ndarray, c: np.ndarray) -> None:
+    """``A = R_g R_s``, ``c = R_g t_s + t_g``: the GT pose composed with one symmetry."""
+    for i in range(3):
+        for j in range(3):
+            A[i, j] = R_g[i, 0] * R_s[0, j] + R_g[i, 1] * R_s[1, j] + R_g[i, 2] * R_s[2, j]
+        c[i] = R_g[i, 0] * t_s[0] + R_g[i, 1] * t_s[1] + R_g[i, 2] * t_s[2] + t_g[i]
+
+
+@njit(cache=True, nogil=True)
+def add_one(xT: np.ndarray, R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray,
+            t_g: np.ndarray) -> float:
+    """``add_sum`` of one pose pair as given (-1 if an input is not finite)."""
+    if not poses_finite(R_e, t_e, R_g, t_g):
+        return -1.0
+    return add_sum(xT, R_e - R_g, t_e - t_g)
+
+
+@njit(cache=True, nogil=True)
+def mssd_one(xT: np.ndarray, R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray,
+             t_g: np.ndarray, Rs: np.ndarray, ts: np.ndarray, buf: np.ndarray) -> float:
+    """MSSD of one pose pair over the symmetries ``(Rs, ts)`` (-1 if an input is not finite)."""
+    if not poses_finite(R_e, t_e, R_g, t_g):
+        return -1.0
+    A, c = np.empty((3, 3)), np.empty(3)
+    best = np.inf
+    for s in range(Rs.shape[0]):
+        _gt_under_symmetry(R_g, t_g, Rs[s], ts[s], A, c)
+        sq_dists(xT, R_e - A, t_e - c, buf)
+        best = min(best, buf[argmax_nonneg(buf)])
+    return math.sqrt(best)
+
+
+@njit(cache=True, nogil=True)
+def _projection(K: np.ndarray, R: np.ndarray, t: np.ndarray, P: np.ndarray) -> None:
+    """``P = K [R | t]`` (3 x 4)."""
+    for i in range(3):
+        for j in range(3):
+            P[i, j] = K[i, 0] * R[0, j] + K[i, 1] * R[1, j] + K[i, 2] * R[2, j]
+        P[i, 3] = K[i, 0] * t[0] + K[i, 1] * t[1] + K[i, 2] * t[2]
+
+
+@njit(cache=True, nogil=True)
+def mspd_one(xT: np.ndarray, R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray,
+             t_g: np.ndarray, Rs: np.ndarray, ts: np.ndarray, buf: np.ndarray,
+             K: np.ndarray) -> float:
+    """MSPD of one pose pair with intrinsics K over the symmetries ``(Rs, ts)`` (-1 if a pose
+    input is not finite)."""
+    if not poses_finite(R_e, t_e, R_g, t_g):
+        return -1.0
+    P_e, P_g = np.empty((3, 4)), np.empty((3, 4))
+    A, c = np.empty((3, 3)), np.empty(3)
+    _projection(K, R_e, t_e, P_e)
+    best = np.inf
+    for s in range(Rs.shape[0]):
+        _gt_under_symmetry(R_g, t_g, Rs[s], ts[s], A, c)
+        _projection(K, A, c, P_g)
+        proj_sq_dists(xT, P_e, P_g, buf)
+        best = min(best, proj_dist_at(xT, argmax_nonneg(buf), P_e, P_g))
+    return best

@@ -26,6 +26,9 @@ built lazily), then per pose
   hundred extreme vertices, evaluates the few that can still win on all vertices with
   matrix products (one number per (vertex, symmetry) pair, a chunk of symmetries at a time),
   and re-measures those candidates directly.
+One pose of ADD, or of MSSD and MSPD with up to 16 symmetries, is one compiled call that
+forms the GT side per symmetry and checks the poses itself: a few microseconds of Python
+per call, which otherwise dominated a small model's metrics.
 :func:`surface_errors` does ADD(-S), MSSD and MSPD for many poses of one object in one call
 each, which is how ``metrics`` evaluates a submission.
 """
@@ -82,16 +85,32 @@ def _vec(t: ArrayLike, name: str) -> Array:
     return _finite(t, (3,), name)
 
 
+# Checked read-only symmetry sets by identity (as symmetry_transformations returns them, cached
+# per model), so a set is checked once, not once per pose; an entry holds its arrays.
+_CHECKED_SYMS: OrderedDict[tuple[int, int], tuple[np.ndarray, np.ndarray, Symmetries]] = OrderedDict()
+
+
 def _syms(syms: Symmetries) -> Symmetries:
+    """``syms`` checked, as contiguous float arrays (cached for read-only arrays)."""
     try:
         Rs, ts = syms
     except (TypeError, ValueError):
         raise InputError("symmetries must be a pair (R_s (S,3,3), t_s (S,3))") from None
-    Rs, ts = _finite(Rs, (None, 3, 3), "symmetry rotations"), _finite(ts, (None, 3), "symmetry translations")
-    if len(Rs) == 0 or len(Rs) != len(ts):
+    frozen = all(isinstance(a, np.ndarray) and not a.flags.writeable for a in (Rs, ts))
+    if frozen:
+        hit = _CHECKED_SYMS.get((id(Rs), id(ts)))
+        if hit is not None and hit[0] is Rs and hit[1] is ts:
+            return hit[2]
+    checked = (np.ascontiguousarray(_finite(Rs, (None, 3, 3), "symmetry rotations")),
+               np.ascontiguousarray(_finite(ts, (None, 3), "symmetry translations")))
+    if len(checked[0]) == 0 or len(checked[0]) != len(checked[1]):
         raise InputError(f"symmetry set needs S >= 1 matching rotations and translations, "
-                         f"got {len(Rs)} and {len(ts)}")
-    return Rs, ts
+                         f"got {len(checked[0])} and {len(checked[1])}")
+    if frozen:
+        _CHECKED_SYMS[(id(Rs), id(ts))] = (Rs, ts, checked)
+        if len(_CHECKED_SYMS) > _PREPARED_SIZE:
+            _CHECKED_SYMS.popitem(last=False)
+    return checked
 
 
 def _chunks(n_sym: int, n_pts: int) -> Iterator[slice]:
@@ -252,9 +271,26 @@ def add(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
         pts: ArrayLike | ModelPoints) -> float:
     """ADD (mm): mean distance between corresponding model points in the two poses."""
     m = model_points(pts)
-    D = _rot(R_est, "R_est") - _rot(R_gt, "R_gt")
-    d = _vec(t_est, "t_est") - _vec(t_gt, "t_gt")
-    return float(kernels.add_sum(m.xT, D, d) / len(m))
+    return _per_pose(kernels.add_one, m.xT, (R_est, t_est, R_gt, t_gt), ()) / len(m)
+
+
+def _per_pose(kernel: Callable[..., float], xT: Array, pose: tuple[ArrayLike, ...],
+              extra: tuple) -> float:
+    """``kernel(xT, R_est, t_est, R_gt, t_gt, *extra)``, a one-pose kernel that checks its
+    poses' finiteness itself (negative: not finite).
+
+    Poses that are already contiguous float arrays of their shapes go in as they are (the
+    common case: a few microseconds a call); others, or non-finite ones, are checked first
+    (which names the bad input).
+    """
+    R_e, t_e, R_g, t_g = pose
+    if all(type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous
+           for a in pose) and R_e.shape == R_g.shape == (3, 3) and t_e.shape == t_g.shape == (3,):
+        value = kernel(xT, R_e, t_e, R_g, t_g, *extra)
+        if value >= 0.0:
+            return float(value)
+    checked = (_rot(R_e, "R_est"), _vec(t_e, "t_est"), _rot(R_g, "R_gt"), _vec(t_g, "t_gt"))
+    return float(kernel(xT, *(np.ascontiguousarray(a) for a in checked), *extra))
 
 
 def _morton_order(p: Array, bits: int = 10) -> NDArray[np.intp]:
@@ -504,12 +540,13 @@ def mssd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
          pts: ArrayLike | ModelPoints, syms: Symmetries) -> float:
     """MSSD (mm), paper eq. 7: ``min_S max_x |T_est x - T_gt S x|``, in the camera frame."""
     m, (Rs, ts) = model_points(pts).hull, _syms(syms)  # the max is on a hull vertex
+    if len(Rs) <= _DIRECT_SYMMETRIES:
+        return _per_pose(kernels.mssd_one, m.xT, (R_est, t_est, R_gt, t_gt),
+                         (Rs, ts, np.empty(len(m))))
     R_e, t_e = _rot(R_est, "R_est"), _vec(t_est, "t_est")
     R_g, t_g = _rot(R_gt, "R_gt"), _vec(t_gt, "t_gt")
     x = m.x
     A, c = R_g @ Rs, ts @ R_g.T + t_g  # the GT pose under each symmetry: x -> A_s x + c_s
-    if len(Rs) <= _DIRECT_SYMMETRIES:
-        return _mssd_direct(m, R_e, t_e, A, c)
     # Both sides shifted by -t_gt (distances unchanged) so the expansion works with
     # model-sized numbers: P = R_e x + t_e - t_g against A_s x + (c_s - t_g).
     P = x @ R_e.T + (t_e - t_g)
@@ -574,6 +611,9 @@ def mspd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
          pts: ArrayLike | ModelPoints, syms: Symmetries, K: ArrayLike) -> float:
     """MSPD (px), paper eq. 8: ``min_S max_x |pi(T_est x) - pi(T_gt S x)|`` with intrinsics K."""
     m, (Rs, ts), K = model_points(pts), _syms(syms), _camera(K)
+    if len(Rs) <= _DIRECT_SYMMETRIES:
+        return _per_pose(kernels.mspd_one, m.xT, (R_est, t_est, R_gt, t_gt),
+                         (Rs, ts, np.empty(len(m)), np.ascontiguousarray(K)))
     R_e, t_e = _rot(R_est, "R_est"), _vec(t_est, "t_est")
     R_g, t_g = _rot(R_gt, "R_gt"), _vec(t_gt, "t_gt")
     x = m.x
@@ -581,8 +621,6 @@ def mspd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
     A, c = R_g @ Rs, ts @ R_g.T + t_g
     M = K @ np.concatenate([A, c[:, :, None]], axis=2)
     P_e = K @ np.concatenate([R_e, t_e[:, None]], axis=1)
-    if len(Rs) <= _DIRECT_SYMMETRIES:
-        return _mspd_direct(m, P_e, M)
     uv_est = _project(K, x @ R_e.T + t_e)
     cand = _candidate_symmetries(lambda rows, s: _max_sq_proj_dist(*rows, M[s]),
                                  _proj_rows(uv_est, x), len(M), m.probe,
