@@ -58,7 +58,7 @@ _CHUNK_ELEMENTS = 1 << 20
 def _finite(a: ArrayLike, shape: tuple[int | None, ...], name: str) -> Array:
     """``a`` as a float array of the given shape (None = any length), finite, else InputError."""
     if type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == len(shape) \
-            and all(w is None or s == w for s, w in zip(a.shape, shape)) \
+            and (a.shape == shape or all(w is None or s == w for s, w in zip(a.shape, shape))) \
             and (a.size == 0 or math.isfinite(a.sum())):
         return a  # the common case, in a few microseconds (every pose of every metric)
     try:
@@ -568,8 +568,9 @@ def _mssd_direct(m: ModelPoints, R_e: Array, t_e: Array, A: Array, c: Array) -> 
 
 def _camera(K: ArrayLike) -> Array:
     K = _finite(K, (3, 3), "camera matrix K")
-    if not (K[0, 0] > 0 and K[1, 1] > 0 and abs(K[2, 0]) <= 1e-8 and abs(K[2, 1]) <= 1e-8
-            and abs(K[2, 2] - 1.0) <= 1e-8):
+    (fx, _, _), (_, fy, _), (k20, k21, k22) = K.tolist()  # Python floats: faster to compare
+    if not (fx > 0 and fy > 0 and abs(k20) <= 1e-8 and abs(k21) <= 1e-8
+            and abs(k22 - 1.0) <= 1e-8):
         raise InputError(f"camera matrix K must have positive focal lengths and last row "
                          f"0 0 1, got {K.tolist()}")
     return K
