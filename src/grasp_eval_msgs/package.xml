@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>grasp_eval_msgs</name>
-  <version>0.1.0</version>
+  <version>0.2.0</version>
   <description>Messages of the grasp_eval node graph: pose estimates paired with ground truth, grasp-trial results, pose-error metrics, running summaries, worker and run status.</description>
   <maintainer email="grasp-eval@example.org">grasp_eval developers</maintainer>
   <license>Apache-2.0</license>

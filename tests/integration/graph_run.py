@@ -50,7 +50,7 @@ def run_cmd(tiny: dict, bag: str | None, *extra: str, bags: Path | None = None) 
 
 
 def exactly_once(rows: list, pairs: int, grippers: tuple[str, ...]) -> None:
-    keys = [r.key() for r in rows]
+    keys = [r.id for r in rows]
     assert len(keys) == len(set(keys)), "a trial was written twice"
     assert len(rows) == pairs * len(grippers)
     for g in grippers:

@@ -35,5 +35,5 @@ def test_demo_end_to_end_and_dataset_reused(tmp_path: Path) -> None:
                             capture_output=True, text=True, timeout=400)
     assert second.returncode == 0, second.stderr[-3000:]
     assert "making the demo dataset" not in second.stderr
-    again = {r.key(): r.success for r in read_trials(tmp_path / "bags" / "d2" / "trials.csv")}
-    assert again == {r.key(): r.success for r in rows}  # deterministic end to end
+    again = {r.id: r.success for r in read_trials(tmp_path / "bags" / "d2" / "trials.csv")}
+    assert again == {r.id: r.success for r in rows}  # deterministic end to end

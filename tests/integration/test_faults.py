@@ -43,7 +43,7 @@ def reference(tiny: dict) -> dict:
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     run_dir = tiny["bags"] / "reference"
-    return {"trials": {r.key(): r for r in read_trials(run_dir / "trials.csv")},
+    return {"trials": {r.id: r for r in read_trials(run_dir / "trials.csv")},
             "summary": (run_dir / "report" / "summary.csv").read_text()}
 
 
@@ -59,9 +59,9 @@ def _same_as_reference(run_dir: Path, reference: dict, tiny: dict, where: str) -
     rows = read_trials(run_dir / "trials.csv")
     exactly_once(rows, tiny["pairs"], GRIPPERS)
     for r in rows:
-        ref = reference["trials"][r.key()]
+        ref = reference["trials"][r.id]
         assert (r.success, r.fail_stage, r.final_dev_mm, r.te_mm) == \
-               (ref.success, ref.fail_stage, ref.final_dev_mm, ref.te_mm), f"{r.key()} {where}"
+               (ref.success, ref.fail_stage, ref.final_dev_mm, ref.te_mm), f"{r.id} {where}"
     assert (run_dir / "report" / "summary.csv").read_text() == reference["summary"], where
 
 
@@ -231,7 +231,7 @@ def test_killed_run_script_leaves_no_node_behind_and_resume_finishes_it(
         time.sleep(0.2)
     assert not run_pids(run_dir), f"nodes of the killed run are still running {where}"
     before = read_trials(run_dir / "trials.csv")
-    done_before = {r.key() for r in before}
+    done_before = {r.id for r in before}
     assert len(done_before) <= tiny["pairs"], where
 
     again = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=300)
@@ -239,12 +239,12 @@ def test_killed_run_script_leaves_no_node_behind_and_resume_finishes_it(
     assert list(bags.glob("run-*")) == [run_dir], "--resume started a new run instead"
     _same_as_reference(run_dir, reference, tiny, where)
     after = read_trials(run_dir / "trials.csv")
-    assert [r.key() for r in after[: len(before)]] == [r.key() for r in before], "rows were rewritten"
+    assert [r.id for r in after[: len(before)]] == [r.id for r in before], "rows were rewritten"
     # No trial finished before the kill was simulated again: the resumed attempt's bag
     # segment has none of their results.
     segments = _results_per_segment(run_dir)
     assert len(segments) >= 2, where
-    redone = set(segments[-1]) & {r.trial_id() for r in before}
+    redone = set(segments[-1]) & {str(r.id) for r in before}
     assert not redone, f"finished trials were run again: {sorted(redone)} {where}"
 
 

@@ -95,8 +95,8 @@ def test_run_two_workers_every_estimate_once_per_gripper_and_bag_decodes(tiny: d
                          "--bags-dir", str(tiny["bags"]), "--quiet", "--workers", "1"],
                         capture_output=True, text=True, timeout=300)
     assert rp.returncode == 0, rp.stderr[-3000:]
-    first = {r.key(): r for r in rows}
-    replayed = {r.key(): r for r in read_trials(tiny["bags"] / "two-replay" / "trials.csv")}
+    first = {r.id: r for r in rows}
+    replayed = {r.id: r for r in read_trials(tiny["bags"] / "two-replay" / "trials.csv")}
     assert replayed.keys() == first.keys()
     for key, r in first.items():
         assert (replayed[key].success, replayed[key].fail_stage, replayed[key].final_dev_mm) == \
@@ -111,7 +111,7 @@ def test_sigint_leaves_a_readable_bag_and_the_same_command_resumes(tiny: dict) -
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr[-2000:]
-    done_before = {r.key() for r in read_trials(run_dir / "trials.csv")}
+    done_before = {r.id for r in read_trials(run_dir / "trials.csv")}
     assert 2 <= len(done_before) < tiny["pairs"]
 
     from grasp_eval.bag import topic_counts

@@ -73,7 +73,7 @@ class Listener:
         self.node.create_subscription(CameraInfo, TOPIC_CAMERA_INFO, self.infos.append, camera_qos)
         self.node.create_subscription(Image, TOPIC_IMAGE, self.images.append, camera_qos)
         self.node.create_subscription(PoseEstimate, TOPIC_ESTIMATES,
-                                      lambda m: self.estimates.setdefault(m.trial_id, m), QOS_RELIABLE)
+                                      lambda m: self.estimates.setdefault(m.pose_pair_id, m), QOS_RELIABLE)
 
         def on_status(msg: RunStatus) -> None:
             if msg.run_id == run_id:

@@ -79,9 +79,9 @@ def _run_cmd(tiny: dict, bag: str, *extra: str) -> list[str]:
 
 def _outcomes(bag_dir) -> dict:
     rows = read_trials(bag_dir / "trials.csv")
-    keys = [r.key() for r in rows]
+    keys = [r.id for r in rows]
     assert len(keys) == len(set(keys)), "a trial was written twice"
-    return {r.key(): (r.success, r.fail_stage, r.final_dev_mm) for r in rows}
+    return {r.id: (r.success, r.fail_stage, r.final_dev_mm) for r in rows}
 
 
 @pytest.fixture(scope="module")

@@ -79,7 +79,7 @@ for i in range(n_poses):
     if i % (n_poses // n_estimates) == 0 and len(sent.get(TOPIC_ESTIMATES, [])) < n_estimates:
         e = PoseEstimate()
         e.header.frame_id, e.run_id, e.seq = "camera", "rec-test", i
-        e.trial_id, e.grippers = f"est/ycbv/48/{i}/5/0", ["parallel", "underactuated"]
+        e.pose_pair_id, e.grippers = f"est/ycbv/48/{i}/5/0", ["parallel", "underactuated"]
         e.scene_id, e.im_id, e.obj_id, e.gt_id, e.score = 48, i, 5, -1, 0.5 + i
         e.camera_k = [1066.778, 0.0, 312.9869, 0.0, 1067.487, 241.3109, 0.0, 0.0, float(i)]
         e.estimate.position.x, e.estimate.orientation.w = 0.01 * i, 1.0

@@ -38,8 +38,8 @@ def test_pose_estimates_and_trial_results_arrive_once_field_by_field(tmp_path: P
     assert sorted(r["seq"] for r in results) == list(range(N))
     for r in results:
         est = sent[r["seq"]]
-        assert r["pose_pair_id"] == est["trial_id"]
-        assert r["trial_id"] == est["trial_id"] + "/parallel"
+        assert r["pose_pair_id"] == est["pose_pair_id"]
+        assert r["trial_id"] == est["pose_pair_id"] + "/parallel"
         assert (r["scene_id"], r["im_id"], r["obj_id"], r["gt_id"]) == (
             est["scene_id"], est["im_id"], est["obj_id"], est["gt_id"])
         assert r["header"]["stamp"] == est["header"]["stamp"]

@@ -36,7 +36,7 @@ def test_published_import(shared_data):
     assert counts[("gdrnpp", "lmo", "parallel")] == 1514
     assert counts[("zebrapose", "lmo", "underactuated")] == 1432
     assert len(rows) == 2 * (1787 + 1788 + 1514 + 1432)
-    assert len({r.key() for r in rows}) == len(rows)
+    assert len({r.id for r in rows}) == len(rows)
     for (est, obj), (par, und) in QUOTED.items():
         assert np.mean(wins[(est, "ycbv", obj, "parallel")]) == pytest.approx(par, abs=5e-4)
         assert np.mean(wins[(est, "ycbv", obj, "underactuated")]) == pytest.approx(und, abs=5e-4)

@@ -583,7 +583,7 @@ def _live(gt, *, stamp: int = 10 * 10**9, frame_id: str = "camera", quat=None, p
 def test_live_valid_estimate_pairs(pairing, gt0):
     out = pairing.pair(_live(gt0), now_ns=10 * 10**9 + 1)
     assert out.paired and out.gt.gt_id == gt0.gt_id
-    assert np.allclose(out.row.est_R, gt0.R, atol=1e-9)
+    assert np.allclose(out.pose_pair.est_R, gt0.R, atol=1e-9)
 
 
 def test_live_unknown_stamp(pairing, gt0):

@@ -63,15 +63,15 @@ def test_cdr_of_rclpy_decodes_with_the_typestore() -> None:
 
     msg = PoseEstimate()
     msg.header.frame_id, msg.header.stamp.sec, msg.header.stamp.nanosec = "camera", 12, 345
-    msg.trial_id, msg.seq, msg.grippers = "a/b/1/2/3/0", 2**40 + 3, ["parallel", "underactuated"]
+    msg.pose_pair_id, msg.seq, msg.grippers = "a/b/1/2/3/0", 2**40 + 3, ["parallel", "underactuated"]
     msg.gt_id, msg.score, msg.camera_k = -1, 0.25, [float(i) + 0.5 for i in range(9)]
     msg.estimate.position.y, msg.ground_truth.orientation.z = -0.125, 1.0
     raw = serialize_message(msg)
     ts = bagmod.open_typestore()
     dec = ts.deserialize_cdr(raw, "grasp_eval_msgs/msg/PoseEstimate")
     assert (dec.header.frame_id, dec.header.stamp.sec, dec.header.stamp.nanosec) == ("camera", 12, 345)
-    assert (dec.trial_id, dec.seq, dec.grippers, dec.gt_id, dec.score) == (
-        msg.trial_id, msg.seq, msg.grippers, -1, 0.25)
+    assert (dec.pose_pair_id, dec.seq, dec.grippers, dec.gt_id, dec.score) == (
+        msg.pose_pair_id, msg.seq, msg.grippers, -1, 0.25)
     assert np.array_equal(dec.camera_k, msg.camera_k)
     assert dec.estimate.position.y == -0.125 and dec.ground_truth.orientation.z == 1.0
     # And back: typestore CDR is what rclpy reads.

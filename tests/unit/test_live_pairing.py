@@ -128,15 +128,15 @@ def test_estimate_pairs_with_the_nearest_gt_instance_of_its_frame(dataset: BopDa
     q = pos_quat_xyzw(make_T(np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]]), [0, 0, 0]))[1]
     out = pairing.pair(est(1, (290, 5, 810), s0, quat=q), now_ns=s0 + NS)
     assert out.paired and out.reason is None
-    row = out.row
-    assert (row.scene_id, row.im_id, row.obj_id, row.gt_id, row.gripper) == (1, 1, 1, 1, "")
+    row = out.pose_pair
+    assert str(row.id) == f"live/{dataset.name}/1/1/1/1" and not hasattr(row, "gripper")
     np.testing.assert_allclose(row.est_t, [290, 5, 810])          # mm in the row
     np.testing.assert_allclose(row.gt_t, [300, 0, 800])
     np.testing.assert_allclose(row.est_R, [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-12)
     assert row.visib_fract == 0.8 and row.estimator == "live" and row.dataset == dataset.name
     assert out.frame.index == 0
     # The other instance is still free for a second estimate near it.
-    assert pairing.pair(est(1, (5, 0, 800), s0), s0 + NS).row.gt_id == 0
+    assert pairing.pair(est(1, (5, 0, 800), s0), s0 + NS).pose_pair.gt_id == 0
     assert pairing.counts["paired"] == 2 and pairing.rejected == 0
 
 
@@ -154,7 +154,7 @@ def test_same_instance_twice_is_a_duplicate(dataset: BopDataset) -> None:
 def test_duplicate_never_steals_the_other_instance(dataset: BopDataset) -> None:
     player, pairing = started(dataset)
     s0 = player.frame(0).stamp_ns
-    assert pairing.pair(est(1, (0, 0, 800), s0), s0).row.gt_id == 0
+    assert pairing.pair(est(1, (0, 0, 800), s0), s0).pose_pair.gt_id == 0
     assert pairing.pair(est(1, (40, 0, 800), s0), s0).reason == "duplicate"
 
 
@@ -214,7 +214,7 @@ def test_slightly_off_quaternion_is_normalised(dataset: BopDataset) -> None:
     s0 = player.frame(0).stamp_ns
     out = pairing.pair(est(1, (0, 0, 800), s0, quat=(0, 0, 0, 1.0009)), s0)
     assert out.paired
-    np.testing.assert_allclose(out.row.est_R, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(out.pose_pair.est_R, np.eye(3), atol=1e-12)
 
 
 def test_wrong_frame_id_is_malformed_only_when_checked(dataset: BopDataset) -> None:
@@ -266,9 +266,9 @@ def test_received_is_paired_plus_rejected_on_mixed_input(dataset: BopDataset) ->
         raise AttributeError("'NoneType' object has no attribute 'pose'")
 
     def queue(outcome):
-        if outcome.row.gt_id == 1:
+        if outcome.pose_pair.gt_id == 1:
             raise RuntimeError("queue full")
-        queued.append(outcome.row.key())
+        queued.append(outcome.pose_pair.id)
 
     inputs = [
         (lambda: est(1, (0, 0, 800), s0), s0, None),                          # good

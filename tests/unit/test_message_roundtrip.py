@@ -8,20 +8,21 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from grasp_eval_core.trials import TrialRow
+from grasp_eval_core.ids import PosePairId
+from grasp_eval_core.trials import PosePair
 
 K = np.array([[1066.8, 0.0, 312.99], [0.0, 1067.5, 241.31], [0.0, 0.0, 1.0]])
 
 
-def pair(score: float | None, visib_fract: float | None) -> TrialRow:
+def pair(score: float | None, visib_fract: float | None) -> PosePair:
     R = Rotation.from_euler("xyz", [10.0, -20.0, 30.0], degrees=True).as_matrix()
-    return TrialRow(estimator="est", dataset="ycbv", scene_id=48, im_id=1, obj_id=2, gt_id=0,
-                    gripper="", score=score, visib_fract=visib_fract, gt_R=R,
+    return PosePair(estimator="est", dataset="ycbv", scene_id=48, im_id=1, obj_id=2, gt_id=0,
+                    score=score, visib_fract=visib_fract, gt_R=R,
                     gt_t=[10.0, -20.0, 800.0], est_R=R, est_t=[12.0, -19.0, 805.0])
 
 
-def round_trip(row: TrialRow) -> TrialRow:
-    """TrialRow -> PoseEstimate -> CDR bytes -> PoseEstimate -> TrialRow."""
+def round_trip(row: PosePair) -> PosePair:
+    """PosePair -> PoseEstimate -> CDR bytes -> PoseEstimate -> PosePair."""
     from rclpy.serialization import deserialize_message, serialize_message
 
     from grasp_eval_msgs.msg import PoseEstimate
@@ -53,6 +54,14 @@ def test_visib_fract_in_range_survives(visib_fract: float) -> None:
 def test_the_rest_of_the_pair_survives() -> None:
     row = pair(-2.0, 0.5)
     assert round_trip(row) == row
+
+
+def test_the_message_names_the_pair_by_its_id() -> None:
+    from pose_estimate_bridge.messages import pose_estimate_msg
+
+    msg = pose_estimate_msg(pair(0.5, 0.5), K, run_id="r", seq=0, grippers=["parallel"])
+    assert msg.pose_pair_id == "est/ycbv/48/1/2/0" == str(pair(0.5, 0.5).id)
+    assert PosePairId.parse(msg.pose_pair_id) == round_trip(pair(0.5, 0.5)).id
 
 
 def test_trials_recorded_survives_cdr() -> None:

@@ -104,7 +104,7 @@ def test_metrics_command_uses_the_gt_as_written(tmp_path: Path) -> None:
 def test_the_message_round_trip_keeps_the_gt_as_written(tmp_path: Path) -> None:
     from metrics_node.node import MetricsEngine
     from pose_estimate_bridge.messages import pose_estimate_msg, pose_pair_from_msg
-    from grasp_eval_core.trials import TrialRow
+    from grasp_eval_core.trials import PosePair
 
     rng = np.random.default_rng(5)
     dataset, poses = _dataset(tmp_path, rng)
@@ -112,8 +112,8 @@ def test_the_message_round_trip_keeps_the_gt_as_written(tmp_path: Path) -> None:
     engine = MetricsEngine(ds)
     for (im, obj), (R_g, t_g) in poses.items():
         R_e, t_e = _estimate(R_g, t_g, rng)
-        row = TrialRow(estimator="est", dataset="lmo", scene_id=2, im_id=im, obj_id=obj, gt_id=obj - 1,
-                       gripper="", score=0.9, visib_fract=1.0, gt_R=R_g, gt_t=t_g, est_R=R_e, est_t=t_e)
+        row = PosePair(estimator="est", dataset="lmo", scene_id=2, im_id=im, obj_id=obj, gt_id=obj - 1,
+                       score=0.9, visib_fract=1.0, gt_R=R_g, gt_t=t_g, est_R=R_e, est_t=t_e)
         msg = pose_estimate_msg(row, K, run_id="r", seq=im, grippers=["parallel"])
         back = pose_pair_from_msg(msg)
         assert np.array_equal(back.gt_R, R_g) and np.array_equal(back.gt_t, t_g)

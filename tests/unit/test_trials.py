@@ -8,8 +8,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from grasp_eval_core.errors import InputError
-from grasp_eval_core.trials import (TRIAL_COLUMNS, TRIAL_KEY, DuplicateTrialError,
-                                         TrialRow, TrialsWriter, read_trials, write_trials)
+from grasp_eval_core.ids import PosePairId, TrialId
+from grasp_eval_core.trials import (TRIAL_COLUMNS, TRIAL_KEY, DuplicateTrialError, PosePair,
+                                    TrialRow, TrialsWriter, read_trials, write_trials)
 
 
 def make_row(im_id: int = 1, gripper: str = "parallel", **kw) -> TrialRow:
@@ -28,9 +29,26 @@ def test_columns_and_key():
     assert TRIAL_COLUMNS[:7] == TRIAL_KEY
     assert [f.name for f in dataclasses.fields(TrialRow)] == list(TRIAL_COLUMNS)
     r = make_row()
-    assert r.key() == ("zebrapose", "ycbv", 48, 1, 5, 0, "parallel")
-    assert r.trial_id() == "zebrapose/ycbv/48/1/5/0/parallel"
+    assert r.id == TrialId(PosePairId("zebrapose", "ycbv", 48, 1, 5, 0), "parallel")
+    assert str(r.id) == "zebrapose/ycbv/48/1/5/0/parallel"
     assert r.T_gt_mm.shape == (4, 4) and r.T_gt_mm[3, 3] == 1.0
+
+
+def test_pose_pair_and_trial_are_views_of_one_row():
+    r = make_row(3, gripper="underactuated", success=False, fail_stage="lift", te_mm=4.5)
+    pair = r.pose_pair
+    assert isinstance(pair, PosePair) and not hasattr(pair, "gripper")
+    assert pair.id == r.id.pose_pair and str(pair.id) == "zebrapose/ycbv/48/3/5/0"
+    np.testing.assert_array_equal(pair.est_t, r.est_t)
+    assert pair.score == r.score and pair.visib_fract == r.visib_fract
+    # Back to the trial: the pair, the gripper and the outcome given, nothing else.
+    assert pair.trial("underactuated", success=False, fail_stage="lift", te_mm=4.5) == r
+    assert pair.trial("parallel").id == pair.id.trial("parallel")
+    assert pair.trial("parallel").success is None
+    moved = dataclasses.replace(pair, est_t=pair.est_t + 1.0)
+    assert moved.id == pair.id and moved != pair  # same pair, another pose: the arrays count
+    with pytest.raises(TypeError):
+        hash(pair)  # the arrays are not hashable: the id is
 
 
 def test_round_trip_is_exact(tmp_path):
@@ -80,6 +98,7 @@ def test_extra_columns_are_ignored(tmp_path):
     ("est_t", "1 nan 3", "column est_t: contains NaN"),
     ("re_deg", "abc", "column re_deg: expected a number"),
     ("estimator", "", "column estimator: must not be empty"),
+    ("dataset", "ycbv/test", "column dataset: 'ycbv/test' must not contain /"),  # an id field
 ])
 def test_bad_cells_name_line_and_column(tmp_path, column, value, match):
     p = tmp_path / "t.csv"
@@ -111,14 +130,15 @@ def test_writer_appends_and_refuses_duplicates(tmp_path):
         w.write(make_row(1, gripper="underactuated"))
         with pytest.raises(DuplicateTrialError, match="already in the table"):
             w.write(make_row(1, success=True))
-        assert w.has(make_row(1).key()) and len(w) == 2
+        assert w.has(make_row(1).id) and len(w) == 2
     with TrialsWriter(p) as w:
-        assert len(w) == 2 and w.has(("zebrapose", "ycbv", 48, 1, 5, 0, "underactuated"))
-        assert not w.has(make_row(2).key())
+        assert len(w) == 2 and w.has(TrialId.parse("zebrapose/ycbv/48/1/5/0/underactuated"))
+        assert w.keys == {make_row(1).id, make_row(1, gripper="underactuated").id}
+        assert not w.has(make_row(2).id)
         w.write(make_row(2))
         with pytest.raises(DuplicateTrialError):
             w.write(make_row(1))
-    assert [r.key() for r in read_trials(p)] == [make_row(i, g).key() for i, g in
+    assert [r.id for r in read_trials(p)] == [make_row(i, g).id for i, g in
                                                  [(1, "parallel"), (1, "underactuated"),
                                                   (2, "parallel")]]
     assert p.read_text().count("estimator,") == 1  # header written once
@@ -136,7 +156,7 @@ def test_writer_resumes_after_truncated_last_line(tmp_path):
         read_trials(p)  # the partial line is a bad row for a reader
     with TrialsWriter(p) as w:
         assert w.truncated_bytes == 40
-        assert len(w) == 1 and not w.has(make_row(2).key())
+        assert len(w) == 1 and not w.has(make_row(2).id)
         w.write(make_row(2))
     assert read_trials(p) == [make_row(1), make_row(2)]
 
@@ -156,3 +176,20 @@ def test_row_validation_on_write(tmp_path):
         with pytest.raises(ValueError, match="re_deg"):
             w.write(make_row(re_deg=float("nan")))
         assert len(w) == 0
+
+
+def test_errored_trials_log_survives_a_cut_line_and_names_a_bad_one(tmp_path):
+    from grasp_eval_core.ids import TrialId
+    from grasp_eval_core.trials import ErroredTrials
+
+    log = ErroredTrials(tmp_path / "trials.csv")
+    assert log.path.name == "trials.errored.csv" and log.read() == {}
+    trial = TrialId.parse("est/ycbv/48/1/5/0/parallel")
+    log.append(trial, "RuntimeError: boom,\nand more")
+    assert log.read() == {trial: "RuntimeError: boom, and more"}
+    with open(log.path, "a", encoding="utf-8") as f:
+        f.write("est/ycbv/48/1/6/0/para")  # a crash in the middle of a write
+    assert log.read() == {trial: "RuntimeError: boom, and more"}
+    log.path.write_text("trial_id,error\nnot-an-id,x\n", encoding="utf-8")
+    with pytest.raises(InputError, match=r"trials.errored.csv:2: trial id .not-an-id"):
+        log.read()

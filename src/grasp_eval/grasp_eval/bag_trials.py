@@ -6,6 +6,11 @@ pairs come from /grasp_eval/estimates (first dispatch of each), else from the po
 each result carries; outcomes from /grasp_eval/trial_results and pose errors from
 /grasp_eval/trial_metrics; each trial is counted once, whatever re-dispatches or duplicates
 the bag holds.
+
+Bags recorded before grasp_eval_msgs 0.2.0 named the pose pair id of PoseEstimate and
+TrialMetrics ``trial_id``; they read the same, as ``pose_pair_id``: messages are decoded
+with the current definitions, and CDR stores fields by position, not by name
+(tests/unit/test_bag_trials.py reads such a bag).
 """
 from __future__ import annotations
 
@@ -15,7 +20,7 @@ from typing import Any, Iterator
 
 from grasp_eval_core.errors import InputError
 from pose_estimate_bridge.ros_common import TOPIC_ESTIMATES, TOPIC_TRIAL_METRICS, TOPIC_TRIAL_RESULTS
-from grasp_eval_core.trials import TrialRow, final_dev_mm_from_m
+from grasp_eval_core.trials import PosePair, TrialRow, final_dev_mm_from_m
 
 from .bag import read_ros_messages
 
@@ -46,36 +51,37 @@ def trials_from_bag(run_dir: Path) -> list[TrialRow]:
     """One TrialRow per trial (pose pair x gripper) with a result in the bag."""
     from pose_estimate_bridge.messages import pose_pair_from_msg
 
-    pairs: dict[str, TrialRow] = {}
+    # Keyed by the pose pair id as sent (str of a PosePairId), as the results name it.
+    pairs: dict[str, PosePair] = {}
     seq: dict[str, int] = {}
     metrics: dict[str, dict[str, float]] = {}
     results: dict[str, Any] = {}
     for topic, _, msg in recorded_messages(run_dir, [TOPIC_ESTIMATES, TOPIC_TRIAL_RESULTS,
                                                      TOPIC_TRIAL_METRICS]):
         if topic == TOPIC_ESTIMATES:
-            if msg.trial_id not in pairs:
-                pairs[msg.trial_id], seq[msg.trial_id] = pose_pair_from_msg(msg), int(msg.seq)
+            if msg.pose_pair_id not in pairs:
+                pairs[msg.pose_pair_id], seq[msg.pose_pair_id] = pose_pair_from_msg(msg), int(msg.seq)
         elif topic == TOPIC_TRIAL_METRICS:
-            metrics.setdefault(msg.trial_id, {
+            metrics.setdefault(msg.pose_pair_id, {
                 "re_deg": msg.rotation_error / DEG, "te_mm": msg.translation_error / MM,
                 "te_view_mm": msg.translation_error_view / MM, "add_s_mm": msg.add_s / MM,
                 "mssd_mm": msg.mssd / MM, "mspd_px": float(msg.mspd)})
         elif msg.status == msg.STATUS_OK:
             results.setdefault(msg.trial_id, msg)
     rows, order = [], []
-    for trial_id, res in results.items():
+    for res in results.values():
         if res.pose_pair_id not in pairs:
-            if res.pose_pair.trial_id != res.pose_pair_id:
+            if res.pose_pair.pose_pair_id != res.pose_pair_id:
                 continue  # neither its estimate nor its own pose pair: nothing to report it with
             # Its estimate is not in the bag (recorder started late or cut off), but every
             # result carries the pose pair it ran.
             pairs[res.pose_pair_id] = pose_pair_from_msg(res.pose_pair)
             seq[res.pose_pair_id] = int(res.seq)
         pair = pairs[res.pose_pair_id]
-        rows.append(pair.with_outcome(gripper=res.gripper, success=bool(res.success),
-                                      fail_stage=res.fail_stage or None,
-                                      final_dev_mm=final_dev_mm_from_m(res.final_deviation),
-                                      **metrics.get(res.pose_pair_id, {})))
+        rows.append(pair.trial(res.gripper, success=bool(res.success),
+                               fail_stage=res.fail_stage or None,
+                               final_dev_mm=final_dev_mm_from_m(res.final_deviation),
+                               **metrics.get(res.pose_pair_id, {})))
         order.append((seq[res.pose_pair_id], res.gripper))
     # The run's own order: pose pairs by sequence number, then grippers.
     return [row for _, row in sorted(zip(order, rows), key=lambda x: x[0])]

@@ -287,6 +287,7 @@ def seq_publisher_main(argv: list[str] | None = None) -> int:
 
     import rclpy
 
+    from grasp_eval_core.ids import PosePairId
     from grasp_eval_core.study import GRIPPERS
     from grasp_eval_msgs.msg import PoseEstimate
     from pose_estimate_bridge.ros_common import QOS_RELIABLE, node_session, wait_until
@@ -314,7 +315,8 @@ def seq_publisher_main(argv: list[str] | None = None) -> int:
             while sent < due:
                 msg.seq = sent
                 msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(time.time_ns(), 1_000_000_000)
-                msg.trial_id = f"bench/{sent}"
+                msg.im_id = sent
+                msg.pose_pair_id = str(PosePairId("bench", "ycbv", 0, sent, 5, 0))
                 pub.publish(msg)
                 sent += 1
             time.sleep(max(0.0, t0 + sent / args.rate - time.perf_counter()))

@@ -54,7 +54,7 @@ def _sample_estimate(token: str):
     msg = PoseEstimate()
     msg.header.frame_id = "camera"
     msg.header.stamp.sec, msg.header.stamp.nanosec = 1_700_000_000, 123_456_789
-    msg.run_id, msg.trial_id, msg.seq = token, "doctor/ycbv/48/1/5/0", 7
+    msg.run_id, msg.pose_pair_id, msg.seq = token, "doctor/ycbv/48/1/5/0", 7
     msg.grippers = list(GRIPPERS)
     msg.estimator, msg.dataset = "doctor", "ycbv"
     msg.scene_id, msg.im_id, msg.obj_id, msg.gt_id = 48, 1, 5, 0

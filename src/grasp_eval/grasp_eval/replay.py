@@ -61,10 +61,10 @@ def run(args: argparse.Namespace) -> int:
 # -- the replay's pure part (used by replay_node.ReplayBridgeNode) ------------------------------
 def replay_queue(recorded: Iterable[tuple[int, object]]) -> list[tuple[int, int, object]]:
     """(log_time ns, PoseEstimate) in bag order -> [(seq, log_time, msg)] to play: each pose
-    pair (trial_id) once, as first recorded, in the order of its original ``seq``."""
+    pair (pose_pair_id) once, as first recorded, in the order of its original ``seq``."""
     first: dict[str, tuple[int, int, object]] = {}
     for log_time, msg in recorded:
-        first.setdefault(msg.trial_id, (int(msg.seq), log_time, msg))
+        first.setdefault(msg.pose_pair_id, (int(msg.seq), log_time, msg))
     return sorted(first.values(), key=lambda x: x[0])
 
 

@@ -11,8 +11,10 @@ row can be simulated again. ``success`` is 1/0, or empty when not simulated yet;
 other outcome and metric columns may be empty. Floats are written with ``repr`` (the
 shortest text that reads back to the same float), so a table round-trips exactly.
 
-A trial is keyed by TRIAL_KEY. TrialsWriter appends one row at a time and flushes it to
-disk, so an interrupted run keeps every finished trial and resumes where it stopped.
+A trial is keyed by its TrialId (``TrialRow.id``: the TRIAL_KEY columns). Before a gripper
+is chosen, the same pose pair is a PosePair (``TrialRow.pose_pair``, ``PosePair.trial``).
+TrialsWriter appends one row at a time and flushes it to disk, so an interrupted run keeps
+every finished trial and resumes where it stopped.
 """
 from __future__ import annotations
 
@@ -30,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
+from .ids import PosePairId, TrialId
 from .se3 import make_T
 
 TRIAL_COLUMNS: tuple[str, ...] = (
@@ -37,6 +40,7 @@ TRIAL_COLUMNS: tuple[str, ...] = (
     "visib_fract", "gt_R", "gt_t", "est_R", "est_t", "success", "fail_stage",
     "final_dev_mm", "re_deg", "te_mm", "te_view_mm", "add_s_mm", "mssd_mm", "mspd_px",
 )
+# The columns of a trial's id (TrialId: the pose pair's PosePairId, then the gripper).
 TRIAL_KEY: tuple[str, ...] = ("estimator", "dataset", "scene_id", "im_id", "obj_id", "gt_id",
                               "gripper")
 _INT_COLS = ("scene_id", "im_id", "obj_id", "gt_id")
@@ -47,12 +51,83 @@ _FLOAT_COLS = ("score", "visib_fract", "final_dev_mm", "re_deg", "te_mm", "te_vi
                "add_s_mm", "mssd_mm", "mspd_px")
 _ORTHO_TOL = 2e-2  # as for results files: rejects garbage, accepts LM-O-grade GT
 
-TrialKey = tuple[str, str, int, int, int, int, str]
+_POSE_COLS = ("gt_R", "est_R", "gt_t", "est_t")
+_POSE_SHAPES = {"gt_R": (3, 3), "est_R": (3, 3), "gt_t": (3,), "est_t": (3,)}
+
+
+class _WithPoses:
+    """Array normalisation and field-by-field equality of PosePair and TrialRow."""
+
+    def __post_init__(self) -> None:
+        # Normalise arrays once so every consumer can rely on shape and dtype.
+        for name in _POSE_COLS:
+            arr = np.asarray(getattr(self, name), dtype=float).reshape(_POSE_SHAPES[name])
+            object.__setattr__(self, name, arr)
+
+    def __eq__(self, other: object) -> bool:
+        if type(other) is not type(self):
+            return NotImplemented
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(a, np.ndarray):
+                if not np.array_equal(a, b):
+                    return False
+            elif a != b:
+                return False
+        return True
+
+    __hash__ = None  # mutable-looking arrays inside; ``id`` is the hashable identity
+
+    @property
+    def T_gt_mm(self) -> np.ndarray:
+        """4x4 GT camera-from-model transform, translation in mm."""
+        return make_T(self.gt_R, self.gt_t)  # type: ignore[attr-defined]
+
+    @property
+    def T_est_mm(self) -> np.ndarray:
+        """4x4 estimated camera-from-model transform, translation in mm."""
+        return make_T(self.est_R, self.est_t)  # type: ignore[attr-defined]
 
 
 @dataclass(frozen=True, eq=False)
-class TrialRow:
-    """One trial: a GT/estimate pose pair, a gripper, and (once known) its outcome."""
+class PosePair(_WithPoses):
+    """A GT/estimate pose pair, before any gripper: what the bridge sends and the metrics
+    measure. Its trial with one gripper is ``trial(gripper)``."""
+
+    estimator: str
+    dataset: str
+    scene_id: int
+    im_id: int
+    obj_id: int
+    gt_id: int
+    score: float | None
+    visib_fract: float | None
+    gt_R: np.ndarray       # (3, 3) camera-from-model
+    gt_t: np.ndarray       # (3,) mm
+    est_R: np.ndarray      # (3, 3)
+    est_t: np.ndarray      # (3,) mm
+
+    @property
+    def id(self) -> PosePairId:
+        """The pair's identity (the TRIAL_KEY columns but the gripper)."""
+        return PosePairId(self.estimator, self.dataset, self.scene_id, self.im_id, self.obj_id,
+                          self.gt_id)
+
+    def trial(self, gripper: str, **outcome: Any) -> TrialRow:
+        """This pair's trial with `gripper`, with outcome fields (success, ...) if given."""
+        return TrialRow(**{f.name: getattr(self, f.name) for f in dataclasses.fields(self)},
+                        gripper=gripper, **outcome)
+
+
+_PAIR_FIELDS = tuple(f.name for f in dataclasses.fields(PosePair))
+
+
+@dataclass(frozen=True, eq=False)
+class TrialRow(_WithPoses):
+    """One trial: a GT/estimate pose pair, a gripper, and (once known) its outcome.
+
+    Flat, in the table's column order, so a row is its CSV line; ``id`` and ``pose_pair``
+    give the structured views."""
 
     estimator: str
     dataset: str
@@ -77,48 +152,20 @@ class TrialRow:
     mssd_mm: float | None = None
     mspd_px: float | None = None
 
-    def __post_init__(self) -> None:
-        # Normalise arrays once so every consumer can rely on shape and dtype.
-        for name, shape in (("gt_R", (3, 3)), ("est_R", (3, 3)), ("gt_t", (3,)), ("est_t", (3,))):
-            arr = np.asarray(getattr(self, name), dtype=float).reshape(shape)
-            object.__setattr__(self, name, arr)
+    @property
+    def id(self) -> TrialId:
+        """The trial's identity (the TRIAL_KEY columns)."""
+        return TrialId(PosePairId(self.estimator, self.dataset, self.scene_id, self.im_id,
+                                  self.obj_id, self.gt_id), self.gripper)
 
-    def key(self) -> TrialKey:
-        """The trial's identity (TRIAL_KEY values)."""
-        return (self.estimator, self.dataset, self.scene_id, self.im_id, self.obj_id,
-                self.gt_id, self.gripper)
-
-    def trial_id(self) -> str:
-        """Readable unique id, ``estimator/dataset/scene/im/obj/gt/gripper``."""
-        return "/".join(str(v) for v in self.key())
+    @property
+    def pose_pair(self) -> PosePair:
+        """The pose pair this trial ran (the row without gripper and outcome)."""
+        return PosePair(**{name: getattr(self, name) for name in _PAIR_FIELDS})
 
     def with_outcome(self, **changes: Any) -> TrialRow:
         """Copy with some fields changed (success, fail_stage, metrics ...)."""
         return dataclasses.replace(self, **changes)
-
-    @property
-    def T_gt_mm(self) -> np.ndarray:
-        """4x4 GT camera-from-model transform, translation in mm."""
-        return make_T(self.gt_R, self.gt_t)
-
-    @property
-    def T_est_mm(self) -> np.ndarray:
-        """4x4 estimated camera-from-model transform, translation in mm."""
-        return make_T(self.est_R, self.est_t)
-
-    def __eq__(self, other: object) -> bool:
-        if not isinstance(other, TrialRow):
-            return NotImplemented
-        for f in dataclasses.fields(self):
-            a, b = getattr(self, f.name), getattr(other, f.name)
-            if isinstance(a, np.ndarray):
-                if not np.array_equal(a, b):
-                    return False
-            elif a != b:
-                return False
-        return True
-
-    __hash__ = None  # mutable-looking arrays inside; key() is the hashable identity
 
 
 def final_dev_mm_from_m(metres: float) -> float | None:
@@ -195,6 +242,8 @@ def _parse_cell(name: str, text: str) -> Any:
     if name in _STR_COLS:
         if not text:
             raise _BadCell(name, "must not be empty")
+        if any(c in text for c in '"/'):  # as format_row refuses: "/" separates id fields
+            raise _BadCell(name, f"{text!r} must not contain / or quotes")
         return text
     if name == "success":
         if text in ("", "1", "0"):
@@ -268,9 +317,9 @@ def _as_input_error(path: Path, reader: Any) -> Iterator[None]:
         raise InputError(f"not a valid CSV row: {exc}", source=path, line=reader.line_num) from None
 
 
-def _read_keys(path: Path) -> tuple[tuple[str, ...], set[TrialKey]]:
+def _read_keys(path: Path) -> tuple[tuple[str, ...], set[TrialId]]:
     """The header and the trial keys of a table, parsing only the key columns (fast)."""
-    keys: set[TrialKey] = set()
+    keys: set[TrialId] = set()
     with open(path, "r", encoding="utf-8", newline="") as f:
         reader = csv.reader(f)
         with _as_input_error(path, reader):
@@ -284,7 +333,8 @@ def _read_keys(path: Path) -> tuple[tuple[str, ...], set[TrialKey]]:
                     raise InputError(f"expected {len(header)} cells, got {len(cells)}",
                                      source=path, line=reader.line_num)
                 try:
-                    keys.add(tuple(_parse_cell(c, cells[i]) for c, i in zip(TRIAL_KEY, key_idx)))
+                    values = [_parse_cell(c, cells[i]) for c, i in zip(TRIAL_KEY, key_idx)]
+                    keys.add(TrialId(PosePairId(*values[:-1]), values[-1]))
                 except _BadCell as exc:
                     raise InputError(str(exc), source=path, line=reader.line_num) from None
     return tuple(header), keys
@@ -296,7 +346,7 @@ def read_trials(path: Path | str) -> list[TrialRow]:
     if not path.is_file():
         raise InputError("trials table not found", source=path)
     rows: list[TrialRow] = []
-    seen: dict[TrialKey, int] = {}
+    seen: dict[TrialId, int] = {}
     with open(path, "r", encoding="utf-8-sig", newline="") as f:
         reader = csv.reader(f)
         with _as_input_error(path, reader):
@@ -309,10 +359,10 @@ def read_trials(path: Path | str) -> list[TrialRow]:
                 if not cells or all(not c.strip() for c in cells):
                     continue
                 row = _row_from_cells(cells, index, len(header), path, line)
-                if row.key() in seen:
-                    raise InputError(f"duplicate trial {row.trial_id()} (first on line "
-                                     f"{seen[row.key()]})", source=path, line=line)
-                seen[row.key()] = line
+                if row.id in seen:
+                    raise InputError(f"duplicate trial {row.id} (first on line "
+                                     f"{seen[row.id]})", source=path, line=line)
+                seen[row.id] = line
                 rows.append(row)
     return rows
 
@@ -329,17 +379,18 @@ def write_trials(path: Path | str, rows: Iterable[TrialRow]) -> int:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    seen: set[TrialKey] = set()
+    seen: set[TrialId] = set()
     n = 0
     with open(tmp, "w", encoding="utf-8", newline="") as f:
         w = csv.writer(f, lineterminator="\n")
         w.writerow(TRIAL_COLUMNS)
         for row in rows:
-            if row.key() in seen:
+            cells = format_row(row)  # checks the fields before they make an id
+            if row.id in seen:
                 tmp.unlink(missing_ok=True)
-                raise DuplicateTrialError(f"duplicate trial {row.trial_id()}", source=path)
-            seen.add(row.key())
-            w.writerow(format_row(row))
+                raise DuplicateTrialError(f"duplicate trial {row.id}", source=path)
+            seen.add(row.id)
+            w.writerow(cells)
             n += 1
         f.flush()
         os.fsync(f.fileno())
@@ -358,7 +409,7 @@ class TrialsWriter:
     def __init__(self, path: Path | str, fsync: bool = True) -> None:
         self.path = Path(path)
         self.fsync = fsync
-        self._keys: set[TrialKey] = set()
+        self._keys: set[TrialId] = set()
         self._columns: tuple[str, ...] = TRIAL_COLUMNS
         self._file: io.TextIOWrapper | None = None
         self.truncated_bytes = 0  # size of the partial last line cut off on open
@@ -412,26 +463,81 @@ class TrialsWriter:
             os.fsync(self._file.fileno())
 
     # -- API
-    def has(self, key: TrialKey) -> bool:
-        """True when a trial with this key is already in the table."""
-        return tuple(key) in self._keys
+    def has(self, trial: TrialId) -> bool:
+        """True when this trial is already in the table."""
+        return trial in self._keys
 
     def __len__(self) -> int:
         return len(self._keys)
 
     @property
-    def keys(self) -> frozenset[TrialKey]:
-        """Keys of every trial in the table."""
+    def keys(self) -> frozenset[TrialId]:
+        """Ids of every trial in the table."""
         return frozenset(self._keys)
 
     def write(self, row: TrialRow) -> None:
         """Append one trial and flush it to disk; a duplicate key raises DuplicateTrialError."""
         if self._file is None:
             raise RuntimeError("TrialsWriter is not open (use it in a with block)")
-        key = row.key()
+        cells = format_row(row, self._columns)  # checks the fields before they make an id
+        key = row.id
         if key in self._keys:
-            raise DuplicateTrialError(f"trial {row.trial_id()} is already in the table",
+            raise DuplicateTrialError(f"trial {key} is already in the table",
                                       source=self.path)
-        self._writer.writerow(format_row(row, self._columns))
+        self._writer.writerow(cells)
         self._sync()
         self._keys.add(key)
+
+
+class ErroredTrials:
+    """The trials of a table that could not run, and why: ``<table>.errored.csv`` beside it.
+
+    One durable line per trial (``trial_id,error``), so that a metrics node restarted in the
+    middle of a run still counts the trials it had acknowledged as errored: the bridge does
+    not send those again. A later run over the same table retries them (they are not in the
+    table); one that then succeeds is no longer counted as errored by its reader.
+    """
+
+    COLUMNS = ("trial_id", "error")
+
+    def __init__(self, table: Path | str) -> None:
+        table = Path(table)
+        self.path = table.with_name(table.stem + ".errored.csv")
+
+    def read(self) -> dict[TrialId, str]:
+        """Every errored trial logged so far, with its error; {} without a log. A partial
+        last line (a crash in the middle of a write) is left out; any other bad line is an
+        InputError naming the file and line."""
+        if not self.path.exists():
+            return {}
+        out: dict[TrialId, str] = {}
+        text = self.path.read_text(encoding="utf-8")
+        lines = text.splitlines(keepends=True)
+        if lines and not lines[-1].endswith("\n"):
+            lines.pop()
+        reader = csv.reader(lines)
+        with _as_input_error(self.path, reader):
+            header = next(reader, None)
+            if header is not None and tuple(header) != self.COLUMNS:
+                raise InputError(f"header must be {','.join(self.COLUMNS)}, got {','.join(header)}",
+                                 source=self.path, line=1)
+            for cells in reader:
+                if len(cells) != 2:
+                    raise InputError(f"expected 2 cells, got {len(cells)}", source=self.path,
+                                     line=reader.line_num)
+                try:
+                    out[TrialId.parse(cells[0])] = cells[1]
+                except InputError as exc:
+                    raise InputError(str(exc), source=self.path, line=reader.line_num) from None
+        return out
+
+    def append(self, trial: TrialId, error: str) -> None:
+        """Log one errored trial, flushed to disk before it returns."""
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        with open(self.path, "a", encoding="utf-8", newline="") as f:
+            w = csv.writer(f, lineterminator="\n")
+            if new:
+                w.writerow(self.COLUMNS)
+            w.writerow((str(trial), " ".join(error.split())))  # one line, whatever it said
+            f.flush()
+            os.fsync(f.fileno())

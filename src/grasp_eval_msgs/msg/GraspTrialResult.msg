@@ -8,8 +8,8 @@ uint8 STATUS_ERROR = 1          # the trial could not run; `error` says why
 std_msgs/Header header          # stamp: when the trial finished; frame_id: "sim_world"
 
 string run_id                   # evaluation run
-string trial_id                 # PoseEstimate.trial_id + "/" + gripper
-string pose_pair_id             # PoseEstimate.trial_id
+string trial_id                 # PoseEstimate.pose_pair_id + "/" + gripper (grasp_eval_core.ids.TrialId)
+string pose_pair_id             # PoseEstimate.pose_pair_id
 uint64 seq                      # PoseEstimate.seq
 string worker                   # worker that ran the trial
 string estimator                # as in PoseEstimate

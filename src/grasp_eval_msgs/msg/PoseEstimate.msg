@@ -5,7 +5,7 @@
 std_msgs/Header header          # stamp: the image's stamp; frame_id: the camera frame of the image
 
 string run_id                   # evaluation run this estimate belongs to
-string trial_id                 # pose-pair id: estimator/dataset/scene_id/im_id/obj_id/gt_id (no gripper)
+string pose_pair_id             # estimator/dataset/scene_id/im_id/obj_id/gt_id (grasp_eval_core.ids.PosePairId; named trial_id in bags recorded before grasp_eval_msgs 0.2.0)
 uint64 seq                      # 0-based index of this pose pair in the run (dataset mode order)
 string assigned_worker          # simulator worker that must run it ("" = any); set by the bridge
 uint32 attempt                  # 0 for the first dispatch, +1 each time it is re-dispatched after a worker was lost

@@ -4,7 +4,7 @@
 std_msgs/Header header          # stamp: when computed; frame_id: the camera frame of the image
 
 string run_id                   # evaluation run
-string trial_id                 # pose-pair id (PoseEstimate.trial_id)
+string pose_pair_id             # PoseEstimate.pose_pair_id (named trial_id before grasp_eval_msgs 0.2.0)
 string estimator                # as in PoseEstimate
 string dataset                  # as in PoseEstimate
 uint32 scene_id                 # as in PoseEstimate

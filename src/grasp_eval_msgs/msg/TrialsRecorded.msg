@@ -5,6 +5,6 @@
 
 std_msgs/Header header          # stamp: when sent; frame_id: ""
 string run_id                   # evaluation run
-string[] pose_pair_ids          # PoseEstimate.trial_id of each trial acknowledged
+string[] pose_pair_ids          # PoseEstimate.pose_pair_id of each trial acknowledged
 string[] grippers               # its gripper, index for index with pose_pair_ids
 bool[] errored                  # index for index: true = could not run (STATUS_ERROR, counted in EvalSummary.trials_errored, not in trials.csv); false = its row is in trials.csv

@@ -8,4 +8,4 @@ string incarnation              # random id of this worker process; changes when
 string host                     # host name, for the operator
 string[] grippers               # grippers this worker can run
 uint32 capacity                 # pose pairs it accepts at once
-string[] in_flight              # trial ids (pose-pair ids) it holds now
+string[] in_flight              # PoseEstimate.pose_pair_id of each pose pair it holds now

@@ -31,7 +31,9 @@ from pose_estimate_bridge.messages import camera_k_from_msg, pose_pair_from_msg
 from pose_estimate_bridge.ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES,
                                              TOPIC_RUN_STATUS, TOPIC_SUMMARY, TOPIC_TRIAL_METRICS,
                                              TOPIC_TRIAL_RESULTS, TOPIC_TRIALS_RECORDED, run_node)
-from grasp_eval_core.trials import TrialRow, TrialsWriter, final_dev_mm_from_m, read_trials
+from grasp_eval_core.ids import TrialId
+from grasp_eval_core.trials import (ErroredTrials, PosePair, TrialRow, TrialsWriter,
+                                   final_dev_mm_from_m, read_trials)
 
 from .aggregate import SummaryRow, summarize
 from .pose_error import METRIC_KEYS, pose_errors
@@ -47,7 +49,7 @@ class MetricsEngine:
         self.dataset = dataset
         self._models: dict[int, tuple[Any, np.ndarray, Any]] = {}
 
-    def errors(self, pair: TrialRow, K: np.ndarray) -> dict[str, float]:
+    def errors(self, pair: PosePair, K: np.ndarray) -> dict[str, float]:
         if self.dataset is None:
             return {}
         if pair.obj_id not in self._models:
@@ -70,14 +72,18 @@ class MetricsNode(Node):
         self.engine = MetricsEngine(BopDataset(dataset_dir) if dataset_dir else None)
 
         # Everything already in the table (a resumed run) counts; nothing is written twice.
-        self.rows: dict[tuple, TrialRow] = {}
+        self.rows: dict[TrialId, TrialRow] = {}
         if self.trials_csv.exists():
-            self.rows = {r.key(): r for r in read_trials(self.trials_csv)}
+            self.rows = {r.id: r for r in read_trials(self.trials_csv)}
         self.writer = TrialsWriter(self.trials_csv)
         self.writer.open()
-        self.pairs: dict[str, tuple[TrialRow, dict[str, float]]] = {}
-        self.expected: set[tuple] = set(self.rows)   # trial keys this run must produce
-        self.errored: set[tuple] = set()
+        # Keyed by the pose pair id as sent (PoseEstimate.pose_pair_id), as results name it.
+        self.pairs: dict[str, tuple[PosePair, dict[str, float]]] = {}
+        # Errored trials are logged beside the table: a restarted node still counts those it
+        # acknowledged (the bridge does not send them again).
+        self.errored_log = ErroredTrials(self.trials_csv)
+        self.errored: set[TrialId] = set(self.errored_log.read()) - set(self.rows)
+        self.expected: set[TrialId] = set(self.rows) | self.errored  # trials this run must produce
         self.run_done = False
         self.finished = False
         self._dirty = True
@@ -104,18 +110,23 @@ class MetricsNode(Node):
     def _on_estimate(self, msg: PoseEstimate) -> None:
         if msg.run_id != self.run_id:
             return
-        if msg.trial_id in self.pairs:  # a re-dispatch: same pose pair, maybe fewer grippers
-            pair = self.pairs[msg.trial_id][0]
-            self.expected.update(pair.with_outcome(gripper=g).key() for g in msg.grippers)
+        if msg.pose_pair_id in self.pairs:  # a re-dispatch: same pose pair, maybe fewer grippers
+            pair = self.pairs[msg.pose_pair_id][0]
+            self.expected.update(pair.id.trial(g) for g in msg.grippers)
             return
         pair = pose_pair_from_msg(msg)
-        self.expected.update(pair.with_outcome(gripper=g).key() for g in msg.grippers)
+        try:
+            trials = [pair.id.trial(g) for g in msg.grippers]
+        except ValueError as exc:  # from a foreign publisher: named, and nothing else happens
+            self.get_logger().error(f"PoseEstimate {msg.pose_pair_id!r} ignored: {exc}")
+            return
+        self.expected.update(trials)
         try:
             errors = self.engine.errors(pair, camera_k_from_msg(msg))
         except InputError as exc:
-            self.get_logger().error(f"{msg.trial_id}: metrics not computed: {exc}")
+            self.get_logger().error(f"{msg.pose_pair_id}: metrics not computed: {exc}")
             errors = {}
-        self.pairs[msg.trial_id] = (pair, errors)
+        self.pairs[msg.pose_pair_id] = (pair, errors)
         if errors:
             self.pub_metrics.publish(self._metrics_msg(msg, errors))
 
@@ -125,25 +136,37 @@ class MetricsNode(Node):
         if msg.pose_pair_id not in self.pairs:
             # Its estimate was missed (e.g. this node restarted): the result carries the pair.
             self._on_estimate(msg.pose_pair)
+        if msg.pose_pair_id not in self.pairs:
+            self._acknowledge(msg, errored=True)  # its pose pair was refused (logged)
+            return
         pair, errors = self.pairs[msg.pose_pair_id]
+        try:
+            trial = pair.id.trial(msg.gripper)
+        except ValueError as exc:
+            self.get_logger().error(f"GraspTrialResult {msg.trial_id!r} ignored: {exc}")
+            self._acknowledge(msg, errored=True)
+            return
         if msg.status != GraspTrialResult.STATUS_OK:
-            self.errored.add(pair.with_outcome(gripper=msg.gripper).key())
-            self.get_logger().error(f"{msg.trial_id}: trial failed to run: {msg.error}")
+            if trial not in self.errored and trial not in self.rows:  # counted once
+                self.errored_log.append(trial, msg.error)
+                self.errored.add(trial)
+            self.get_logger().error(f"{trial}: trial failed to run: {msg.error}")
             self._acknowledge(msg, errored=True)
             self._dirty = True
             self._check_finished()
             return
-        row = pair.with_outcome(gripper=msg.gripper, success=bool(msg.success),
-                                fail_stage=msg.fail_stage or None,
-                                final_dev_mm=final_dev_mm_from_m(msg.final_deviation),
-                                **{k: errors.get(k) for k in METRIC_KEYS})
-        if row.key() in self.rows:
+        row = pair.trial(msg.gripper, success=bool(msg.success),
+                         fail_stage=msg.fail_stage or None,
+                         final_dev_mm=final_dev_mm_from_m(msg.final_deviation),
+                         **{k: errors.get(k) for k in METRIC_KEYS})
+        if row.id in self.rows:
             # A duplicate (a worker presumed lost finished after all, or the bridge re-ran a
             # trial it never heard acknowledged): not written again, acknowledged again.
             self._acknowledge(msg, errored=False)
             return
         self.writer.write(row)  # flushed (fsync) before it returns
-        self.rows[row.key()] = row
+        self.rows[row.id] = row
+        self.errored.discard(row.id)  # errored in an earlier run, retried with success now
         self._acknowledge(msg, errored=False)
         self._dirty = True
         self._check_finished()
@@ -198,7 +221,7 @@ class MetricsNode(Node):
     def _metrics_msg(self, est: PoseEstimate, e: dict[str, float]) -> TrialMetrics:
         msg = TrialMetrics()
         msg.header.stamp, msg.header.frame_id = self.get_clock().now().to_msg(), est.header.frame_id
-        msg.run_id, msg.trial_id = est.run_id, est.trial_id
+        msg.run_id, msg.pose_pair_id = est.run_id, est.pose_pair_id
         msg.estimator, msg.dataset = est.estimator, est.dataset
         msg.scene_id, msg.im_id, msg.obj_id, msg.gt_id = est.scene_id, est.im_id, est.obj_id, est.gt_id
         msg.rotation_error = e["re_deg"] * DEG

@@ -25,6 +25,7 @@ from rclpy.node import Node
 from grasp_eval_msgs.msg import GraspTrialResult, PoseEstimate, WorkerStatus
 from grasp_eval_core.bop import BopDataset
 from grasp_eval_core.errors import InputError
+from grasp_eval_core.ids import PosePairId
 from grasp_eval_core.study import GRIPPERS
 from pose_estimate_bridge.ros_common import (QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_TRIAL_RESULTS,
                                              TOPIC_WORKERS, T_to_pose, pose_to_T, run_node)
@@ -73,9 +74,9 @@ class SimWorkerNode(Node):
         if msg.assigned_worker != self.worker or (self.run_id and msg.run_id != self.run_id):
             return
         with self.lock:
-            if self.holding.get(msg.trial_id) == msg.attempt:
+            if self.holding.get(msg.pose_pair_id) == msg.attempt:
                 return  # the same dispatch seen twice
-            self.holding[msg.trial_id] = msg.attempt
+            self.holding[msg.pose_pair_id] = msg.attempt
         self.jobs.put(msg)
 
     def _heartbeat(self) -> None:
@@ -100,8 +101,8 @@ class SimWorkerNode(Node):
                 self._wait_for_subscribers()
                 self.pub_results.publish(result)
             with self.lock:
-                if self.holding.get(msg.trial_id) == msg.attempt:
-                    del self.holding[msg.trial_id]
+                if self.holding.get(msg.pose_pair_id) == msg.attempt:
+                    del self.holding[msg.pose_pair_id]
 
     def _wait_for_subscribers(self, timeout_s: float = 30.0) -> None:
         deadline = time.monotonic() + timeout_s
@@ -114,13 +115,14 @@ class SimWorkerNode(Node):
     def _run_trial(self, msg: PoseEstimate, gripper: str) -> GraspTrialResult:
         out = GraspTrialResult()
         out.header.frame_id = "sim_world"
-        out.run_id, out.pose_pair_id, out.seq = msg.run_id, msg.trial_id, msg.seq
-        out.trial_id = f"{msg.trial_id}/{gripper}"
+        out.run_id, out.pose_pair_id, out.seq = msg.run_id, msg.pose_pair_id, msg.seq
         out.worker, out.estimator, out.dataset = self.worker, msg.estimator, msg.dataset
         out.scene_id, out.im_id, out.obj_id, out.gt_id = msg.scene_id, msg.im_id, msg.obj_id, msg.gt_id
         out.gripper = gripper
         out.pose_pair = msg
         try:
+            # Parsed, not concatenated: a malformed id is this trial's error, named.
+            out.trial_id = str(PosePairId.parse(msg.pose_pair_id).trial(gripper))
             if gripper not in self.grippers:
                 raise InputError(f"worker {self.worker} does not run gripper {gripper!r}")
             if self.dataset is not None and msg.dataset and msg.dataset != self.dataset.name \
@@ -137,7 +139,7 @@ class SimWorkerNode(Node):
                 record_motion_hz=self.motion_hz)
         except Exception as exc:  # one bad trial must not stop the worker; it is reported
             out.status, out.error = GraspTrialResult.STATUS_ERROR, f"{type(exc).__name__}: {exc}"
-            self.get_logger().error(f"{out.trial_id}: {out.error}\n{traceback.format_exc()}")
+            self.get_logger().error(f"{out.trial_id or out.pose_pair_id}: {out.error}\n{traceback.format_exc()}")
             out.header.stamp = self.get_clock().now().to_msg()
             return out
         out.status = GraspTrialResult.STATUS_OK

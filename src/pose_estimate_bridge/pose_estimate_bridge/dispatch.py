@@ -9,6 +9,8 @@ the front of the queue with ``attempt + 1``, for the grippers still missing only
 
 Results are keyed by (pose pair, gripper): a late result from a worker that was presumed
 lost is accepted once and any second one is counted as a duplicate, never double-counted.
+A pose pair is named by its id as it travels (``PoseEstimate.pose_pair_id``, the string form
+of a ``grasp_eval_core.ids.PosePairId``), which the dispatcher only compares.
 """
 from __future__ import annotations
 

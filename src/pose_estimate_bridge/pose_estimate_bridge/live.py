@@ -63,7 +63,7 @@ from numpy.typing import ArrayLike
 from grasp_eval_core.bop import BopDataset, GtInstance
 from grasp_eval_core.errors import InputError
 from grasp_eval_core.se3 import T_from_pos_quat_xyzw
-from grasp_eval_core.trials import TrialRow
+from grasp_eval_core.trials import PosePair
 
 NS = 1_000_000_000
 MM_PER_M = 1000.0
@@ -222,9 +222,9 @@ class LiveEstimate:
 
 @dataclass(frozen=True, eq=False)
 class PairingOutcome:
-    """A pose pair (``row``, of ``frame``) or a rejection (``reason`` and a detail)."""
+    """A pose pair (``pose_pair``, of ``frame``) or a rejection (``reason`` and a detail)."""
 
-    row: TrialRow | None = None
+    pose_pair: PosePair | None = None
     frame: Frame | None = None
     gt: GtInstance | None = None
     reason: str | None = None
@@ -232,7 +232,7 @@ class PairingOutcome:
 
     @property
     def paired(self) -> bool:
-        return self.row is not None
+        return self.pose_pair is not None
 
 
 class LivePairing:
@@ -345,13 +345,13 @@ class LivePairing:
             return self._reject("duplicate", f"GT instance {gt.gt_id} of object {est.obj_id} in "
                                 f"frame {frame.index} is already paired")
         R = T_from_pos_quat_xyzw(pos, quat / norm)[:3, :3]
-        row = TrialRow(estimator=est.estimator, dataset=self.dataset.name, scene_id=frame.scene_id,
-                       im_id=frame.im_id, obj_id=est.obj_id, gt_id=gt.gt_id, gripper="",
-                       score=est.score, visib_fract=gt.visib_fract, gt_R=gt.R, gt_t=gt.t_mm,
-                       est_R=R, est_t=t_mm)
-        self._paired.add(key)   # counted once the row exists: a failure above is an error only
+        pair = PosePair(estimator=est.estimator, dataset=self.dataset.name, scene_id=frame.scene_id,
+                        im_id=frame.im_id, obj_id=est.obj_id, gt_id=gt.gt_id,
+                        score=est.score, visib_fract=gt.visib_fract, gt_R=gt.R, gt_t=gt.t_mm,
+                        est_R=R, est_t=t_mm)
+        self._paired.add(key)   # counted once the pair exists: a failure above is an error only
         self.counts["paired"] += 1
-        return PairingOutcome(row=row, frame=frame, gt=gt)
+        return PairingOutcome(pose_pair=pair, frame=frame, gt=gt)
 
     def _unknown_stamp_detail(self, stamp: int) -> str:
         # Say how far off it is: an estimator stamping with its own clock is the usual cause.
@@ -377,8 +377,8 @@ class LivePairing:
 
 def _pair_key(outcome: PairingOutcome) -> tuple[str, int, int, int]:
     """What makes a pose pair unique in live mode: (estimator, frame, object, GT instance)."""
-    row = outcome.row
-    return (row.estimator, outcome.frame.index, row.obj_id, row.gt_id)
+    pair = outcome.pose_pair
+    return (pair.estimator, outcome.frame.index, pair.obj_id, pair.gt_id)
 
 
 def _fmt_stamp(ns: int) -> str:

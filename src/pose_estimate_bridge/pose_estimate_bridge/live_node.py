@@ -299,7 +299,7 @@ class LiveBridgeNode(BridgeNode):
         """A pose pair: queue it for the simulator workers, stamped with its frame's stamp."""
         sec, nanosec = stamp_parts(outcome.frame.stamp_ns)
         K = self.dataset.camera(outcome.frame.scene_id, outcome.frame.im_id).K
-        pid = self.add_pair(outcome.row, K, stamp=Time(sec=sec, nanosec=nanosec))
+        pid = self.add_pair(outcome.pose_pair, K, stamp=Time(sec=sec, nanosec=nanosec))
         self.messages[pid].header.frame_id = self.camera_frame
 
     def _log_rejection(self, reason: str, detail: str) -> None:

@@ -1,4 +1,4 @@
-"""PoseEstimate <-> pose pair (TrialRow) conversions, used by every node of the graph.
+"""PoseEstimate <-> pose pair (PosePair) conversions, used by every node of the graph.
 
 Poses travel in metres (SI on topics); the trials table keeps BOP's millimetres.
 """
@@ -9,20 +9,19 @@ from geometry_msgs.msg import PoseStamped
 
 from grasp_eval_msgs.msg import PoseEstimate
 
-from .pose_pairs import pose_pair_id
 from .ros_common import T_to_pose, pose_to_T
 from grasp_eval_core.se3 import make_T
-from grasp_eval_core.trials import TrialRow
+from grasp_eval_core.trials import PosePair
 
 MM = 1e-3
 
 
-def pose_estimate_msg(row: TrialRow, K: np.ndarray, *, run_id: str, seq: int,
+def pose_estimate_msg(row: PosePair, K: np.ndarray, *, run_id: str, seq: int,
                       grippers: list[str], frame_id: str = "camera") -> PoseEstimate:
     """The PoseEstimate of a pose pair (header stamp left to the caller)."""
     msg = PoseEstimate()
     msg.header.frame_id = frame_id
-    msg.run_id, msg.trial_id, msg.seq = run_id, pose_pair_id(row), seq
+    msg.run_id, msg.pose_pair_id, msg.seq = run_id, str(row.id), seq
     msg.grippers = list(grippers)
     msg.estimator, msg.dataset = row.estimator, row.dataset
     msg.scene_id, msg.im_id, msg.obj_id, msg.gt_id = row.scene_id, row.im_id, row.obj_id, row.gt_id
@@ -39,8 +38,8 @@ def pose_estimate_msg(row: TrialRow, K: np.ndarray, *, run_id: str, seq: int,
     return msg
 
 
-def pose_pair_from_msg(msg: PoseEstimate) -> TrialRow:
-    """The pose pair (gripper "") carried by a PoseEstimate, back in the table's mm.
+def pose_pair_from_msg(msg: PoseEstimate) -> PosePair:
+    """The pose pair carried by a PoseEstimate, back in the table's mm.
 
     The poses as the inputs gave them; from a message recorded before those fields existed
     (all zeros), the Pose fields.
@@ -51,9 +50,9 @@ def pose_pair_from_msg(msg: PoseEstimate) -> TrialRow:
     if not (est_R.any() and gt_R.any()):
         T_est, T_gt = pose_to_T(msg.estimate), pose_to_T(msg.ground_truth)
         est_R, est_t, gt_R, gt_t = T_est[:3, :3], T_est[:3, 3] / MM, T_gt[:3, :3], T_gt[:3, 3] / MM
-    return TrialRow(estimator=msg.estimator, dataset=msg.dataset, scene_id=int(msg.scene_id),
+    return PosePair(estimator=msg.estimator, dataset=msg.dataset, scene_id=int(msg.scene_id),
                     im_id=int(msg.im_id), obj_id=int(msg.obj_id), gt_id=int(msg.gt_id),
-                    gripper="", score=None if np.isnan(msg.score) else float(msg.score),
+                    score=None if np.isnan(msg.score) else float(msg.score),
                     visib_fract=None if msg.visib_fract < 0 else float(msg.visib_fract),
                     gt_R=gt_R.reshape(3, 3), gt_t=gt_t, est_R=est_R.reshape(3, 3), est_t=est_t)
 

@@ -31,13 +31,13 @@ from grasp_eval_msgs.msg import GraspTrialResult, PoseEstimate, RunStatus, Trial
 from grasp_eval_core.bop import BopDataset
 from .dispatch import Dispatcher
 from .messages import pose_estimate_msg, pose_stamped
-from .pose_pairs import camera_k, pose_pair_id, pose_pairs_from_results
+from .pose_pairs import camera_k, pose_pairs_from_results
 from .markers import ESTIMATE_COLOR, GT_COLOR, camera_marker, display_triangles, mesh_marker
 from .ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_MARKERS,
                          TOPIC_POSE_ESTIMATED, TOPIC_POSE_GROUND_TRUTH, TOPIC_RUN_STATUS,
                          TOPIC_TF, TOPIC_TRIAL_RESULTS, TOPIC_TRIALS_RECORDED, TOPIC_WORKERS,
                          run_node)
-from grasp_eval_core.trials import TrialRow, read_trials
+from grasp_eval_core.trials import PosePair, read_trials
 from grasp_eval_core.study import GRIPPERS
 
 # Test hook, for the integration tests only (tests/integration/graph_run.py, BridgeHold).
@@ -141,7 +141,7 @@ class BridgeNode(Node):
                                + (f"; {resumed} pose pairs already done (resumed)" if resumed else ""))
         self.input_done = True
 
-    def add_pair(self, row: TrialRow, K, stamp=None) -> str:
+    def add_pair(self, row: PosePair, K, stamp=None) -> str:
         """Queue one pose pair for the simulator workers; returns its id.
 
         `stamp` (builtin_interfaces/Time): the image's stamp in live mode; in dataset mode the
@@ -155,7 +155,7 @@ class BridgeNode(Node):
 
     def add_message(self, msg: PoseEstimate) -> str:
         """Queue a ready PoseEstimate (e.g. a recorded one: its poses are kept bit for bit)."""
-        pid = msg.trial_id
+        pid = msg.pose_pair_id
         msg.run_id, msg.seq, msg.grippers = self.run_id, len(self.messages), list(self.grippers)
         msg.assigned_worker, msg.attempt = "", 0
         self.messages[pid] = msg
@@ -169,9 +169,11 @@ class BridgeNode(Node):
         done: dict[str, set[str]] = {}
         if self.resume_from and Path(self.resume_from).exists():
             for row in read_trials(self.resume_from):
-                self.recorded.add((pose_pair_id(row), row.gripper))
+                # The dispatcher's keys are the pose pair ids as sent (str of PosePairId).
+                pid = str(row.id.pose_pair)
+                self.recorded.add((pid, row.gripper))
                 if row.success is not None:
-                    done.setdefault(pose_pair_id(row), set()).add(row.gripper)
+                    done.setdefault(pid, set()).add(row.gripper)
         return done
 
     # -- callbacks -------------------------------------------------------------------------

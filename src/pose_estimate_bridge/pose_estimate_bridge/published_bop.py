@@ -22,6 +22,7 @@ import numpy as np
 from .demo_dataset import (DEPTH_SCALE, STUDY_OBJECTS, YCBV_K, flat, write_bop_json, write_bop_scene,
                            write_proxy_models)
 from grasp_eval_core.errors import InputError
+from grasp_eval_core.ids import PosePairId
 from grasp_eval_core.trials import TrialRow
 
 README = """BOP-format inputs made by grasp-eval import-published from the paper authors' published
@@ -78,13 +79,13 @@ def write_bop_inputs(rows: list[TrialRow], out: Path | str, dataset: str = "ycbv
 
     # One GT instance per (scene, image, object); both estimators share it.
     gt: dict[tuple[int, int], dict[int, TrialRow]] = defaultdict(dict)
-    pairs: dict[str, dict[tuple, TrialRow]] = defaultdict(dict)
+    pairs: dict[str, dict[PosePairId, TrialRow]] = defaultdict(dict)
     for r in rows:
         first = gt[(r.scene_id, r.im_id)].setdefault(r.obj_id, r)
         if not (np.allclose(first.gt_R, r.gt_R, atol=1e-6) and np.allclose(first.gt_t, r.gt_t, atol=1e-3)):
             raise InputError(f"scene {r.scene_id} image {r.im_id} object {r.obj_id}: the estimators' "
                              "ground-truth poses differ")
-        pairs[r.estimator].setdefault(r.key()[:6], r)  # one pose pair, whatever the gripper
+        pairs[r.estimator].setdefault(r.id.pose_pair, r)  # one pose pair, whatever the gripper
 
     by_scene: dict[int, dict[int, dict[int, TrialRow]]] = defaultdict(dict)
     for (scene_id, im_id), objects in gt.items():

@@ -19,7 +19,7 @@ def make_estimate(i: int) -> PoseEstimate:
     msg = PoseEstimate()
     msg.header.frame_id = "camera"
     msg.header.stamp.sec, msg.header.stamp.nanosec = 1000 + i, 1000 * i
-    msg.run_id, msg.trial_id, msg.seq = "roundtrip", f"est/ycbv/48/{i}/5/0", i
+    msg.run_id, msg.pose_pair_id, msg.seq = "roundtrip", f"est/ycbv/48/{i}/5/0", i
     msg.grippers = ["parallel", "underactuated"]
     msg.estimator, msg.dataset = "est", "ycbv"
     msg.scene_id, msg.im_id, msg.obj_id, msg.gt_id = 48, i, 5, 0

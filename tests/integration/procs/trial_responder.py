@@ -8,6 +8,7 @@ import sys
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
+from grasp_eval_core.ids import PosePairId
 from grasp_eval_msgs.msg import GraspTrialResult, PoseEstimate
 from pose_estimate_bridge.ros_common import QOS_RELIABLE, msg_to_dict, wait_until
 
@@ -28,8 +29,8 @@ def main() -> int:
         reply = GraspTrialResult()
         reply.header.stamp = msg.header.stamp
         reply.header.frame_id = "sim_world"
-        reply.run_id, reply.pose_pair_id, reply.seq = msg.run_id, msg.trial_id, msg.seq
-        reply.trial_id = f"{msg.trial_id}/{msg.grippers[0]}"
+        reply.run_id, reply.pose_pair_id, reply.seq = msg.run_id, msg.pose_pair_id, msg.seq
+        reply.trial_id = str(PosePairId.parse(msg.pose_pair_id).trial(msg.grippers[0]))
         reply.worker, reply.estimator, reply.dataset = "responder", msg.estimator, msg.dataset
         reply.scene_id, reply.im_id, reply.obj_id, reply.gt_id = (
             msg.scene_id, msg.im_id, msg.obj_id, msg.gt_id)

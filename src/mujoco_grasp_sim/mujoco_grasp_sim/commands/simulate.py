@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     todo = [r for r in select(rows, grippers, args.trials) if r.dataset == name]
     _check_reference_grasps(todo, args.dataset)
     with TrialsWriter(args.out) as writer:
-        pending = [r for r in todo if not writer.has(r.key())]
+        pending = [r for r in todo if not writer.has(r.id)]
         done_before = len(todo) - len(pending)
         print(f"simulate: {len(todo)} trials ({done_before} already in {args.out}), "
               f"{len(pending)} to run on {args.jobs} process(es)", file=sys.stderr)

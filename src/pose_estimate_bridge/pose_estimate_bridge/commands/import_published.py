@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
                          "only YCB-V has proxy solids")
     rows = read_published(args.dir, log=log)
     n = write_trials(args.out, rows)
-    pairs = len({r.key()[:6] for r in rows})
+    pairs = len({r.id.pose_pair for r in rows})
     log(f"wrote {n} trials ({pairs} pose pairs) to {args.out}")
     if args.bop:
         from pose_estimate_bridge.published_bop import write_bop_inputs
