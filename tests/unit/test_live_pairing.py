@@ -209,6 +209,20 @@ def test_malformed_pose(dataset: BopDataset, pos, quat, why: str) -> None:
     assert pairing.counts["malformed"] == 1 and pairing.counts["paired"] == 0
 
 
+def test_examples_of_a_reason_show_each_kind_of_problem_whatever_the_order(dataset: BopDataset) -> None:
+    # A flood of one kind first (as a burst over several topics may arrive) must not hide
+    # the other kinds of the same reason from the examples.
+    player, pairing = started(dataset)
+    s0 = player.frame(0).stamp_ns
+    for _ in range(5):
+        pairing.pair(est(1, (math.nan, 0, 800), s0), s0)
+    pairing.pair(est(1, (0, 0, 800), s0, quat=(0, 0, 0, 2.0)), s0)
+    pairing.pair(est(1, (0, 0, 800), s0, frame_id="elsewhere"), s0)
+    examples = pairing.examples["malformed"]
+    assert len(examples) == 3 and pairing.counts["malformed"] == 7
+    assert sorted(e.split(" ", 1)[0] for e in examples) == ["NaN", "frame_id", "quaternion"]
+
+
 def test_slightly_off_quaternion_is_normalised(dataset: BopDataset) -> None:
     player, pairing = started(dataset)
     s0 = player.frame(0).stamp_ns

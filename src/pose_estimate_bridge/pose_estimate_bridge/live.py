@@ -262,9 +262,7 @@ class LivePairing:
         if reason not in REJECTION_REASONS:
             raise ValueError(f"unknown rejection reason {reason!r}")
         self.counts[reason] += 1
-        examples = self.examples.setdefault(reason, [])
-        if len(examples) < MAX_EXAMPLES:
-            examples.append(detail)
+        _keep_example(self.examples.setdefault(reason, []), detail)
         return PairingOutcome(reason=reason, detail=detail)
 
     @property
@@ -373,6 +371,21 @@ class LivePairing:
                 "rejected_total": self.rejected,
                 "rejected": {r: self.counts[r] for r in REJECTION_REASONS},
                 "rejected_examples": {r: list(v) for r, v in self.examples.items()}}
+
+
+def _keep_example(examples: list[str], detail: str) -> None:
+    """Keep up to MAX_EXAMPLES details of one reason, each kind of problem (a detail's first
+    word: "NaN", "quaternion", "frame_id" ...) before a second of the same kind, whatever
+    order a flood arrives in: a new kind replaces the latest repeat of an earlier one."""
+    if len(examples) < MAX_EXAMPLES:
+        examples.append(detail)
+        return
+    kinds = [e.split(" ", 1)[0] for e in examples]
+    if detail.split(" ", 1)[0] in kinds:
+        return
+    repeats = [i for i, k in enumerate(kinds) if kinds.count(k) > 1]
+    if repeats:
+        examples[repeats[-1]] = detail
 
 
 def _pair_key(outcome: PairingOutcome) -> tuple[str, int, int, int]:
