@@ -88,8 +88,8 @@ def test_trial_unknown_obj_id(case):
             "--gripper", "parallel", "--gt", case["pose"], "--est", case["pose"])
     assert p.returncode == 2, p.stderr
     line = _one_error_line(p.stderr)
-    assert line.startswith("grasp-eval trial: error: object 99 has no reference grasp for the "
-                           "parallel gripper")
+    assert line == ("grasp-eval trial: error: object 99 is not an object of dataset 'ycbv' "
+                    "(no model in models_info.json)")
     assert p.stdout == ""
 
 
@@ -116,7 +116,9 @@ def test_run_bad_results_stops_with_the_bridge_error(case, tmp_path):
 
 
 def test_run_that_cannot_simulate_says_so_before_starting(case, tmp_path):
-    # Object 1 of YCB-V (master chef can) has no physical parameters and no reference grasp.
+    # Object 1 of YCB-V (master chef can) is not in the demo dataset: no model to simulate.
+    # (Objects with a model but without parameters or a hand-made grasp are simulated with
+    # defaults and a synthesised grasp: tests/unit/test_readiness.py.)
     R = " ".join(["1", "0", "0", "0", "1", "0", "0", "0", "1"])
     results = tmp_path / "can_ycbv-test.csv"
     results.write_text(f"{HEAD}\n48,1,{case['obj']},0.9,{R},0 0 800,0.1\n48,1,1,0.9,{R},0 0 800,0.1\n")
@@ -124,8 +126,7 @@ def test_run_that_cannot_simulate_says_so_before_starting(case, tmp_path):
             "--bag", "nosim", "--bags-dir", str(tmp_path), "--quiet", "--gripper", "parallel")
     assert p.returncode == 2, p.stderr
     line = _one_error_line(p.stderr)
-    assert line == ("grasp-eval run: error: cannot simulate dataset 'ycbv' (parameter set 'ycbv'): "
-                    "object 1 has no physical parameters (objects/ycbv.yaml); object 1 has no "
-                    "reference grasp for the parallel gripper (reference_grasps/ycbv.yaml); add "
-                    "them there in mujoco_grasp_sim/ or leave those objects out of the inputs")
+    assert line == (f"grasp-eval run: error: {case['dataset']}: cannot simulate dataset 'ycbv': "
+                    "object 1 has no model in its models/ (models_info.json); leave those "
+                    "objects out of the inputs")
     assert not (tmp_path / "nosim").exists()  # nothing was started

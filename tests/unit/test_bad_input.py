@@ -646,9 +646,12 @@ def test_config_unknown_gripper(dataset):
 def test_config_object_without_reference_grasp(dataset):
     from mujoco_grasp_sim.trial import TrialRunner
 
-    runner = TrialRunner(dataset, "parallel")
     T = np.eye(4)
     T[2, 3] = 0.8
+    # planning missing grasps (the default): an object without a model is named as such
+    with pytest.raises(InputError, match=r"^object 1 is not an object of dataset 'ycbv'"):
+        TrialRunner(dataset, "parallel").run(1, T, T)
+    runner = TrialRunner(dataset, "parallel", config={"plan_missing_grasps": False})
     with pytest.raises(InputError) as exc:
         runner.run(1, T, T)
     msg = str(exc.value)

@@ -22,7 +22,7 @@ def test_the_study_objects_of_lmo_can_be_simulated_and_the_egg_box_parallel_cell
 
     lmo = [1, 5, 6, 8, 9, 10, 11, 12]
     assert check_can_simulate("lmo", lmo, ["parallel", "underactuated"]) == "lmo"
-    assert all(object_params("lmo", o)["mass_kg"] > 0 for o in lmo)
+    assert all(object_params("lmo", o).mass_kg > 0 for o in lmo)
     refs = load_reference_grasps("lmo", {g: float(gripper_params(g).tcp_offset_m)
                                          for g in ("parallel", "underactuated")})
     infeasible = {k for k, r in refs.items() if r.infeasible}
@@ -30,20 +30,38 @@ def test_the_study_objects_of_lmo_can_be_simulated_and_the_egg_box_parallel_cell
     assert {k for k in refs} == {(o, g) for o in lmo for g in ("parallel", "underactuated")}
 
 
-def test_a_dataset_without_parameters_is_named_with_how_to_add_it() -> None:
-    with pytest.raises(InputError, match=r"cannot simulate dataset 'tless': no simulator parameters "
-                                         r"for dataset 'tless' \(known: lmo, ycbv\); to add it, "
-                                         r"write objects/<name>.yaml and reference_grasps/<name>.yaml"):
-        check_can_simulate("tless", [1], ["parallel"])
+def test_a_dataset_without_parameter_files_uses_defaults_and_synthesised_grasps() -> None:
+    notices: list[str] = []
+    assert check_can_simulate("tless", [1, 3], ["parallel"], notice=notices.append) == "default"
+    assert notices[0].startswith("objects 1, 3 have no physical parameters in objects/ (no file "
+                                 "for dataset 'tless'): using object_defaults.yaml (density 400.0")
+    assert notices[1] == ("objects 1, 3 have no hand-made reference grasp for the parallel "
+                          "gripper in reference_grasps/ (no file for dataset 'tless'): using "
+                          "grasps synthesised from the mesh")
 
 
-def test_objects_without_parameters_or_grasps_are_listed() -> None:
-    with pytest.raises(InputError) as err:
-        check_can_simulate("ycbv", [1, 2, 21], ["underactuated"])
-    msg = str(err.value)
-    assert "objects 1, 21 have no physical parameters (objects/ycbv.yaml)" in msg
-    assert "objects 1, 21 have no reference grasp for the underactuated gripper" in msg
-    assert " 2," not in msg and "object 2 " not in msg
+def test_objects_without_parameters_or_grasps_get_one_notice_each_kind() -> None:
+    from mujoco_grasp_sim.readiness import grasp_kinds
+
+    notices: list[str] = []
+    assert check_can_simulate("ycbv", [1, 2, 21], ["underactuated"], notice=notices.append) == "ycbv"
+    assert notices == [
+        "objects 1, 21 have no physical parameters in objects/ycbv.yaml: using "
+        "object_defaults.yaml (density 400.0 kg/m^3, friction 0.6, the mesh's most stable "
+        "resting pose)",
+        "objects 1, 21 have no hand-made reference grasp for the underactuated gripper in "
+        "reference_grasps/ycbv.yaml: using grasps synthesised from the mesh"]
+    assert grasp_kinds("ycbv", [1, 2], ["parallel"]) == {(1, "parallel"): "synthesised",
+                                                         (2, "parallel"): "hand-made"}
+
+
+def test_an_object_the_dataset_has_no_model_of_is_refused(tmp_path: Path) -> None:
+    from mujoco_grasp_sim.shapes import plate, write_bop_models
+
+    root = write_bop_models(tmp_path / "toys", {2: plate()})
+    with pytest.raises(InputError, match=r"cannot simulate dataset 'toys': object 7 has no model "
+                                         r"in its models/ \(models_info.json\)"):
+        check_can_simulate("toys", [2, 7], ["parallel"], dataset_dir=root, notice=lambda m: None)
 
 
 def test_an_unknown_gripper_is_refused_first() -> None:

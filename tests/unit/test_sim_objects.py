@@ -1,6 +1,8 @@
 """Object models: convex decomposition cache, convex shortcut, mass properties, resting pose."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import trimesh
@@ -83,12 +85,54 @@ def test_canonical_pose_rests_on_table() -> None:
 
 def test_ycbv_parameters() -> None:
     p = object_params("ycbv", 2)
-    assert p["mass_kg"] == pytest.approx(0.411)
-    assert p["priority"] >= 1
-    with pytest.raises(InputError, match="object 99"):
-        object_params("ycbv", 99)
-    with pytest.raises(InputError, match="dataset 'nope'"):
-        object_params("nope", 2)
+    assert p.mass_kg == pytest.approx(0.411)
+    assert p.priority >= 1
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.mass_kg = 1.0  # type: ignore[misc]
+
+
+def test_objects_without_parameters_get_the_documented_defaults() -> None:
+    """object_defaults.yaml is the one source of each default: an object missing from its
+    dataset's file, or of a dataset without one, gets exactly those values (mass from the
+    density, the mesh's most stable resting pose), the dataset file's defaults over them."""
+    from mujoco_grasp_sim import config
+
+    d = config.object_defaults()
+    for p in (object_params("nope", 2), object_params("ycbv", 99)):
+        assert p.mass_kg is None and p.canonical_rpy_deg is None
+        assert p.density_kg_m3 == d["density_kg_m3"] and list(p.friction) == d["friction"]
+    assert object_params("nope", 2).convex_hull_within_mm == d["convex_hull_within_mm"]
+    assert object_params("ycbv", 99).convex_hull_within_mm == 3.0  # ycbv.yaml's defaults
+    assert object_params("ycbv", 99).name == "obj_000099"
+    assert object_params("ycbv", 99, {"density_kg_m3": 900.0}).density_kg_m3 == 900.0
+
+
+def test_unknown_or_mistyped_object_keys_name_the_file_and_key() -> None:
+    with pytest.raises(InputError, match=r"^my override: object 3: unknown key densty_kg_m3 \(did you mean "
+                                         r"density_kg_m3\?\)"):
+        object_params("nope", 3, {"densty_kg_m3": 1.0}, "my override")
+    with pytest.raises(InputError, match=r"^my override \(override of object_defaults.yaml\): object 3: friction: "
+                                         r"expected a list"):
+        object_params("nope", 3, {"friction": "high"}, "my override")
+    # CoACD's settings are checked against the installed CoACD's own keyword arguments.
+    with pytest.raises(InputError, match=r"^my override: coacd: unknown key treshold \(did you mean "
+                                         r"threshold\?\)"):
+        object_params("nope", 3, {"coacd": {"treshold": 0.05}}, "my override")
+
+
+def test_most_stable_resting_pose_from_the_mesh() -> None:
+    """No canonical pose: a long cylinder lies on its side, a plate flat, a box on its
+    largest face; a model already resting that way keeps its orientation."""
+    cyl = build_object_model(trimesh.creation.cylinder(radius=18, height=220, sections=40), 4, {})
+    C = cyl.canonical_pose
+    assert abs(C[2, :3] @ [0, 0, 1]) < 1e-6  # the axis lies horizontal
+    assert cyl.rest_height == pytest.approx(0.018, abs=1e-3)
+    plate = build_object_model(trimesh.creation.box([140, 64, 14]), 2, {})
+    np.testing.assert_allclose(plate.canonical_pose[:3, :3], np.eye(3), atol=1e-9)
+    box = build_object_model(trimesh.creation.box([50, 80, 120]), 3, {})
+    assert box.rest_height == pytest.approx(0.025, abs=1e-6)  # on its 80 x 120 face
+    given = build_object_model(trimesh.creation.box([50, 80, 120]), 3, {"canonical_rpy_deg": [0, 0, 0]})
+    assert given.rest_height == pytest.approx(0.060)
 
 
 def dented_box_mm(depth: float) -> trimesh.Trimesh:

@@ -95,7 +95,7 @@ def test_outcome_json_and_motion(runners) -> None:
 def test_bad_input_raises_input_error(dataset, runners) -> None:
     with pytest.raises(InputError, match="unknown gripper 'suction'"):
         TrialRunner(dataset, "suction")
-    with pytest.raises(InputError, match="object 1 has no reference grasp"):
+    with pytest.raises(InputError, match="object 1 is not an object of dataset"):
         runners["parallel"].run(1, T_GT, T_GT)
     with pytest.raises(InputError, match="T_est"):
         runners["parallel"].run(2, T_GT, np.ones((4, 4)))

@@ -28,6 +28,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("mujoco_grasp_sim.commands.simulate", "run every pose pair of a trials CSV (resumable)"),
     "validate-grasps": ("mujoco_grasp_sim.commands.validate_grasps",
                         "check every reference grasp succeeds at zero error and print its margins"),
+    "plan-grasps": ("mujoco_grasp_sim.commands.plan_grasps",
+                    "synthesise reference grasps from the meshes (objects without a hand-made one)"),
     "bench": ("grasp_eval.bench", "benchmarks: metrics, sim, live-burst, recorder, graph, paper-scale"),
 }
 

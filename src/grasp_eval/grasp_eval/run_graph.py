@@ -146,19 +146,22 @@ def run(args: argparse.Namespace) -> int:
             raise InputError("results file not found", source=r)
     if args.live:
         return run_live(args, grippers)[0]
-    from mujoco_grasp_sim.readiness import check_can_simulate
+    from mujoco_grasp_sim.readiness import check_can_simulate, grasp_kinds
     from grasp_eval_core.results import results_obj_ids
 
     # Before anything starts: every object the inputs name must be one the simulator can run.
-    check_can_simulate(args.dataset.resolve().name,
-                       set().union(*(results_obj_ids(r) for r in args.results)), grippers)
+    obj_ids = set().union(*(results_obj_ids(r) for r in args.results))
+    check_can_simulate(args.dataset.resolve().name, obj_ids, grippers,
+                       dataset_dir=args.dataset.resolve())  # plans missing grasps, once
+    kinds = grasp_kinds(args.dataset.resolve().name, obj_ids, grippers)  # for run.json
     bridge = {"dataset": str(args.dataset.resolve()),
               "results": [str(r.resolve()) for r in args.results],
               "min_visib": args.min_visib, "on_bad_row": args.on_bad_row,
               "ortho_tol": float(args.ortho_tol), "limit": args.limit}
     run_id, run_dir = run_dir_for(args, bridge, grippers)
     return run_graph(args, run_id, run_dir, grippers, bridge_params=bridge,
-                     dataset=args.dataset.resolve())
+                     dataset=args.dataset.resolve(),
+                     extra_info={"reference_grasps": {f"{o} {g}": k for (o, g), k in kinds.items()}})
 
 
 def run_live(args: argparse.Namespace, grippers: list[str], extra_procs: list[Proc] | None = None,
@@ -173,7 +176,8 @@ def run_live(args: argparse.Namespace, grippers: list[str], extra_procs: list[Pr
     from mujoco_grasp_sim.readiness import check_can_simulate
 
     wanted = parse_estimate_topics(args.estimate_topic, BopDataset(args.dataset))  # errors up front
-    check_can_simulate(args.dataset.resolve().name, [obj for _, obj in wanted], grippers)
+    check_can_simulate(args.dataset.resolve().name, [obj for _, obj in wanted], grippers,
+                       dataset_dir=args.dataset.resolve())
     bridge = {"dataset": str(args.dataset.resolve()), "estimate_topics": list(args.estimate_topic),
               "fps": float(args.fps), "estimator": args.estimator, "min_visib": float(args.min_visib),
               "frames": args.frames, "max_frames": int(args.max_frames),

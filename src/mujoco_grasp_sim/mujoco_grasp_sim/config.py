@@ -11,7 +11,10 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
+import functools
+import inspect
 import os
+import types
 import typing
 from pathlib import Path
 from typing import Any
@@ -115,6 +118,13 @@ def _convert(tp: Any, value: Any, key: str, where: Any) -> Any:
     if dataclasses.is_dataclass(tp):
         return value  # handled by the caller (nested section)
     origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):  # ``X | None``: null means "not given"
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        return None if value is None else _convert(args[0], value, key, where)
+    if tp is dict or origin is dict:  # a free-form mapping (e.g. CoACD's keyword arguments)
+        if not isinstance(value, dict):
+            raise InputError(f"{key}: expected a mapping, got {type(value).__name__}", source=where)
+        return copy.deepcopy(value)
     if origin is tuple:
         (item, _) = typing.get_args(tp)
         if not isinstance(value, (list, tuple)):
@@ -341,11 +351,56 @@ def gripper_params(gripper: str, override: dict[str, Any] | None = None,
                        override, override_source)
 
 
-# Keys an object entry (or ``defaults``) of objects/<dataset>.yaml and a reference grasp of
-# reference_grasps/<dataset>.yaml may have (these files are checked for keys, not typed).
-OBJECT_KEYS: tuple[str, ...] = ("name", "mass_kg", "density_kg_m3", "friction",
-                                "canonical_rpy_deg", "priority", "condim",
-                                "convex_hull_within_mm")
+@dataclasses.dataclass(frozen=True)
+class ObjectParams:
+    """Physical parameters of one object: object_defaults.yaml (the one source of every
+    default), then the dataset's objects/<dataset>.yaml ``defaults`` and the object's entry,
+    then any override. ``None`` means "from the mesh": mass from the density, name
+    obj_NNNNNN, canonical pose the mesh's most stable resting pose."""
+    name: str | None
+    mass_kg: float | None
+    density_kg_m3: float
+    friction: Vec
+    canonical_rpy_deg: Vec | None
+    priority: int
+    condim: int
+    convex_hull_within_mm: float
+    coacd: dict[str, Any]  # CoACD settings (part of the convex-parts cache key)
+
+
+OBJECT_DEFAULTS_FILE = PACKAGE_DIR / "object_defaults.yaml"
+# Keys an object entry (or ``defaults``) of objects/<dataset>.yaml may have; ``coacd`` is a
+# dataset-level section there (it replaces the default settings as a whole).
+OBJECT_KEYS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(ObjectParams)
+                                     if f.name != "coacd")
+
+
+def object_defaults() -> dict[str, Any]:
+    """object_defaults.yaml: every key of ObjectParams, each with its default."""
+    data = load_yaml(OBJECT_DEFAULTS_FILE)
+    build_typed(ObjectParams, data, OBJECT_DEFAULTS_FILE)  # complete and well-typed itself
+    check_keys(data["coacd"], coacd_keys(), "coacd", OBJECT_DEFAULTS_FILE)
+    return data
+
+
+def object_params_typed(merged: dict[str, Any], source: Path | str, what: str) -> ObjectParams:
+    """ObjectParams from a merged mapping; errors name ``source`` and ``what``."""
+    try:
+        return build_typed(ObjectParams, merged, source)
+    except InputError as exc:
+        raise InputError(f"{what}: {exc.problem}", source=exc.source or source) from None
+
+
+@functools.lru_cache(maxsize=1)
+def coacd_keys() -> tuple[str, ...]:
+    """The settings a ``coacd`` section may have: coacd.run_coacd's keyword arguments (asked
+    of the installed CoACD, so a misspelt setting is caught before any decomposition)."""
+    import coacd
+
+    return tuple(p for p in inspect.signature(coacd.run_coacd).parameters if p != "mesh")
+
+
+# Keys a reference grasp of reference_grasps/<dataset>.yaml may have (checked for keys).
 GRASP_KEYS: tuple[str, ...] = ("tcp_mm", "approach", "closing", "standoff_mm", "lift_mm",
                                "close", "tcp_offset_m")
 

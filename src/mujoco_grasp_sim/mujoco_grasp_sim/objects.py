@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import json
 import warnings
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -49,6 +50,7 @@ class ObjectModel:
     condim: int = 4
     visual_vertices: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     visual_faces: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=np.int64))
+    params: config.ObjectParams | None = None  # what it was built from
 
     @property
     def rest_height(self) -> float:
@@ -56,21 +58,62 @@ class ObjectModel:
         return float((self.canonical_pose @ np.append(self.com, 1.0))[2])
 
 
-def object_params(dataset: str, obj_id: int) -> dict[str, Any]:
-    """Merged parameters of one object from objects/<dataset>.yaml (defaults filled in)."""
-    path = config.dataset_file("objects", dataset)
-    data = config.load_yaml(path)
-    objects = data.get("objects") or {}
-    entry = objects.get(obj_id, objects.get(str(obj_id)))
-    if entry is None:
-        raise InputError(f"object {obj_id} has no physical parameters (known objects: "
-                         f"{', '.join(str(k) for k in objects)})", source=path)
-    config.check_keys(data.get("defaults") or {}, config.OBJECT_KEYS, "defaults", path)
-    config.check_keys(entry, config.OBJECT_KEYS, f"object {obj_id}", path)
-    params = config.deep_update(data.get("defaults") or {}, entry)
-    params["coacd"] = dict(data.get("coacd") or {})
-    params.setdefault("name", f"obj_{obj_id:06d}")
-    return params
+DEFAULT_PARAM_SET = "default"  # the parameter set of a dataset without objects/<name>.yaml
+
+
+def dataset_params_file(dataset: str) -> Path | None:
+    """objects/<dataset>.yaml, or None for a dataset without one (defaults only)."""
+    try:
+        return config.dataset_file("objects", dataset)
+    except InputError:
+        return None
+
+
+def has_object_entry(dataset: str, obj_id: int) -> bool:
+    """Does objects/<dataset>.yaml give this object's parameters (else: the defaults)?"""
+    path = dataset_params_file(dataset)
+    if path is None:
+        return False
+    objects = config.load_yaml(path).get("objects") or {}
+    return obj_id in objects or str(obj_id) in objects
+
+
+def object_params(dataset: str, obj_id: int, override: dict[str, Any] | None = None,
+                  override_source: str = "override") -> config.ObjectParams:
+    """Typed parameters of one object: object_defaults.yaml, then objects/<dataset>.yaml's
+    ``defaults`` and the object's entry (when the file and the entry exist), then
+    ``override``. An unknown key anywhere is an InputError naming its file and the key."""
+    params = config.object_defaults()
+    path = dataset_params_file(dataset)
+    source: Path | str = config.OBJECT_DEFAULTS_FILE
+    if path is not None:
+        data = config.load_yaml(path)
+        objects = data.get("objects") or {}
+        if not isinstance(objects, dict):
+            raise InputError("objects: expected a mapping of object ids", source=path)
+        entry = objects.get(obj_id, objects.get(str(obj_id)))
+        config.check_keys(data.get("defaults") or {}, config.OBJECT_KEYS, "defaults", path)
+        params = config.deep_update(params, data.get("defaults"))
+        if entry is not None:
+            config.check_keys(entry, config.OBJECT_KEYS, f"object {obj_id}", path)
+            params = config.deep_update(params, entry)
+        if data.get("coacd") is not None:  # replaces the defaults as a whole (cache key)
+            config.check_keys(data["coacd"], config.coacd_keys(), "coacd", path)
+            params["coacd"] = dict(data["coacd"])
+        source = path
+    if override:
+        # an override may also replace the CoACD settings (as a whole, like a dataset file)
+        config.check_keys(override, (*config.OBJECT_KEYS, "coacd"), f"object {obj_id}",
+                          override_source)
+        params = config.deep_update(params, {k: v for k, v in override.items() if k != "coacd"})
+        if override.get("coacd") is not None:
+            config.check_keys(override["coacd"], config.coacd_keys(), "coacd", override_source)
+            params["coacd"] = dict(override["coacd"])
+        source = f"{override_source} (override of {Path(source).name})"
+    typed = config.object_params_typed(params, source, f"object {obj_id}")
+    if typed.name is None:
+        typed = dataclasses.replace(typed, name=f"obj_{obj_id:06d}")
+    return typed
 
 
 def mesh_key(vertices: np.ndarray, faces: np.ndarray, coacd_params: dict[str, Any]) -> str:
@@ -144,17 +187,110 @@ def convex_parts(mesh: trimesh.Trimesh, coacd_params: dict[str, Any],
     return hulls
 
 
-def canonical_pose(vertices_m: np.ndarray, com_m: np.ndarray, rpy_deg: Any) -> np.ndarray:
-    """C: rotate the model by rpy, put its lowest point on z = 0 and its centroid over x=y=0."""
-    R = Rotation.from_euler("xyz", np.asarray(rpy_deg, dtype=float), degrees=True).as_matrix()
+def canonical_pose(vertices_m: np.ndarray, com_m: np.ndarray, rpy_deg: Any = None,
+                   R: np.ndarray | None = None) -> np.ndarray:
+    """C: rotate the model by rpy (or R), put its lowest point on z = 0 and its centroid
+    over x=y=0."""
+    if R is None:
+        R = Rotation.from_euler("xyz", np.asarray(rpy_deg, dtype=float), degrees=True).as_matrix()
     z_min = float((vertices_m @ R.T)[:, 2].min())
     c = R @ com_m
     return make_T(R, [-c[0], -c[1], -z_min])
 
 
-def build_object_model(mesh_mm: trimesh.Trimesh, obj_id: int, params: dict[str, Any],
+STABLE_POSE_DIRECTIONS = 3000  # drop directions sampled on the sphere (Fibonacci: fixed)
+
+
+def stable_rest_rotation(vertices: np.ndarray, com: np.ndarray) -> np.ndarray:
+    """Rotation (sim-from-model) of the mesh's most stable resting pose.
+
+    The pose it most probably comes to rest in when dropped, quasi-statically, the idea of
+    trimesh's ``compute_stable_poses`` (which needs networkx, not a dependency here): the
+    centroid's height over the table when the model's direction u points down is the hull's
+    support h(u) = max (v - c).u; from every one of a fixed set of drop directions the
+    object topples downhill on h until a local minimum, a resting face. Minima at the same
+    height (within 2% of the size: the facets of a cylinder's side, rolling between them)
+    form one pose; the pose whose basin holds the most directions wins, resting on the hull
+    facet nearest to its lowest direction. The rotation is the smallest one that turns that
+    facet down onto the table, so a model already standing on it keeps its orientation.
+    """
+    from scipy.spatial import ConvexHull, QhullError, cKDTree
+
+    v = np.asarray(vertices, dtype=float)
+    try:
+        hull = ConvexHull(v)
+    except (QhullError, ValueError):
+        raise InputError("the mesh has no stable resting pose (flat or degenerate hull)") from None
+    hv = v[hull.vertices] - com
+    k = np.arange(STABLE_POSE_DIRECTIONS) + 0.5
+    z = 1.0 - 2.0 * k / STABLE_POSE_DIRECTIONS
+    phi = np.pi * (1.0 + 5 ** 0.5) * k
+    u = np.column_stack([np.sqrt(1 - z ** 2) * np.cos(phi), np.sqrt(1 - z ** 2) * np.sin(phi), z])
+    h = (u @ hv.T).max(axis=1)
+    _, nbr = cKDTree(u).query(u, k=9)
+    down = nbr[np.arange(len(u)), np.argmin(h[nbr], axis=1)]  # steepest neighbour (or itself)
+    for _ in range(64):  # pointer jumping to the basin's minimum
+        nxt = down[down]
+        if np.array_equal(nxt, down):
+            break
+        down = nxt
+    minima, count = np.unique(down, return_counts=True)
+    tol = 0.02 * float(np.ptp(v, axis=0).max())
+    order = np.argsort(h[minima])
+    groups: list[list[int]] = []  # minima of (nearly) the same height: one pose
+    for i in order:
+        if groups and h[minima[i]] - h[minima[groups[-1][0]]] <= tol:
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    best = max(groups, key=lambda g: (int(count[g].sum()), -h[minima[g[0]]]))
+    u_rest = u[minima[min(best, key=lambda i: h[minima[i]])]]
+    facet = hull.equations[np.argmax(hull.equations[:, :3] @ u_rest), :3]
+    R, _ = Rotation.align_vectors([[0.0, 0.0, -1.0]], [facet])
+    return R.as_matrix()
+
+
+SETTLE_S = 2.0  # s on the table, hand absent, to settle a computed resting pose
+
+
+def settled_rotation(hulls: list[tuple[np.ndarray, np.ndarray]], mass: float, com: np.ndarray,
+                     inertia: np.ndarray, friction: Any, C: np.ndarray) -> np.ndarray:
+    """The object's rotation after SETTLE_S on the table from pose C (sim.yaml's physics)."""
+    import mujoco
+
+    from .scene import add_object, set_physics
+
+    obj = ObjectModel(obj_id=0, name="settle", hulls=hulls, mass=mass, com=com, inertia=inertia,
+                      friction=tuple(friction), canonical_pose=C)  # type: ignore[arg-type]
+    sim = config.sim_config()
+    spec = mujoco.MjSpec()
+    spec.compiler.degree = False
+    set_physics(spec, sim.physics)
+    spec.worldbody.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1.0, 1.0, 0.01],
+                            friction=list(sim.table.friction))
+    add_object(spec, obj)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_step(model, data, nstep=int(round(SETTLE_S / model.opt.timestep)))
+    return np.asarray(data.xmat[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "object")],
+                      dtype=float).reshape(3, 3)
+
+
+def rest_rpy_deg(C: np.ndarray) -> list[float]:
+    """C's rotation as objects YAML's canonical_rpy_deg (x, y, z extrinsic, degrees)."""
+    with warnings.catch_warnings():  # gimbal lock: any one of the equivalent triples will do
+        warnings.simplefilter("ignore", UserWarning)
+        rpy = Rotation.from_matrix(np.asarray(C)[:3, :3]).as_euler("xyz", degrees=True)
+    return [float(a) for a in rpy]
+
+
+def build_object_model(mesh_mm: trimesh.Trimesh, obj_id: int,
+                       params: config.ObjectParams | dict[str, Any] | None = None,
                        cache: Path | str | None = None) -> ObjectModel:
-    """ObjectModel from a BOP mesh in millimetres and the object's YAML parameters."""
+    """ObjectModel from a BOP mesh in millimetres and the object's parameters (an
+    ObjectParams, or a mapping of keys over object_defaults.yaml)."""
+    if not isinstance(params, config.ObjectParams):
+        params = object_params(DEFAULT_PARAM_SET, obj_id, params or None, "object parameters")
     verts_m, faces = np.asarray(mesh_mm.vertices, dtype=float) / 1000.0, np.asarray(mesh_mm.faces)
     # Mass properties need a closed surface. Merging near-duplicate vertices (trimesh's
     # processing) can open one: the LM-O hole punch's file is watertight as stored, merged it
@@ -171,10 +307,7 @@ def build_object_model(mesh_mm: trimesh.Trimesh, obj_id: int, params: dict[str, 
     volume = abs(float(solid.volume))
     if volume <= 0:
         raise InputError(f"object {obj_id}: mesh encloses no volume")
-    if "mass_kg" in params:
-        mass = float(params["mass_kg"])
-    else:
-        mass = float(params["density_kg_m3"]) * volume
+    mass = float(params.mass_kg) if params.mass_kg is not None else float(params.density_kg_m3) * volume
     if not mass > 0:
         raise InputError(f"object {obj_id}: mass must be positive (got {mass})")
     com = np.asarray(solid.center_mass, dtype=float)
@@ -184,13 +317,26 @@ def build_object_model(mesh_mm: trimesh.Trimesh, obj_id: int, params: dict[str, 
     mesh_in_mm = trimesh.Trimesh(np.asarray(mesh_mm.vertices, dtype=float),
                                  np.asarray(mesh_mm.faces), process=True)
     hulls = [(v / 1000.0, f) for v, f in convex_parts(
-        mesh_in_mm, params.get("coacd", {}), cache, float(params.get("convex_hull_within_mm", 0.0)))]
-    friction = tuple(float(x) for x in np.broadcast_to(
-        np.asarray(params.get("friction", [0.6, 0.005, 0.0001]), dtype=float), (3,)))
+        mesh_in_mm, dict(params.coacd), cache, float(params.convex_hull_within_mm))]
+    friction = tuple(float(x) for x in np.broadcast_to(np.asarray(params.friction, dtype=float), (3,)))
+    if params.canonical_rpy_deg is None:  # no canonical pose given: the most stable one
+        # of the collision parts (what touches the table in the sim; their hull differs from
+        # the mesh's by the decimation, and a pose stable for the mesh rocked the LM-O duck),
+        # lowered onto the table by them too
+        parts = np.vstack([v for v, _ in hulls])
+        try:
+            C = canonical_pose(parts, com, R=stable_rest_rotation(parts, com))
+        except InputError as exc:
+            raise InputError(f"object {obj_id}: {exc.problem}") from None
+        # then let it settle there in the simulator, as the LM-O canonical poses were
+        # measured: contact softness and the parts' shapes tilt it by a few degrees, and
+        # starting at the settled pose it stays still when the trial begins
+        C = canonical_pose(parts, com, R=settled_rotation(hulls, mass, com, inertia, friction, C))
+    else:
+        C = canonical_pose(np.asarray(mesh.vertices), com, params.canonical_rpy_deg)
     return ObjectModel(
-        obj_id=obj_id, name=str(params.get("name", obj_id)), hulls=hulls, mass=mass, com=com,
-        inertia=inertia, friction=friction,  # type: ignore[arg-type]
-        canonical_pose=canonical_pose(np.asarray(mesh.vertices), com,
-                                      params.get("canonical_rpy_deg", [0, 0, 0])),
-        priority=int(params.get("priority", 1)), condim=int(params.get("condim", 4)),
-        visual_vertices=np.asarray(mesh.vertices), visual_faces=np.asarray(mesh.faces))
+        obj_id=obj_id, name=str(params.name or f"obj_{obj_id:06d}"), hulls=hulls, mass=mass,
+        com=com, inertia=inertia, friction=friction,  # type: ignore[arg-type]
+        canonical_pose=C, priority=int(params.priority), condim=int(params.condim),
+        visual_vertices=np.asarray(mesh.vertices), visual_faces=np.asarray(mesh.faces),
+        params=params)

@@ -7,6 +7,7 @@ closing along y). C = S-from-O is the object's canonical resting pose in the sim
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -48,18 +49,48 @@ def hand_frame(approach: Any, closing: Any) -> np.ndarray:
     return np.column_stack([np.cross(y, z), y, z])
 
 
-def load_reference_grasps(dataset: str, tcp_offsets: dict[str, float]) -> dict[tuple[int, str], ReferenceGrasp]:
-    """All reference grasps of a dataset (reference_grasps/<dataset>.yaml).
+def grasp_from_entry(g: dict[str, Any], obj_id: int, gripper: str, tcp_offset: float) -> ReferenceGrasp:
+    """A ReferenceGrasp from one reference_grasps/*.yaml entry (keys checked by the caller);
+    KeyError/TypeError/ValueError on a bad entry."""
+    R = hand_frame(g["approach"], g["closing"])
+    tcp = np.asarray(g["tcp_mm"], dtype=float) / 1000.0
+    if tcp.shape != (3,) or not np.all(np.isfinite(tcp)):
+        raise ValueError("tcp_mm must be 3 finite numbers")
+    offset = float(g.get("tcp_offset_m", tcp_offset))
+    return ReferenceGrasp(
+        obj_id=int(obj_id), gripper=gripper, T_obj_hand=make_T(R, tcp - offset * R[:, 2]),
+        standoff=float(g["standoff_mm"]) / 1000.0,
+        close_ctrl=None if g.get("close") is None else float(g["close"]),
+        lift=float(g["lift_mm"]) / 1000.0)
+
+
+def load_reference_grasps(dataset: str, tcp_offsets: dict[str, float],
+                          path: Path | None = None) -> dict[tuple[int, str], ReferenceGrasp]:
+    """All hand-made reference grasps of a dataset (reference_grasps/<dataset>.yaml, or the
+    file ``path``, e.g. one written by plan-grasps); none for a dataset without a file.
 
     Each entry gives the grasp centre (between the fingers, mm, model frame), the approach
     direction and the closing axis (model frame); the hand base then sits ``tcp_offset``
     back along the approach from the grasp centre. An entry ``{infeasible: reason}`` says
     that the gripper cannot grasp the object at all (documented, no grasp keys).
     """
-    path = config.dataset_file("reference_grasps", dataset)
+    if path is None:
+        try:
+            path = config.dataset_file("reference_grasps", dataset)
+        except InputError:
+            return {}  # no hand-made grasps for this dataset
     data = config.load_yaml(path)
     out: dict[tuple[int, str], ReferenceGrasp] = {}
-    for key, per_gripper in (data.get("grasps") or {}).items():
+    grasps = data.get("grasps") or {}
+    if not isinstance(grasps, dict):
+        raise InputError("grasps: expected a mapping of object ids", source=path)
+    for key, per_gripper in grasps.items():
+        try:
+            obj_id = int(key)
+        except (TypeError, ValueError):
+            raise InputError(f"grasps: object id {key!r} is not an integer", source=path) from None
+        if per_gripper is not None and not isinstance(per_gripper, dict):
+            raise InputError(f"object {key}: expected a mapping of grippers", source=path)
         for gripper, g in (per_gripper or {}).items():
             if gripper not in config.GRIPPERS:
                 raise InputError(f"object {key}: unknown gripper {gripper!r}", source=path)
@@ -70,20 +101,13 @@ def load_reference_grasps(dataset: str, tcp_offsets: dict[str, float]) -> dict[t
                 if not isinstance(reason, str) or not reason.strip() or len(g) != 1:
                     raise InputError(f"object {key}, gripper {gripper}: 'infeasible' takes one "
                                      "non-empty reason and no grasp keys beside it", source=path)
-                out[(int(key), gripper)] = ReferenceGrasp(
-                    obj_id=int(key), gripper=gripper, T_obj_hand=np.eye(4), standoff=0.0,
+                out[(obj_id, gripper)] = ReferenceGrasp(
+                    obj_id=obj_id, gripper=gripper, T_obj_hand=np.eye(4), standoff=0.0,
                     close_ctrl=None, lift=0.0, infeasible=reason.strip())
                 continue
             config.check_keys(g, config.GRASP_KEYS, f"object {key}, gripper {gripper}", path)
             try:
-                R = hand_frame(g["approach"], g["closing"])
-                tcp = np.asarray(g["tcp_mm"], dtype=float) / 1000.0
-                offset = float(g.get("tcp_offset_m", tcp_offsets[gripper]))
-                out[(int(key), gripper)] = ReferenceGrasp(
-                    obj_id=int(key), gripper=gripper, T_obj_hand=make_T(R, tcp - offset * R[:, 2]),
-                    standoff=float(g["standoff_mm"]) / 1000.0,
-                    close_ctrl=None if g.get("close") is None else float(g["close"]),
-                    lift=float(g["lift_mm"]) / 1000.0)
+                out[(obj_id, gripper)] = grasp_from_entry(g, obj_id, gripper, tcp_offsets[gripper])
             except (KeyError, TypeError, ValueError) as exc:
                 raise InputError(f"object {key}, gripper {gripper}: bad reference grasp ({exc})",
                                  source=path) from None

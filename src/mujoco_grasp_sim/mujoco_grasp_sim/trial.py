@@ -41,7 +41,7 @@ from grasp_eval_core.se3 import make_T, rotation_angle
 
 from . import config as cfg
 from .config import GRIPPERS
-from .objects import ObjectModel, build_object_model, object_params
+from .objects import DEFAULT_PARAM_SET, ObjectModel, build_object_model, object_params
 from .plan import GraspPlan, ReferenceGrasp, load_reference_grasps, make_plan
 from .scene import Scene, build_scene
 
@@ -264,8 +264,11 @@ class TrialRunner:
     ``config["meshes"]`` maps obj_id to a trimesh in mm. Other ``config`` keys (all
     optional): ``dataset`` (parameter set name, default the dataset's name or "ycbv"),
     ``sim`` (overrides of sim.yaml), ``gripper`` (overrides of the gripper YAML),
-    ``objects`` ({obj_id: overrides of objects/<dataset>.yaml}), ``cache_dir``,
-    ``reference_grasps`` ({(obj_id, gripper): ReferenceGrasp} replacing the YAML ones).
+    ``objects`` ({obj_id: overrides of objects/<dataset>.yaml, ``coacd`` included}),
+    ``cache_dir``, ``reference_grasps`` ({(obj_id, gripper): ReferenceGrasp} replacing the
+    YAML ones), ``plan_missing_grasps`` (default True: an object without a hand-made grasp
+    gets a synthesised one, cached; False: an error), ``synthesis`` (a
+    grasp_synthesis.SynthesisSettings).
     """
 
     def __init__(self, dataset: Any | None, gripper: str, *, config: dict[str, Any] | None = None) -> None:
@@ -276,50 +279,160 @@ class TrialRunner:
         self.sim = cfg.sim_config(self.config.get("sim"), "TrialRunner config['sim']")
         gp = cfg.gripper_params(gripper, self.config.get("gripper"),
                                "TrialRunner config['gripper']")
+        self.gripper_config = gp
         self._refs = load_reference_grasps(self.params_name, {gripper: float(gp.tcp_offset_m)})
         self._refs.update(self.config.get("reference_grasps") or {})
+        # Objects without a hand-made grasp get a synthesised one (grasp_synthesis.py),
+        # unless config["plan_missing_grasps"] is False.
+        self.plan_missing = bool(self.config.get("plan_missing_grasps", True))
+        self._synthesised: dict[int, ReferenceGrasp] = {}
+        self._trying: dict[int, ReferenceGrasp] = {}  # a candidate under test (planning)
+        self.notices: dict[int, str] = {}
         self._scenes: dict[int, tuple[Scene, mujoco.MjData]] = {}
 
     # --- models ---------------------------------------------------------------------
     @property
     def reference_grasps(self) -> dict[tuple[int, str], ReferenceGrasp]:
-        """Every reference grasp this runner uses, by (obj_id, gripper) (a copy)."""
+        """Every hand-made (or given) reference grasp of this runner, by (obj_id, gripper)."""
         return dict(self._refs)
 
+    def has_hand_made_grasp(self, obj_id: int) -> bool:
+        return (int(obj_id), self.gripper) in self._refs
+
+    def grasp_source(self, obj_id: int) -> str:
+        """Which kind of reference grasp the trials of this object use."""
+        return "hand-made" if self.has_hand_made_grasp(obj_id) else "synthesised"
+
     def reference_grasp(self, obj_id: int) -> ReferenceGrasp:
-        ref = self._refs.get((int(obj_id), self.gripper))
-        if ref is None:
-            known = sorted(k for k, g in self._refs if g == self.gripper)
-            raise InputError(f"object {obj_id} has no reference grasp for the {self.gripper} "
-                             f"gripper in dataset {self.params_name!r} (objects with one: "
-                             f"{', '.join(map(str, known)) or 'none'})")
+        obj_id = int(obj_id)
+        if obj_id in self._trying:
+            return self._trying[obj_id]
+        ref = self._refs.get((obj_id, self.gripper))
+        if ref is not None:
+            return ref
+        if self.plan_missing:
+            if obj_id not in self._synthesised:
+                self._synthesised[obj_id] = self._load_synthesised(obj_id)
+            return self._synthesised[obj_id]
+        known = sorted(k for k, g in self._refs if g == self.gripper)
+        raise InputError(f"object {obj_id} has no reference grasp for the {self.gripper} "
+                         f"gripper in dataset {self.params_name!r} (objects with one: "
+                         f"{', '.join(map(str, known)) or 'none'}; planning missing grasps is off)")
+
+    def set_reference_grasp(self, ref: ReferenceGrasp) -> None:
+        """Use ``ref`` for its object until clear_reference_grasp (grasp planning)."""
+        self._trying[int(ref.obj_id)] = ref
+
+    def clear_reference_grasp(self, obj_id: int) -> None:
+        self._trying.pop(int(obj_id), None)
+
+    def synthesis_cache_path(self, obj_id: int) -> Any:
+        """Where the synthesised grasp of this object and gripper is cached (keyed by the
+        mesh content and everything the plan depends on)."""
+        from .grasp_synthesis import DEFAULT_SETTINGS, cache_key
+
+        settings = self.config.get("synthesis") or DEFAULT_SETTINGS
+        context = {"sim": asdict(self.sim), "gripper": asdict(self.gripper_config),
+                   "object": asdict(self.object_params(obj_id))}
+        key = cache_key(self.mesh(obj_id), self.gripper, context, settings)
+        return cfg.cache_dir(self.config.get("cache_dir")) / "grasps" / f"{key}.json"
+
+    def synthesise_grasp(self, obj_id: int, progress: Callable[[str], None] | None = None,
+                         use_cache: bool = True) -> Any:
+        """The SynthesisResult for this object (from the cache, or planned now and cached)."""
+        from .grasp_synthesis import DEFAULT_SETTINGS, load_cached, save_cached, synthesise
+
+        path = self.synthesis_cache_path(obj_id)
+        if use_cache:
+            cached = load_cached(path)
+            if cached is not None:
+                return cached
+        result = synthesise(self, int(obj_id), self.config.get("synthesis") or DEFAULT_SETTINGS,
+                            progress)
+        save_cached(path, result)
+        return result
+
+    def _load_synthesised(self, obj_id: int) -> ReferenceGrasp:
+        import sys
+
+        from .plan import grasp_from_entry
+
+        t0 = time.perf_counter()
+        cached = self.synthesis_cache_path(obj_id).is_file()
+        result = self.synthesise_grasp(obj_id)
+        how = "from the cache" if cached else f"planned in {time.perf_counter() - t0:.1f} s, cached"
+        if result.entry is None:
+            ref = ReferenceGrasp(obj_id=obj_id, gripper=self.gripper, T_obj_hand=np.eye(4),
+                                 standoff=0.0, close_ctrl=None, lift=0.0,
+                                 infeasible=str(result.infeasible))
+            what = f"none found ({result.infeasible}); its trials fail as infeasible_grasp"
+        else:
+            ref = grasp_from_entry(result.entry, obj_id, self.gripper,
+                                   float(self.gripper_config.tcp_offset_m))
+            rob = (result.chosen or {}).get("robustness")
+            what = "using a synthesised one" + ("" if rob is None else
+                                                f" (robustness {rob:.0%} of the probe)")
+        self.notices[obj_id] = (f"object {obj_id} ({self.params_name}) has no hand-made reference "
+                                f"grasp for the {self.gripper} gripper: {what} [{how}]")
+        print(f"grasp-eval: {self.notices[obj_id]}", file=sys.stderr, flush=True)
         return ref
 
-    def object_model(self, obj_id: int) -> ObjectModel:
-        params = object_params(self.params_name, int(obj_id))
-        override = (self.config.get("objects") or {}).get(int(obj_id))
-        if override is not None:
-            cfg.check_keys(override, cfg.OBJECT_KEYS, f"object {obj_id}",
-                           "TrialRunner config['objects']")
-        params = cfg.deep_update(params, override)
+    def mesh(self, obj_id: int) -> Any:
+        """The object's mesh (mm), from config["meshes"] or the dataset."""
         meshes = self.config.get("meshes") or {}
         if int(obj_id) in meshes:
-            mesh = meshes[int(obj_id)]
-        elif self.dataset is not None:
-            mesh = self.dataset.model_mesh(int(obj_id))
-        else:
-            raise InputError(f"object {obj_id}: no dataset and no mesh given")
-        return build_object_model(mesh, int(obj_id), params, self.config.get("cache_dir"))
+            return meshes[int(obj_id)]
+        if self.dataset is not None:
+            if int(obj_id) not in self.dataset.models_info:
+                raise InputError(f"object {obj_id} is not an object of dataset "
+                                 f"{self.dataset.name!r} (no model in models_info.json)")
+            return self.dataset.model_mesh(int(obj_id))
+        raise InputError(f"object {obj_id}: no dataset and no mesh given")
+
+    def object_params(self, obj_id: int) -> cfg.ObjectParams:
+        override = (self.config.get("objects") or {}).get(int(obj_id))
+        return object_params(self.params_name, int(obj_id), override,
+                             "TrialRunner config['objects']")
+
+    def object_model(self, obj_id: int) -> ObjectModel:
+        return build_object_model(self.mesh(obj_id), int(obj_id), self.object_params(obj_id),
+                                  self.config.get("cache_dir"))
 
     def scene(self, obj_id: int) -> tuple[Scene, mujoco.MjData]:
         """Compiled model and data for one object (built once, then cached)."""
         obj_id = int(obj_id)
         if obj_id not in self._scenes:
-            self.reference_grasp(obj_id)  # fail fast, before the expensive build
+            if not self.plan_missing:
+                self.reference_grasp(obj_id)  # fail fast, before the expensive build
             scene = build_scene(self.object_model(obj_id), self.gripper, self.sim,
                                 self.config.get("gripper"))
             self._scenes[obj_id] = (scene, mujoco.MjData(scene.model))
         return self._scenes[obj_id]
+
+    def open_hand_boxes(self, obj_id: int) -> Any:
+        """The open hand's collision boxes in the hand frame (as a trial starts), for the
+        geometric grasp filter."""
+        from .grasp_synthesis import HandBoxes
+
+        scene, data = self.scene(obj_id)
+        eye = np.eye(4)
+        self._reset(scene, data, GraspPlan(start=eye, pregrasp=eye, grasp=eye, lift=eye,
+                                           reference_grasp=eye))
+        m = scene.model
+        T_hand = make_T(data.xmat[scene.hand_body].reshape(3, 3), data.xpos[scene.hand_body])
+        inv = np.linalg.inv(T_hand)
+        centers, rots, halves, pad = [], [], [], []
+        pads = set(int(g) for g in scene.finger_geoms
+                   if "pad" in (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or ""))
+        for g in scene.hand_geoms:
+            T = inv @ make_T(data.geom_xmat[g].reshape(3, 3), data.geom_xpos[g])
+            aabb = m.geom_aabb[g]  # centre and half sizes in the geom frame (any geom type)
+            centers.append(T[:3, :3] @ aabb[:3] + T[:3, 3])
+            rots.append(T[:3, :3])
+            halves.append(aabb[3:])
+            pad.append(int(g) in pads)
+        return HandBoxes(np.array(centers), np.array(rots), np.array(halves),
+                         np.array(pad) if any(pad) else None, float(scene.gripper.tcp_offset))
 
     def geometry(self, obj_id: int) -> dict[str, list[dict[str, Any]]]:
         """Geoms per body (object, hand base, finger links) for visualisation."""
@@ -484,7 +597,8 @@ class TrialRunner:
 
 
 def param_set_name(name: str | None) -> str:
-    """Which parameter set (objects/ and reference_grasps/ YAML) a dataset name uses."""
+    """Which parameter set (objects/ and reference_grasps/ YAML) a dataset name uses;
+    ``default`` (no files: object_defaults.yaml and synthesised grasps) for any other."""
     if not name:
         return "ycbv"
     known = {p.stem for p in (cfg.PACKAGE_DIR / "objects").glob("*.yaml")}
@@ -493,7 +607,7 @@ def param_set_name(name: str | None) -> str:
     for k in sorted(known):  # e.g. a demo dataset "ycbv_demo" uses the ycbv parameters
         if k in str(name).lower():
             return k
-    raise InputError(f"no simulator parameters for dataset {name!r} (known: {', '.join(sorted(known))})")
+    return DEFAULT_PARAM_SET  # no parameter files: object_defaults.yaml, synthesised grasps
 
 
 def check_pose(T: Any, what: str) -> np.ndarray:

@@ -143,17 +143,12 @@ def _results(rows: list[Any], jobs: int, dataset_dir: str):  # type: ignore[no-u
 
 
 def _check_reference_grasps(rows: list[Any], dataset_dir: Path) -> None:
-    """Fail before any work if an (object, gripper) of the table has no reference grasp."""
+    """Before any work: every object of the table has a model; those without a hand-made
+    reference grasp get a synthesised one, planned here once (a notice line each) so the
+    worker processes find it in the cache."""
     from grasp_eval_core.bop import BopDataset
 
-    from ..config import gripper_params
-    from ..plan import load_reference_grasps
-    from ..trial import param_set_name
+    from ..readiness import check_can_simulate
 
-    name = param_set_name(BopDataset(dataset_dir, models_only=True).name)
-    grippers = sorted({r.gripper for r in rows})
-    refs = load_reference_grasps(name, {g: float(gripper_params(g).tcp_offset_m) for g in grippers})
-    missing = sorted({(r.obj_id, r.gripper) for r in rows} - set(refs))
-    if missing:
-        raise InputError("no reference grasp for " + ", ".join(f"object {o} ({g})" for o, g in missing)
-                         + f" in dataset {name!r}")
+    check_can_simulate(BopDataset(dataset_dir, models_only=True).name, {r.obj_id for r in rows},
+                       sorted({r.gripper for r in rows}), dataset_dir=dataset_dir)

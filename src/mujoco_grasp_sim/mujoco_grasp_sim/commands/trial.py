@@ -72,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
             render_error = getattr(hook, "error", None)
             hook.close()
     result = outcome.to_dict()
+    result["reference_grasp"] = runner.grasp_source(args.obj_id)  # hand-made or synthesised
     if not args.motion_hz:
         result.pop("motion")
     if args.render is not None:

@@ -7,6 +7,8 @@ Hand axes: z is the approach direction, y the finger closing axis, x = y cross z
 Each result is printed as soon as it is known, with how many are done and the time so far.
 Exit 1 if any reference grasp fails at zero error. A cell documented as infeasible (the
 gripper cannot grasp the object at all) is listed with its reason and does not count.
+``--grasps FILE.yaml`` checks the grasps of that file (same format, e.g. plan-grasps'
+output) instead of the package's hand-made ones.
 """
 from __future__ import annotations
 
@@ -35,16 +37,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--iterations", type=int, default=5, help="bisection steps per margin")
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--json", type=Path, help="also write the results as JSON")
+    parser.add_argument("--grasps", type=Path, metavar="FILE.yaml",
+                        help="check the grasps of this file (e.g. written by plan-grasps) "
+                             "instead of the package's reference_grasps/<dataset>.yaml")
 
 
-def _check(task: tuple[str, str, int, bool, float, float, int]) -> dict[str, Any]:
-    dataset_dir, gripper, obj_id, margins, max_off, max_ang, iters = task
+def _check(task: tuple[str, str, int, bool, float, float, int, str | None]) -> dict[str, Any]:
+    dataset_dir, gripper, obj_id, margins, max_off, max_ang, iters, grasps_file = task
     from grasp_eval_core.bop import BopDataset
 
+    from ..config import gripper_params
     from ..margins import grasp_margins
+    from ..plan import load_reference_grasps
     from ..trial import TrialRunner
 
-    runner = TrialRunner(BopDataset(Path(dataset_dir), models_only=True), gripper)
+    dataset = BopDataset(Path(dataset_dir), models_only=True)
+    config: dict[str, Any] = {}
+    if grasps_file:
+        config["reference_grasps"] = load_reference_grasps(
+            dataset.name, {gripper: float(gripper_params(gripper).tcp_offset_m)}, Path(grasps_file))
+    runner = TrialRunner(dataset, gripper, config=config)
     reason = runner.reference_grasp(obj_id).infeasible
     if reason:
         return {"obj_id": obj_id, "gripper": gripper, "success": False,
@@ -88,10 +100,12 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"--gripper: unknown gripper {g!r} (known: {', '.join(GRIPPERS)})")
     dataset = BopDataset(args.dataset, models_only=True)
     refs = load_reference_grasps(param_set_name(dataset.name),
-                                 {g: float(gripper_params(g).tcp_offset_m) for g in grippers})
+                                 {g: float(gripper_params(g).tcp_offset_m) for g in grippers},
+                                 args.grasps)
     objs = set(dataset.models_info)
     tasks = [(str(args.dataset), g, o, not args.no_margins, args.max_offset_mm / 1000.0,
-              np.radians(args.max_angle_deg), args.iterations)
+              np.radians(args.max_angle_deg), args.iterations,
+              None if args.grasps is None else str(args.grasps))
              for (o, g) in sorted(refs, key=lambda k: (k[1], k[0])) if o in objs]
     if not tasks:
         raise InputError(f"no reference grasps for the objects of {args.dataset}")

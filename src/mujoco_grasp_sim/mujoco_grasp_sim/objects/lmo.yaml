@@ -25,13 +25,14 @@
 #   simulator (2 s, hand far away) and taking its up-axis: starting there the object stays
 #   still during Stage 0 (< 0.1 deg) instead of rocking onto its decimated hull facets.
 #   They depend on the CoACD settings below; recompute them if those change.
+#   An object without canonical_rpy_deg rests in its mesh's most stable pose, and one
+#   missing from this file gets object_defaults.yaml's parameters over `defaults`.
 # Hole punch (12): its file is watertight as stored but not once two near-duplicate
 # vertices are merged; objects.py takes the mass properties from the mesh as stored.
 dataset: lmo
 defaults:
   friction: [0.6, 0.005, 0.0001]
   density_kg_m3: 400.0          # used only where no mass is given (none here)
-  canonical_rpy_deg: [0.0, 0.0, 0.0]
   priority: 1
   condim: 4
 coacd:                          # convex decomposition settings (part of the cache key)

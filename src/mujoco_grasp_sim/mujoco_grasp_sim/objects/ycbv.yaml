@@ -10,11 +10,13 @@
 # canonical_rpy_deg: rotation (x, y, z extrinsic, degrees) from the model frame to the sim
 # world for the object's canonical resting pose; the object is then lowered onto the table
 # (its lowest vertex at z = 0) and centred at x = y = 0.
+# Every object lists its own canonical_rpy_deg: an object without one (e.g. any other
+# YCB-V object) rests in its mesh's most stable pose, and one missing from this file gets
+# object_defaults.yaml's parameters over this file's `defaults`.
 dataset: ycbv
 defaults:
   friction: [0.6, 0.005, 0.0001]
   density_kg_m3: 400.0          # used only where no mass is given
-  canonical_rpy_deg: [0.0, 0.0, 0.0]
   priority: 1
   condim: 4
   # A scanned mesh whose convex hull is nowhere farther than this from its surface is
@@ -35,18 +37,22 @@ objects:
     name: 003_cracker_box       # 71.7 x 164 x 213.5 mm; stands on its 71.7 x 164 face
     mass_kg: 0.411
     friction: [0.5, 0.005, 0.0001]   # printed cardboard
+    canonical_rpy_deg: [0.0, 0.0, 0.0]
   3:
     name: 004_sugar_box         # 49.5 x 94 x 176 mm; stands upright
     mass_kg: 0.514
     friction: [0.5, 0.005, 0.0001]
+    canonical_rpy_deg: [0.0, 0.0, 0.0]
   4:
     name: 005_tomato_soup_can   # d 68 x 102 mm steel can with paper label; stands upright
     mass_kg: 0.349
     friction: [0.5, 0.005, 0.0001]
+    canonical_rpy_deg: [0.0, 0.0, 0.0]
   5:
     name: 006_mustard_bottle    # 97 x 67 x 191 mm HDPE bottle; stands upright
     mass_kg: 0.603
     friction: [0.6, 0.005, 0.0001]
+    canonical_rpy_deg: [0.0, 0.0, 0.0]
   8:
     name: 009_gelatin_box       # 89 x 101 x 30 mm; stands on its 89 x 30 edge (model y up)
     mass_kg: 0.097
@@ -56,7 +62,9 @@ objects:
     name: 010_potted_meat_can   # 102 x 60 x 84 mm; stands upright
     mass_kg: 0.370
     friction: [0.5, 0.005, 0.0001]
+    canonical_rpy_deg: [0.0, 0.0, 0.0]
   12:
     name: 021_bleach_cleanser   # 102 x 68 x 251 mm HDPE bottle; stands upright
     mass_kg: 1.131
     friction: [0.6, 0.005, 0.0001]
+    canonical_rpy_deg: [0.0, 0.0, 0.0]

@@ -11,6 +11,8 @@
 #   lift_mm:     Stage III lift along the sim world's +z
 #   infeasible:  instead of a grasp, why this gripper cannot grasp the object at all
 # The hand base (flange) sits tcp_offset (gripper YAML) back along the approach from tcp.
+# An (object, gripper) without an entry here gets a grasp synthesised from the mesh
+# (grasp_synthesis.py; `grasp-eval plan-grasps` shows and writes them in this format).
 # Designed from the meshes' geometry alone (sections, convex parts) and checked in this
 # simulator at zero error with margins (`grasp-eval validate-grasps --dataset <lmo>`), for
 # the largest margins the geometry allows; not fitted to any published outcome.

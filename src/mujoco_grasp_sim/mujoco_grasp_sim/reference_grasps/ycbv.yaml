@@ -8,6 +8,8 @@
 #   close:       Stage II actuator command (omitted: the gripper's full-close command)
 #   lift_mm:     Stage III lift along the sim world's +z
 # The hand base (flange) sits tcp_offset (gripper YAML) back along the approach from tcp.
+# An (object, gripper) without an entry here gets a grasp synthesised from the mesh
+# (grasp_synthesis.py; `grasp-eval plan-grasps` shows and writes them in this format).
 # Underactuated hand: the palm stops ~10 mm short of the object (15 mm for the short potted
 # meat can, whose fingertips would otherwise reach the table).
 # Franka Hand: 80 mm stroke, so the box grasps close across the thin side (cracker box:
