@@ -143,3 +143,12 @@ def test_a_models_only_folder_is_enough_to_simulate(dataset, tmp_path) -> None:
         models.gt(48, 1)
     runner = TrialRunner(models, "parallel", config={"cache_dir": tmp_path / "cache"})
     assert runner.run(3, T_GT, T_GT).success
+
+
+def test_hand_made_grasps_can_be_left_out_so_every_grasp_is_synthesised() -> None:
+    from mujoco_grasp_sim.trial import TrialRunner
+
+    with_them = TrialRunner(None, "parallel", config={"dataset": "ycbv"})
+    without = TrialRunner(None, "parallel", config={"dataset": "ycbv", "hand_made_grasps": False})
+    assert with_them.grasp_source(2) == "hand-made" and (2, "parallel") in with_them.reference_grasps
+    assert without.grasp_source(2) == "synthesised" and without.reference_grasps == {}

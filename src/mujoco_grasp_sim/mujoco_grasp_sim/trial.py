@@ -266,8 +266,10 @@ class TrialRunner:
     ``sim`` (overrides of sim.yaml), ``gripper`` (overrides of the gripper YAML),
     ``objects`` ({obj_id: overrides of objects/<dataset>.yaml, ``coacd`` included}),
     ``cache_dir``, ``reference_grasps`` ({(obj_id, gripper): ReferenceGrasp} replacing the
-    YAML ones), ``plan_missing_grasps`` (default True: an object without a hand-made grasp
-    gets a synthesised one, cached; False: an error), ``synthesis`` (a
+    YAML ones), ``hand_made_grasps`` (default True; False: reference_grasps/<dataset>.yaml
+    is not read, so every grasp is synthesised, e.g. to compare the planner with the
+    hand-made grasps), ``plan_missing_grasps`` (default True: an object without a hand-made
+    grasp gets a synthesised one, cached; False: an error), ``synthesis`` (a
     grasp_synthesis.SynthesisSettings).
     """
 
@@ -280,7 +282,8 @@ class TrialRunner:
         gp = cfg.gripper_params(gripper, self.config.get("gripper"),
                                "TrialRunner config['gripper']")
         self.gripper_config = gp
-        self._refs = load_reference_grasps(self.params_name, {gripper: float(gp.tcp_offset_m)})
+        self._refs = (load_reference_grasps(self.params_name, {gripper: float(gp.tcp_offset_m)})
+                      if self.config.get("hand_made_grasps", True) else {})
         self._refs.update(self.config.get("reference_grasps") or {})
         # Objects without a hand-made grasp get a synthesised one (grasp_synthesis.py),
         # unless config["plan_missing_grasps"] is False.
