@@ -30,6 +30,9 @@ def test_demo_end_to_end_and_dataset_reused(tmp_path: Path) -> None:
     for name in ("summary.csv", "tables.md", "tables.tex", "failure_curves_by_gripper.png"):
         assert (tmp_path / "out" / "report" / name).exists()
     assert (tmp_path / "bags" / "d1" / "metadata.yaml").exists()
+    # The report says which kind of reference grasp each cell used (the study's: hand-made).
+    tables = (tmp_path / "out" / "report" / "tables.md").read_text()
+    assert "## Reference grasps" in tables and "| ycbv | 5 | parallel | hand-made |" in tables
 
     second = subprocess.run(cmd + ["--bag", "d2"],
                             capture_output=True, text=True, timeout=400)

@@ -49,6 +49,19 @@ def test_write_report_writes_every_artefact(tmp_path):
         assert len(list(csv.DictReader(f))) == 2 * 2 * 3  # estimators x grippers x objects
 
 
+def test_report_names_each_cells_reference_grasp_kind(tmp_path):
+    rows = make_rows(n=3)
+    kinds = {"5 parallel": "hand-made", "5 underactuated": "synthesised", "99 parallel": "synthesised"}
+    tables = write_report(rows, tmp_path / "rep", plots=False,
+                          reference_grasps=kinds)["tables_md"].read_text()
+    section = tables[tables.index("## Reference grasps"):]
+    assert "| ycbv | 5 | parallel | hand-made |" in section
+    assert "| ycbv | 5 | underactuated | synthesised |" in section
+    assert "99" not in section and "| 12 |" not in section  # only cells of the rows it names
+    plain = write_report(rows, tmp_path / "plain", plots=False)["tables_md"].read_text()
+    assert "Reference grasps" not in plain
+
+
 def test_markdown_tables_follow_the_paper_layout():
     rows = make_rows()
     rows = [r for r in rows if not (r.obj_id == 12 and r.gripper == "underactuated")]

@@ -146,22 +146,20 @@ def run(args: argparse.Namespace) -> int:
             raise InputError("results file not found", source=r)
     if args.live:
         return run_live(args, grippers)[0]
-    from mujoco_grasp_sim.readiness import check_can_simulate, grasp_kinds
+    from mujoco_grasp_sim.readiness import check_can_simulate
     from grasp_eval_core.results import results_obj_ids
 
     # Before anything starts: every object the inputs name must be one the simulator can run.
     obj_ids = set().union(*(results_obj_ids(r) for r in args.results))
     check_can_simulate(args.dataset.resolve().name, obj_ids, grippers,
                        dataset_dir=args.dataset.resolve())  # plans missing grasps, once
-    kinds = grasp_kinds(args.dataset.resolve().name, obj_ids, grippers)  # for run.json
     bridge = {"dataset": str(args.dataset.resolve()),
               "results": [str(r.resolve()) for r in args.results],
               "min_visib": args.min_visib, "on_bad_row": args.on_bad_row,
               "ortho_tol": float(args.ortho_tol), "limit": args.limit}
     run_id, run_dir = run_dir_for(args, bridge, grippers)
     return run_graph(args, run_id, run_dir, grippers, bridge_params=bridge,
-                     dataset=args.dataset.resolve(),
-                     extra_info={"reference_grasps": {f"{o} {g}": k for (o, g), k in kinds.items()}})
+                     dataset=args.dataset.resolve())
 
 
 def run_live(args: argparse.Namespace, grippers: list[str], extra_procs: list[Proc] | None = None,
@@ -206,9 +204,11 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
         raise InputError("needs at least one simulator worker (--workers N, or --remote-workers N)",
                          source="--workers")
     trials_csv, report_dir = run_dir / "trials.csv", run_dir / "report"
+    grasps = _reference_grasp_kinds(dataset, grippers)
     info = {"run_id": run_id, "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "command": sys.argv, "seed": args.seed, "grippers": grippers, "workers": args.workers,
-            "dataset": str(dataset), "bridge": bridge_params, **(extra_info or {})}
+            "dataset": str(dataset), "bridge": bridge_params, "reference_grasps": grasps,
+            **(extra_info or {})}
     if resumed:
         previous = json.loads((run_dir / "run.json").read_text())
         if previous.get("bridge") != bridge_params or previous.get("grippers") != grippers:
@@ -232,7 +232,8 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
                    ros_args=False, restart="signal"))
     graph.add(Proc("grasp_eval_metrics", "metrics_node.node",
                    {"run_id": run_id, "dataset": str(dataset), "trials_csv": str(trials_csv),
-                    "report_dir": str(report_dir), "min_output_subscribers": 1}, restart=True))
+                    "report_dir": str(report_dir), "min_output_subscribers": 1,
+                    "reference_grasps": json.dumps(grasps)}, restart=True))
     workers = [f"grasp_eval_sim_worker_{i}" for i in range(args.workers)]
     for w in workers:
         graph.add(Proc(w, "mujoco_grasp_sim.node",
@@ -273,7 +274,7 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
             print(f"Foxglove: open ws://{args.foxglove_host}:{args.foxglove_port} "
                   "(Open connection > Foxglove WebSocket)", file=sys.stderr)
         graph.start("grasp_eval_bridge")
-        code = _wait(graph, monitor, workers, stop_requested, trials_csv, report_dir)
+        code = _wait(graph, monitor, workers, stop_requested, trials_csv, report_dir, grasps)
     finally:
         graph.stop(["grasp_eval_bridge"])
         graph.stop(workers + extras + ["grasp_eval_foxglove"])
@@ -290,8 +291,18 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
     return _finish(code, run_dir, report_dir, trials_csv, monitor.trials_errored, elapsed, resumed)
 
 
+def _reference_grasp_kinds(dataset: Path, grippers: list[str]) -> dict[str, str]:
+    """{"OBJ GRIPPER": "hand-made" | "synthesised"} for every object of the dataset (run.json,
+    and the report's table of them)."""
+    from grasp_eval_core.bop import BopDataset
+    from mujoco_grasp_sim.readiness import grasp_kinds
+
+    ds = BopDataset(dataset, models_only=True)
+    return {f"{o} {g}": k for (o, g), k in grasp_kinds(ds.name, ds.models_info, grippers).items()}
+
+
 def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: list[int],
-          trials_csv: Path, report_dir: Path) -> int:
+          trials_csv: Path, report_dir: Path, reference_grasps: dict[str, str]) -> int:
     bridge, metrics = graph.procs["grasp_eval_bridge"], graph.procs["grasp_eval_metrics"]
     recorder = graph.procs["grasp_eval_recorder"]
     bridge_done_at: float | None = None
@@ -332,7 +343,7 @@ def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: 
                 from metrics_node.commands.report import write_report
                 from grasp_eval_core.trials import read_trials
 
-                write_report(read_trials(trials_csv), report_dir)
+                write_report(read_trials(trials_csv), report_dir, reference_grasps=reference_grasps)
                 print("\ngrasp-eval: the metrics node was restarted after the end of the run; "
                       f"report written from {trials_csv}", file=sys.stderr)
                 return 0

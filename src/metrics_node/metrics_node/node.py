@@ -13,6 +13,7 @@ Run: python -m metrics_node.node --ros-args -p dataset:=DIR -p trials_csv:=FILE 
 """
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
@@ -69,6 +70,9 @@ class MetricsNode(Node):
         self.trials_csv = Path(p("trials_csv", "trials.csv").value)
         self.report_dir = p("report_dir", "").value
         self.exit_when_done = bool(p("exit_when_done", True).value)
+        # {"OBJ GRIPPER": "hand-made" | "synthesised"} (JSON, as run.json has it): the report
+        # says which kind of reference grasp each cell used.
+        self.reference_grasps = json.loads(p("reference_grasps", "{}").value or "{}")
         self.engine = MetricsEngine(BopDataset(dataset_dir) if dataset_dir else None)
 
         # Everything already in the table (a resumed run) counts; nothing is written twice.
@@ -200,7 +204,8 @@ class MetricsNode(Node):
         elif self.report_dir:
             from .commands.report import write_report
 
-            paths = write_report(list(self.rows.values()), Path(self.report_dir))
+            paths = write_report(list(self.rows.values()), Path(self.report_dir),
+                                 reference_grasps=self.reference_grasps)
             self.get_logger().info(f"report written to {self.report_dir} ({len(paths)} files)")
         self._dirty = True
         self._publish_summary()

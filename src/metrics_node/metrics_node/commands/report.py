@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -22,9 +22,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
 
 
-def write_report(rows: Sequence[Any], out_dir: Path | str, plots: bool = True) -> dict[str, Path]:
+def write_report(rows: Sequence[Any], out_dir: Path | str, plots: bool = True,
+                 reference_grasps: Mapping[str, str] | None = None) -> dict[str, Path]:
     """Write summary.csv, tables.md, tables.tex and (unless ``plots`` is False) the PNGs.
 
+    ``reference_grasps`` ({"OBJ GRIPPER": "hand-made" | "synthesised"}, as in run.json)
+    adds to tables.md which kind of reference grasp each reported (object, gripper) used.
     Returns name -> path, names ``summary``, ``tables_md``, ``tables_tex`` and one per plot.
     """
     from metrics_node.aggregate import summarize, write_summary_csv
@@ -37,7 +40,8 @@ def write_report(rows: Sequence[Any], out_dir: Path | str, plots: bool = True) -
     summary = summarize(rows)
     paths = {"summary": write_summary_csv(out / "summary.csv", summary)}
     paths["tables_md"] = out / "tables.md"
-    paths["tables_md"].write_text(markdown_tables(summary))
+    paths["tables_md"].write_text(markdown_tables(summary)
+                                  + markdown_reference_grasps(rows, reference_grasps or {}))
     paths["tables_tex"] = out / "tables.tex"
     paths["tables_tex"].write_text(latex_tables(summary))
     if plots:
@@ -45,6 +49,20 @@ def write_report(rows: Sequence[Any], out_dir: Path | str, plots: bool = True) -
 
         paths.update(write_plots(rows, out))
     return paths
+
+
+def markdown_reference_grasps(rows: Sequence[Any], kinds: Mapping[str, str]) -> str:
+    """A table of the reference grasp kind of every (object, gripper) in ``rows`` that
+    ``kinds`` names ("" when it names none): a synthesised grasp's success rate is that
+    grasp's, not a hand-made one's."""
+    cells = sorted({(r.dataset, r.obj_id, r.gripper) for r in rows
+                    if f"{r.obj_id} {r.gripper}" in kinds})
+    if not cells:
+        return ""
+    lines = ["", "## Reference grasps", "", "| dataset | object | gripper | reference grasp |",
+             "| --- | --- | --- | --- |"]
+    lines += [f"| {d} | {o} | {g} | {kinds[f'{o} {g}']} |" for d, o, g in cells]
+    return "\n".join(lines) + "\n"
 
 
 def run(args: argparse.Namespace) -> int:
