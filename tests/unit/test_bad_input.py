@@ -748,3 +748,15 @@ def test_config_unknown_key_in_grasp_entry(tmp_path, monkeypatch):
         plan.load_reference_grasps("toy", {"parallel": 0.1})
     assert str(exc.value) == (f"{path}: object 10, gripper parallel: unknown key lift_m "
                               "(did you mean lift_mm?)")
+
+
+def test_config_missing_key_in_grasp_entry(tmp_path, monkeypatch):
+    from mujoco_grasp_sim import config, plan
+
+    path = tmp_path / "toy.yaml"
+    monkeypatch.setattr(config, "dataset_file", lambda kind, dataset: path)
+    path.write_text("grasps:\n  10:\n    parallel: {tcp_mm: [0, 0, 10], approach: [0, 0, -1], "
+                    "closing: [1, 0, 0], lift_mm: 100}\n")
+    with pytest.raises(InputError) as exc:
+        plan.load_reference_grasps("toy", {"parallel": 0.1})
+    assert str(exc.value) == f"{path}: object 10, gripper parallel: missing key standoff_mm"

@@ -106,6 +106,10 @@ def load_reference_grasps(dataset: str, tcp_offsets: dict[str, float],
                     close_ctrl=None, lift=0.0, infeasible=reason.strip())
                 continue
             config.check_keys(g, config.GRASP_KEYS, f"object {key}, gripper {gripper}", path)
+            missing = [k for k in config.GRASP_REQUIRED_KEYS if k not in g]
+            if missing:
+                raise InputError(f"object {key}, gripper {gripper}: missing key "
+                                 f"{', '.join(missing)}", source=path)
             try:
                 out[(obj_id, gripper)] = grasp_from_entry(g, obj_id, gripper, tcp_offsets[gripper])
             except (KeyError, TypeError, ValueError) as exc:
