@@ -63,8 +63,12 @@ def throughput(runner: Any, cases: list[tuple[int, np.ndarray]]) -> tuple[dict[s
     outs = [runner.run(o, np.eye(4), E) for o, E in cases]
     wall = time.perf_counter() - t0
     step = sum(out.step_wall_s for out in outs)
+    sim_s = sum(out.sim_time_s for out in outs)
     return {"n": len(cases), "wall_s": wall, "trials_per_s_per_core": len(cases) / wall,
             "overhead": sum(out.wall_time_s for out in outs) / step - 1.0,
+            # Wall time per simulated second: the cost of the physics itself, whatever the
+            # outcomes (a failed trial ends early, a held grasp runs its hold).
+            "wall_per_sim_s": wall / sim_s if sim_s else float("nan"),
             "success_rate": float(np.mean([out.success for out in outs]))}, outs
 
 
@@ -83,7 +87,13 @@ def side_by_side(name: str, on_dataset: dict[str, float], proxies: Any, gripper:
           f"{p['trials_per_s_per_core']:.2f} trials/s/core (overhead {100 * p['overhead']:.1f}%, "
           f"success {p['success_rate']:.2f}) | proxies / meshes {ratio:.2f}x "
           f"({n} perturbed trials each)", flush=True)
-    return {"dataset": d, "proxies": p, "proxies_over_dataset_speed": ratio}
+    per_sim = d["wall_per_sim_s"] / p["wall_per_sim_s"]
+    print(f"{'':13s} per simulated second: meshes {1000 * d['wall_per_sim_s']:.1f} ms, proxies "
+          f"{1000 * p['wall_per_sim_s']:.1f} ms of wall time: meshes / proxies {per_sim:.2f}x "
+          "(the trials/s ratio also carries the outcome mix: a success runs its whole hold)",
+          flush=True)
+    return {"dataset": d, "proxies": p, "proxies_over_dataset_speed": ratio,
+            "dataset_over_proxies_wall_per_sim_s": per_sim}
 
 
 def bare_step_time(runner: Any, obj_id: int, n_steps: int) -> float:
