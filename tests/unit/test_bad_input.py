@@ -737,26 +737,18 @@ def test_config_unknown_key_in_object_override(dataset):
                               "(did you mean friction?)")
 
 
-def test_config_unknown_key_in_grasp_entry(tmp_path, monkeypatch):
+@pytest.mark.parametrize("entry, problem", [
+    ("tcp_mm: [0, 0, 10], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, "
+     "lift_mm: 100, lift_m: 0.1", "unknown key lift_m (did you mean lift_mm?)"),
+    ("tcp_mm: [0, 0, 10], approach: [0, 0, -1], closing: [1, 0, 0], lift_mm: 100",
+     "missing key standoff_mm"),
+])
+def test_config_unknown_or_missing_key_in_grasp_entry(tmp_path, monkeypatch, entry, problem):
     from mujoco_grasp_sim import config, plan
 
     path = tmp_path / "toy.yaml"
     monkeypatch.setattr(config, "dataset_file", lambda kind, dataset: path)
-    path.write_text("grasps:\n  10:\n    parallel: {tcp_mm: [0, 0, 10], approach: [0, 0, -1], "
-                    "closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100, lift_m: 0.1}\n")
+    path.write_text(f"grasps:\n  10:\n    parallel: {{{entry}}}\n")
     with pytest.raises(InputError) as exc:
         plan.load_reference_grasps("toy", {"parallel": 0.1})
-    assert str(exc.value) == (f"{path}: object 10, gripper parallel: unknown key lift_m "
-                              "(did you mean lift_mm?)")
-
-
-def test_config_missing_key_in_grasp_entry(tmp_path, monkeypatch):
-    from mujoco_grasp_sim import config, plan
-
-    path = tmp_path / "toy.yaml"
-    monkeypatch.setattr(config, "dataset_file", lambda kind, dataset: path)
-    path.write_text("grasps:\n  10:\n    parallel: {tcp_mm: [0, 0, 10], approach: [0, 0, -1], "
-                    "closing: [1, 0, 0], lift_mm: 100}\n")
-    with pytest.raises(InputError) as exc:
-        plan.load_reference_grasps("toy", {"parallel": 0.1})
-    assert str(exc.value) == f"{path}: object 10, gripper parallel: missing key standoff_mm"
+    assert str(exc.value) == f"{path}: object 10, gripper parallel: {problem}"
