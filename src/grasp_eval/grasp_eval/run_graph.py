@@ -233,6 +233,7 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
     graph.add(Proc("grasp_eval_metrics", "metrics_node.node",
                    {"run_id": run_id, "dataset": str(dataset), "trials_csv": str(trials_csv),
                     "report_dir": str(report_dir), "min_output_subscribers": 1,
+                    "min_summary_subscribers": 2,  # the recorder and this script's Monitor
                     "reference_grasps": json.dumps(grasps)}, restart=True))
     workers = [f"grasp_eval_sim_worker_{i}" for i in range(args.workers)]
     for w in workers:

@@ -102,6 +102,8 @@ class MetricsNode(Node):
         # Inputs only once the outputs reach the recorder: the bridge waits for this node's
         # subscription, so nothing flows before every output is matched.
         min_out = int(self.declare_parameter("min_output_subscribers", 0).value)
+        # Subscribers of the summary to wait for before exiting (see main's finish).
+        self.min_summary_subscribers = int(self.declare_parameter("min_summary_subscribers", 0).value)
         deadline = time.monotonic() + 30.0
         while (self.pub_metrics.get_subscription_count() < min_out and time.monotonic() < deadline):
             time.sleep(0.02)
@@ -253,6 +255,13 @@ def main(argv: list[str] | None = None) -> int:
         node.writer.close()
 
     def finish(node: MetricsNode) -> None:
+        # The final summary is latched: a known subscriber (the run script's monitor, the
+        # recorder) that has not matched yet on a busy machine gets it once it matches, but
+        # only while this node lives. So wait for them (bounded), then for their acks.
+        deadline = time.monotonic() + 15.0
+        while (node.pub_summary.get_subscription_count() < node.min_summary_subscribers
+               and time.monotonic() < deadline):
+            time.sleep(0.05)
         node.pub_summary.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
         close(node)
 
