@@ -28,6 +28,7 @@ pick it up again open-loop); ``sim_time_s`` says how far it ran.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from collections import deque
 from dataclasses import asdict, dataclass, field
 from typing import Any, Callable
@@ -341,11 +342,12 @@ class TrialRunner:
         return cfg.cache_dir(self.config.get("cache_dir")) / "grasps" / f"{key}.json"
 
     def synthesise_grasp(self, obj_id: int, progress: Callable[[str], None] | None = None,
-                         use_cache: bool = True) -> Any:
-        """The SynthesisResult for this object (from the cache, or planned now and cached)."""
+                         use_cache: bool = True, path: Path | None = None) -> Any:
+        """The SynthesisResult for this object (from the cache, or planned now and cached);
+        ``path``: its synthesis_cache_path, when the caller has it already."""
         from .grasp_synthesis import DEFAULT_SETTINGS, load_cached, save_cached, synthesise
 
-        path = self.synthesis_cache_path(obj_id)
+        path = path or self.synthesis_cache_path(obj_id)
         if use_cache:
             cached = load_cached(path)
             if cached is not None:
@@ -361,8 +363,9 @@ class TrialRunner:
         from .plan import grasp_from_entry
 
         t0 = time.perf_counter()
-        cached = self.synthesis_cache_path(obj_id).is_file()
-        result = self.synthesise_grasp(obj_id)
+        path = self.synthesis_cache_path(obj_id)  # hashes the mesh: once
+        cached = path.is_file()
+        result = self.synthesise_grasp(obj_id, path=path)
         how = "from the cache" if cached else f"planned in {time.perf_counter() - t0:.1f} s, cached"
         if result.entry is None:
             ref = ReferenceGrasp(obj_id=obj_id, gripper=self.gripper, T_obj_hand=np.eye(4),

@@ -72,11 +72,12 @@ def run(args: argparse.Namespace) -> int:
     for k, (obj, g) in enumerate(todo, 1):
         runner = runners[g]
         prefix = f"  [{k}/{len(todo)}] object {obj} {g}"
-        cached = not fresh and runner.synthesis_cache_path(obj).is_file()
+        path = runner.synthesis_cache_path(obj)
+        cached = not fresh and path.is_file()
         t0 = time.monotonic()
         res = runner.synthesise_grasp(
             obj, progress=lambda msg, p=prefix: print(f"{p}: {msg}", file=sys.stderr, flush=True),
-            use_cache=not fresh)
+            use_cache=not fresh, path=path)
         dt = time.monotonic() - t0
         results.append((res, cached))
         outcome = "no grasp" if res.entry is None else (
