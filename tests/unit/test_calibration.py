@@ -139,3 +139,23 @@ def test_a_placement_moves_the_hand_in_its_own_frame_and_leaves_infeasible_cells
     assert moved[(10, "parallel")] is none
     sideways = calibration._moved_grasps({(5, "parallel"): side}, calibration.PLACEMENTS["closing_+5mm"])
     np.testing.assert_allclose(sideways[(5, "parallel")].T_obj_hand[:3, 3], [0.1, 0.005, 0], atol=1e-12)
+
+
+def test_candidates_start_from_the_grasp_as_designed() -> None:
+    """A shipped grasp carrying an adopted placement (calibrated_offset_mm) is first moved back
+    to its design: "reference" is the design, and the other placements are relative to it,
+    so no fold is scored on a placement its held-out part helped choose."""
+    from mujoco_grasp_sim.plan import load_reference_grasps
+
+    offsets = {"parallel": 0.1034}
+    shipped = load_reference_grasps("ycbv", offsets)[(12, "parallel")]  # bleach, 15 mm shallower
+    assert shipped.calibrated_offset == pytest.approx((0.0, 0.0, -0.015))
+    designed = calibration._moved_grasps({(12, "parallel"): shipped},
+                                         calibration.PLACEMENTS["reference"])[(12, "parallel")]
+    # the approach is model -x: 15 mm deeper is 15 mm towards -x
+    np.testing.assert_allclose(designed.T_obj_hand[:3, 3] - shipped.T_obj_hand[:3, 3],
+                               [-0.015, 0, 0], atol=1e-12)
+    assert designed.calibrated_offset == (0.0, 0.0, 0.0)
+    again = calibration._moved_grasps({(12, "parallel"): shipped},
+                                      calibration.PLACEMENTS["shallower_15mm"])[(12, "parallel")]
+    np.testing.assert_allclose(again.T_obj_hand, shipped.T_obj_hand, atol=1e-12)

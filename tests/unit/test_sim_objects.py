@@ -120,6 +120,23 @@ def test_unknown_or_mistyped_object_keys_name_the_file_and_key() -> None:
         object_params("nope", 3, {"coacd": {"treshold": 0.05}}, "my override")
 
 
+def test_an_object_entry_may_replace_the_coacd_settings(tmp_path, monkeypatch) -> None:
+    """An object's own ``coacd`` section replaces the dataset's settings as a whole (they are
+    the parts' cache key); other objects keep the dataset's; a wrong key in it names the file,
+    the object and the key."""
+    cracker, sugar = object_params("ycbv", 2), object_params("ycbv", 3)
+    assert cracker.coacd["threshold"] == 0.08 and sugar.coacd["threshold"] == 0.05
+    assert set(cracker.coacd) == set(sugar.coacd)
+    bad = tmp_path / "mine.yaml"
+    bad.write_text("dataset: mine\nobjects:\n  7:\n    coacd: {treshold: 0.1}\n")
+    monkeypatch.setattr(objects, "dataset_params_file", lambda dataset: bad)
+    with pytest.raises(InputError, match=r"mine.yaml: object 7: coacd: unknown key treshold"):
+        object_params("mine", 7)
+    from mujoco_grasp_sim import config
+
+    assert object_params("mine", 8).coacd == config.object_defaults()["coacd"]
+
+
 def test_most_stable_resting_pose_from_the_mesh() -> None:
     """No canonical pose: a long cylinder lies on its side, a plate flat, a box on its
     largest face; a model already resting that way keeps its orientation."""

@@ -13,10 +13,12 @@ The protocol cannot flatter itself:
   setting (``GLOBAL_CANDIDATES``: the grip force as configured, or weaker; the authors'
   hands are not published, and a weaker grip is what the public MuJoCo Franka model
   has), chosen by the pooled agreement of the gripper's cells; then per cell which of
-  six reference-grasp placements (``PLACEMENTS``: as in the YAML, moved 5 mm deeper,
+  six reference-grasp placements (``PLACEMENTS``: as designed, moved 5 mm deeper,
   5 or 15 mm shallower along the approach, or 5 mm to either side along the closing axis)
   agrees best. The held-out part is then scored with
-  those choices, never seen by them;
+  those choices, never seen by them. "As designed": a shipped grasp that carries a
+  placement adopted from an earlier calibration (``calibrated_offset_mm``, chosen on both
+  estimators' data) is moved back to its design first, so that choice cannot leak in;
 - beside it, on the same held-out trials, two baselines fitted on the tuning part: the
   constant predictor (the tuning part's majority outcome in the cell) and a threshold rule
   (success iff translation error <= a and rotation error <= b, the (a, b) that agrees best
@@ -259,12 +261,16 @@ def _init_worker(dataset_dir: str, overrides: dict[str, Any]) -> None:
 
 def _moved_grasps(grasps: dict[tuple[int, str], Any],
                   offset_mm: Sequence[float]) -> dict[tuple[int, str], Any]:
-    """The reference grasps with the hand moved by ``offset_mm`` in its own frame."""
+    """The reference grasps as designed (without the placement an earlier calibration
+    adopted, ``calibrated_offset``) with the hand moved by ``offset_mm`` in its own frame."""
     from dataclasses import replace
 
-    shift = make_T(np.eye(3), np.asarray(offset_mm, dtype=float) / 1000.0)
-    return {k: (ref if ref.infeasible else replace(ref, T_obj_hand=ref.T_obj_hand @ shift))
-            for k, ref in grasps.items()}
+    def moved(ref: Any) -> Any:
+        shift = np.asarray(offset_mm, dtype=float) / 1000.0 - np.asarray(ref.calibrated_offset)
+        return replace(ref, T_obj_hand=ref.T_obj_hand @ make_T(np.eye(3), shift),
+                       calibrated_offset=(0.0, 0.0, 0.0))
+
+    return {k: (ref if ref.infeasible else moved(ref)) for k, ref in grasps.items()}
 
 
 def _runner(gripper: str, candidate: str) -> Any:
@@ -278,10 +284,10 @@ def _runner(gripper: str, candidate: str) -> Any:
         overrides = dict(_WORKER_CFG["overrides"])
         overrides["gripper"] = cfg.deep_update(overrides.get("gripper") or {},
                                                GLOBAL_CANDIDATES[setting].get(gripper, {}))
-        if any(PLACEMENTS[placement]):
-            # the placement is an override of the grasps as written (no scene is built yet)
-            written = TrialRunner(dataset, gripper, config=overrides).reference_grasps
-            overrides["reference_grasps"] = _moved_grasps(written, PLACEMENTS[placement])
+        # the placement is an override of the grasps as written (no scene is built yet),
+        # from the grasp as designed ("reference" too, where a placement was adopted)
+        written = TrialRunner(dataset, gripper, config=overrides).reference_grasps
+        overrides["reference_grasps"] = _moved_grasps(written, PLACEMENTS[placement])
         _RUNNERS[(gripper, candidate)] = TrialRunner(dataset, gripper, config=overrides)
     return _RUNNERS[(gripper, candidate)]
 

@@ -402,8 +402,8 @@ def coacd_keys() -> tuple[str, ...]:
 
 # Keys a reference grasp of reference_grasps/<dataset>.yaml may have (checked for keys).
 GRASP_KEYS: tuple[str, ...] = ("tcp_mm", "approach", "closing", "standoff_mm", "lift_mm",
-                               "close", "tcp_offset_m")
-GRASP_REQUIRED_KEYS: tuple[str, ...] = GRASP_KEYS[:5]  # close, tcp_offset_m: the gripper's
+                               "close", "tcp_offset_m", "calibrated_offset_mm")
+GRASP_REQUIRED_KEYS: tuple[str, ...] = GRASP_KEYS[:5]  # the others: the gripper's, or none
 
 
 def check_keys(entry: Any, allowed: tuple[str, ...], what: str, source: Path | str) -> None:

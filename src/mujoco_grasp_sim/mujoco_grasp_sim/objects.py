@@ -69,6 +69,14 @@ def dataset_params_file(dataset: str) -> Path | None:
         return None
 
 
+def _replace_coacd(params: dict[str, Any], section: Any, what: str, source: Path | str) -> None:
+    """A ``coacd`` section (of a dataset file, an object entry or an override) replaces the
+    CoACD settings as a whole, not key by key: the settings are the parts' cache key."""
+    if section is not None:
+        config.check_keys(section, config.coacd_keys(), what, source)
+        params["coacd"] = dict(section)
+
+
 def has_object_entry(dataset: str, obj_id: int) -> bool:
     """Does objects/<dataset>.yaml give this object's parameters (else: the defaults)?"""
     path = dataset_params_file(dataset)
@@ -94,21 +102,17 @@ def object_params(dataset: str, obj_id: int, override: dict[str, Any] | None = N
         entry = objects.get(obj_id, objects.get(str(obj_id)))
         config.check_keys(data.get("defaults") or {}, config.OBJECT_KEYS, "defaults", path)
         params = config.deep_update(params, data.get("defaults"))
+        _replace_coacd(params, data.get("coacd"), "coacd", path)
         if entry is not None:
-            config.check_keys(entry, config.OBJECT_KEYS, f"object {obj_id}", path)
-            params = config.deep_update(params, entry)
-        if data.get("coacd") is not None:  # replaces the defaults as a whole (cache key)
-            config.check_keys(data["coacd"], config.coacd_keys(), "coacd", path)
-            params["coacd"] = dict(data["coacd"])
+            config.check_keys(entry, (*config.OBJECT_KEYS, "coacd"), f"object {obj_id}", path)
+            params = config.deep_update(params, {k: v for k, v in entry.items() if k != "coacd"})
+            _replace_coacd(params, entry.get("coacd"), f"object {obj_id}: coacd", path)
         source = path
     if override:
-        # an override may also replace the CoACD settings (as a whole, like a dataset file)
         config.check_keys(override, (*config.OBJECT_KEYS, "coacd"), f"object {obj_id}",
                           override_source)
         params = config.deep_update(params, {k: v for k, v in override.items() if k != "coacd"})
-        if override.get("coacd") is not None:
-            config.check_keys(override["coacd"], config.coacd_keys(), "coacd", override_source)
-            params["coacd"] = dict(override["coacd"])
+        _replace_coacd(params, override.get("coacd"), "coacd", override_source)
         source = f"{override_source} (override of {Path(source).name})"
     typed = config.object_params_typed(params, source, f"object {obj_id}")
     if typed.name is None:

@@ -31,6 +31,10 @@ class ReferenceGrasp:
     # Why no grasp exists for this (object, gripper), when the geometry rules one out (the
     # paper: the egg box with the parallel gripper). Its trials fail without simulating.
     infeasible: str | None = None
+    # The placement (m, hand frame: y along the closing axis, z along the approach) adopted
+    # from the held-out calibration and already in T_obj_hand; the calibration starts from
+    # the grasp as designed, without it, so no fold is scored on a choice its data made.
+    calibrated_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def hand_in_sim(self, C: np.ndarray) -> np.ndarray:
         """T_hand_ref = C @ O-from-H: the reference grasp's hand pose in the sim world."""
@@ -57,11 +61,14 @@ def grasp_from_entry(g: dict[str, Any], obj_id: int, gripper: str, tcp_offset: f
     if tcp.shape != (3,) or not np.all(np.isfinite(tcp)):
         raise ValueError("tcp_mm must be 3 finite numbers")
     offset = float(g.get("tcp_offset_m", tcp_offset))
+    calibrated = np.asarray(g.get("calibrated_offset_mm", (0.0, 0.0, 0.0)), dtype=float) / 1000.0
+    if calibrated.shape != (3,) or not np.all(np.isfinite(calibrated)):
+        raise ValueError("calibrated_offset_mm must be 3 finite numbers")
     return ReferenceGrasp(
         obj_id=int(obj_id), gripper=gripper, T_obj_hand=make_T(R, tcp - offset * R[:, 2]),
         standoff=float(g["standoff_mm"]) / 1000.0,
         close_ctrl=None if g.get("close") is None else float(g["close"]),
-        lift=float(g["lift_mm"]) / 1000.0)
+        lift=float(g["lift_mm"]) / 1000.0, calibrated_offset=tuple(calibrated.tolist()))
 
 
 def load_reference_grasps(dataset: str, tcp_offsets: dict[str, float],

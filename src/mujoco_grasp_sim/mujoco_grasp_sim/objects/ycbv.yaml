@@ -22,7 +22,9 @@ defaults:
   # A scanned mesh whose convex hull is nowhere farther than this from its surface is
   # simulated as its hull (one part) instead of CoACD parts: the real sugar and gelatin
   # boxes are dented by at most 2.1 and 1.9 mm, and their CoACD parts stood on half their
-  # base and toppled. The cracker box (7.9 mm), the can and the bottles (5-9 mm) stay split.
+  # base and toppled. The cracker box (7.9 mm, a dent in the face the parallel gripper
+  # squeezes) and the bottles (8.5-8.7 mm, real concavities) stay split; the two cans are
+  # simulated as their hulls too (below).
   convex_hull_within_mm: 3.0
 coacd:                          # convex decomposition settings (part of the cache key)
   threshold: 0.05
@@ -38,6 +40,12 @@ objects:
     mass_kg: 0.411
     friction: [0.5, 0.005, 0.0001]   # printed cardboard
     canonical_rpy_deg: [0.0, 0.0, 0.0]
+    # Two parts, cut across at z = 32 mm, instead of the default settings' four upright
+    # slices, which the fingers touched two at a time (25 contacts in the hold instead of
+    # 10). The parts stand out of the scan by at most 4.5 mm (four slices: 3.0 mm), where
+    # the upper part spans the dent in its +x face below the grasp.
+    coacd: {threshold: 0.08, max_convex_hull: 12, preprocess_resolution: 40, resolution: 1000,
+            seed: 0, decimate: true, max_ch_vertex: 48}
   3:
     name: 004_sugar_box         # 49.5 x 94 x 176 mm; stands upright
     mass_kg: 0.514
@@ -48,6 +56,11 @@ objects:
     mass_kg: 0.349
     friction: [0.5, 0.005, 0.0001]
     canonical_rpy_deg: [0.0, 0.0, 0.0]
+    # Its hull is within 3 mm of the scan everywhere but the recessed lid and base (6.5 mm:
+    # every hull point farther than 3 mm lies on the top or bottom face), which no finger
+    # touches and whose rim it stands on either way. One hull instead of 12 CoACD parts
+    # makes its trials 1.5-1.8x cheaper (bench sim --dataset).
+    convex_hull_within_mm: 7.0
   5:
     name: 006_mustard_bottle    # 97 x 67 x 191 mm HDPE bottle; stands upright
     mass_kg: 0.603
@@ -63,6 +76,7 @@ objects:
     mass_kg: 0.370
     friction: [0.5, 0.005, 0.0001]
     canonical_rpy_deg: [0.0, 0.0, 0.0]
+    convex_hull_within_mm: 6.0  # as the soup can: only its recessed lid and base (5.3 mm) are farther than 3 mm
   12:
     name: 021_bleach_cleanser   # 102 x 68 x 251 mm HDPE bottle; stands upright
     mass_kg: 1.131

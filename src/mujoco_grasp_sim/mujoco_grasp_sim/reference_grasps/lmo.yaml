@@ -9,6 +9,7 @@
 #   standoff_mm: pre-grasp distance back along the approach
 #   close:       Stage II actuator command (omitted: the gripper's full-close command)
 #   lift_mm:     Stage III lift along the sim world's +z
+#   calibrated_offset_mm: the part of tcp_mm a held-out calibration adopted (see ycbv.yaml)
 #   infeasible:  instead of a grasp, why this gripper cannot grasp the object at all
 # The hand base (flange) sits tcp_offset (gripper YAML) back along the approach from tcp.
 # An (object, gripper) without an entry here gets a grasp synthesised from the mesh
@@ -86,5 +87,6 @@ grasps:
        # folds chose (docs/calibration.md).
        # Underactuated: power grasp from above across the whole punch (x): thumb behind the
        # back, the pair over the lever's front edge; palm 30 mm over the lever tip.
-    parallel:      {tcp_mm: [34.1, 0, 38.7], approach: [-0.819, 0, -0.574], closing: [-0.574, 0, 0.819], standoff_mm: 60, lift_mm: 100}
+    parallel:      {tcp_mm: [34.1, 0, 38.7], approach: [-0.819, 0, -0.574], closing: [-0.574, 0, 0.819], standoff_mm: 60, lift_mm: 100,
+                    calibrated_offset_mm: [0, 0, -5]}
     underactuated: {tcp_mm: [4, 0, 30], approach: [0, 0, -1], closing: [1, 0, 0], standoff_mm: 60, lift_mm: 100}
