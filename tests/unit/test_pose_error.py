@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
+from metrics_node import kernels
 from metrics_node import pose_error as pe
 from metrics_node import reference as ref
 from metrics_node.symmetry import symmetry_transformations
@@ -256,6 +257,21 @@ def test_each_metric_names_a_non_finite_pose_input(metric, bad):
         getattr(pe, metric)(*pose.values(), PTS_ASYM, *extra)
 
 
+@pytest.mark.parametrize("metric", ["add", "mssd", "mspd"])
+def test_float_arrays_of_wrong_shapes_are_named(metric):
+    # Float arrays go to the compiled kernels as they are; those check the shapes.
+    syms = symmetry_transformations(DISC)
+    extra = {"add": (), "mssd": (syms,), "mspd": (syms, K)}[metric]
+    fn = getattr(pe, metric)
+    with pytest.raises(InputError, match="R_gt must have shape 3x3"):
+        fn(np.eye(3), T_GT, np.eye(4), T_GT, PTS_ASYM, *extra)
+    with pytest.raises(InputError, match="t_est must have shape 3"):
+        fn(np.eye(3), np.r_[T_GT, 1.0], np.eye(3), T_GT, PTS_ASYM, *extra)
+    if metric == "mspd":
+        with pytest.raises(InputError, match="camera matrix K must have shape 3x3"):
+            fn(np.eye(3), T_GT, np.eye(3), T_GT, PTS_ASYM, syms, np.eye(4))
+
+
 def test_metrics_take_any_array_layout_of_a_pose():
     # A transposed (non-contiguous) or integer rotation and a 3x1 column translation give the
     # values of their contiguous float copies.
@@ -267,6 +283,11 @@ def test_metrics_take_any_array_layout_of_a_pose():
         plain = fn(R_e, t_e, np.eye(3), T_GT, PTS_ASYM, *extra)
         assert fn(np.ascontiguousarray(R_e.T).T, t_e[:, None], np.eye(3, dtype=int), T_GT,
                   PTS_ASYM, *extra) == pytest.approx(plain, rel=1e-15), metric
+        assert fn(np.ascontiguousarray(R_e.T).T, t_e, np.eye(3), T_GT.astype(np.float32),
+                  PTS_ASYM, *extra) == pytest.approx(plain, rel=1e-15), metric
+    # Whatever the layout or type given, each one-pose kernel has its one signature compiled.
+    for kernel in (kernels.add_one, kernels.mssd_one, kernels.mspd_one):
+        assert len(kernel.signatures) == 1
 
 
 def test_bad_points_camera_and_symmetries_raise_input_error():
@@ -283,6 +304,92 @@ def test_bad_points_camera_and_symmetries_raise_input_error():
     # BOP layouts are accepted: R as 9 row-major values, t as a 3x1 column.
     assert pe.translation_error_mm(np.array([[1.0], [2.0], [3.0]]), [1.0, 2.0, 3.0]) == 0.0
     assert pe.rotation_error_deg(np.eye(3).ravel(), np.eye(3)) == 0.0
+
+
+@pytest.mark.parametrize("bad, match", [
+    ([[1066.8, 0.0, 312.99], [0.0, np.nan, 241.31], [0.0, 0.0, 1.0]], "K contains NaN"),
+    ([[1066.8, 0.0, 312.99], [0.0, -1067.5, 241.31], [0.0, 0.0, 1.0]], "positive focal"),
+    ([[1066.8, 0.0, 312.99], [0.0, 1067.5, 241.31], [0.0, 2e-8, 1.0]], "last row 0 0 1"),
+])
+def test_a_bad_camera_matrix_is_named_on_every_path(bad, match):
+    # A float array goes to the compiled kernel as it is, which tests K itself; a list is
+    # checked first. Both raise the same error, K's before a bad pose's.
+    syms = symmetry_transformations(DISC)
+    R, t = np.eye(3), T_GT.copy()
+    for K_bad in (np.array(bad), bad):
+        for t_e in (t + 1.0, np.array([np.nan, 0.0, 1.0])):
+            with pytest.raises(InputError, match=match):
+                pe.mspd(R, t_e, R, t, PTS_ASYM, syms, K_bad)
+    xT = pe.model_points(PTS_ASYM).xT
+    assert kernels.mspd_one(xT, R, t, R, t, *syms, np.array(bad)) == kernels.BAD_CAMERA
+    assert kernels.mspd_one(xT, R, t * np.nan, R, t, *syms, K) == kernels.BAD_POSE
+
+
+@pytest.mark.parametrize("k20, k22", [(1e-8, 1.0), (-1.1e-8, 1.0), (0.0, 1.0 - 1e-8),
+                                      (0.0, 1.0 + 1.1e-8), (0.0, np.inf)])
+def test_the_kernel_camera_test_is_the_python_one(k20, k22):
+    K_ = K.copy()
+    K_[2, 0], K_[2, 2] = k20, k22
+    try:
+        pe._camera(K_)
+        accepted = True
+    except InputError:
+        accepted = False
+    assert kernels.is_camera(K_) == accepted
+
+
+_BIG = 3 * kernels._BLOCK + 77  # three full blocks of the worst-vertex search and a partial one
+
+
+@pytest.mark.parametrize("where", [0, kernels._BLOCK - 1, kernels._BLOCK, 2 * kernels._BLOCK + 5,
+                                   _BIG - 1])
+def test_the_worst_vertex_counts_in_any_block(where):
+    # One far vertex decides MSSD and MSPD, in any block of MSPD's worst-vertex search.
+    rng = np.random.default_rng(where)
+    pts = rng.normal(size=(_BIG, 3)) * 20.0
+    pts[where] = [90.0, -70.0, 50.0]
+    syms = symmetry_transformations(DISC)
+    R_e = Rotation.from_rotvec([0.05, -0.02, 0.03]).as_matrix() @ R_G
+    _check_exact(R_e, T_GT + [2.0, -1.0, 3.0], R_G, T_GT, pts, syms)
+    got = pe.surface_errors(R_e[None], (T_GT + [2.0, -1.0, 3.0])[None], R_G[None], T_GT[None],
+                            pts, DISC, K, syms, keys=("mssd_mm", "mspd_px"))
+    one = pe.pose_errors(R_e, T_GT + [2.0, -1.0, 3.0], R_G, T_GT, DISC, pts, K, syms)
+    for key in got:
+        assert got[key][0] == pytest.approx(one[key], rel=1e-12), key
+
+
+@pytest.mark.parametrize("flipped", [False, True])
+@pytest.mark.parametrize("pts", ["asym", "symmetric"])
+def test_mspd_drops_symmetries_that_cannot_win_exactly(flipped, pts):
+    # A symmetry is dropped once a vertex is farther off than the best symmetry's worst: near
+    # the identity the flip goes after a block; near the flip the identity is measured fully.
+    # On a point set mapped onto itself by the flip both maxima tie, to round-off.
+    syms = symmetry_transformations(DISC)
+    x = np.random.default_rng(5).normal(size=(_BIG, 3)) * 20.0 if pts == "asym" else PTS_DISC
+    R_e = Rotation.from_rotvec([0.02, -0.01, 0.03]).as_matrix() @ R_G
+    t_e = T_GT + [2.0, -1.0, 3.0]
+    if flipped:
+        R_e, t_e = R_e @ syms[0][1], R_e @ syms[1][1] + t_e
+    for R, t in ((R_e, t_e), (R_G, T_GT + [0.5, 0.0, 0.0])):  # the latter: a pure shift
+        want = mspd_loop(R, t, R_G, T_GT, x, syms, K)
+        assert pe.mspd(R, t, R_G, T_GT, x, syms, K) == pytest.approx(want, rel=1e-12)
+        got = pe.surface_errors(R[None], t[None], R_G[None], T_GT[None], x, DISC, K, syms,
+                                keys=("mspd_px",))
+        assert got["mspd_px"][0] == pytest.approx(want, rel=1e-12)
+
+
+def test_a_vertex_at_depth_zero_leaves_mspd_undefined():
+    # The vertex -t_gt is at depth 0 in both poses: its projected error is 0/0, a NaN (with
+    # its sign bit set on x86) that counts as the largest error, as in the reference.
+    syms = symmetry_transformations(ASYM)
+    pts = np.r_[PTS_ASYM, [-T_GT]]
+    t_e = T_GT + [1.0, 0.0, 0.0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        assert np.isnan(ref.mspd(np.eye(3), t_e, np.eye(3), T_GT, pts, syms, K))
+    assert not np.isfinite(pe.mspd(np.eye(3), t_e, np.eye(3), T_GT, pts, syms, K))
+    got = pe.surface_errors(np.eye(3)[None], t_e[None], np.eye(3)[None], T_GT[None], pts, ASYM,
+                            K, syms, keys=("mspd_px",))
+    assert not np.isfinite(got["mspd_px"][0])
 
 
 # --------------------------------------------------------------------------- branch and bound

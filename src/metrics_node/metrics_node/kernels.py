@@ -3,17 +3,20 @@
 ``error_model="numpy"``: no Python ZeroDivisionError check per division, which would keep
 the loops from being vectorised (a zero depth gives inf, as in numpy).
 
-Both visit every model vertex once per pose; written as plain loops they run at memory
-speed, where the same in numpy needs several (N, 3) temporaries per call. Pure functions of
-arrays; the callers in :mod:`metrics_node.pose_error` check the inputs and own the maths.
+Each visits every model vertex once per pose (and symmetry); written as plain loops they run
+at the speed of the arithmetic, where the same in numpy needs several (N, 3) temporaries per
+call. Pure functions of arrays; the callers in :mod:`metrics_node.pose_error` own the maths
+and check the inputs, except that the one-pose kernels (``add_one``, ``mssd_one``,
+``mspd_one``) check the shapes and values of the poses and K themselves, see below.
 Compiled on first use and cached on disk (``NUMBA_CACHE_DIR``, inside the checkout).
 """
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 
 # IEEE arithmetic except that sums may be reordered (vectorised) and a*b+c fused; the inputs
@@ -22,60 +25,115 @@ _FAST = {"reassoc", "contract", "nnan", "ninf", "nsz"}
 
 
 @njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
-def add_sum(xT: np.ndarray, D: np.ndarray, d: np.ndarray) -> float:
-    """``sum_i |D x_i + d|`` over the columns of ``xT`` (3, N).
-
-    With ``D = R_est - R_gt`` and ``d = t_est - t_gt`` this is N times ADD: the difference
-    of the two posed points computed directly, so no camera-distance round-off enters it.
-    """
+def add_sum(xT: np.ndarray, R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray,
+            t_g: np.ndarray) -> float:
+    """``sum_i |D x_i + d|`` over the columns of ``xT`` (3, N), with ``D = R_e - R_g`` and
+    ``d = t_e - t_g``: N times ADD, the difference of the two posed points computed directly,
+    so no camera-distance round-off enters it."""
     x0, x1, x2 = xT[0], xT[1], xT[2]
+    # D and d as locals (no temporary arrays: an allocation is ~1 % of a small model's ADD).
+    d00, d01, d02 = R_e[0, 0] - R_g[0, 0], R_e[0, 1] - R_g[0, 1], R_e[0, 2] - R_g[0, 2]
+    d10, d11, d12 = R_e[1, 0] - R_g[1, 0], R_e[1, 1] - R_g[1, 1], R_e[1, 2] - R_g[1, 2]
+    d20, d21, d22 = R_e[2, 0] - R_g[2, 0], R_e[2, 1] - R_g[2, 1], R_e[2, 2] - R_g[2, 2]
+    e0, e1, e2 = t_e[0] - t_g[0], t_e[1] - t_g[1], t_e[2] - t_g[2]
     total = 0.0
-    for i in range(xT.shape[1]):
-        a = D[0, 0] * x0[i] + D[0, 1] * x1[i] + D[0, 2] * x2[i] + d[0]
-        b = D[1, 0] * x0[i] + D[1, 1] * x1[i] + D[1, 2] * x2[i] + d[1]
-        c = D[2, 0] * x0[i] + D[2, 1] * x1[i] + D[2, 2] * x2[i] + d[2]
-        total += math.sqrt(a * a + b * b + c * c)
-    return total
-
-
-@njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
-def sq_dists(xT: np.ndarray, D: np.ndarray, d: np.ndarray, out: np.ndarray) -> None:
-    """``out[i] = |D x_i + d|^2``: MSSD of one symmetry is the root of its max, with
-    ``D = R_e - R_g R_s``, ``d = t_e - R_g t_s - t_g``. (No max inside: numba would not
-    vectorise the loop; numpy's max of ``out`` is vectorised too.)"""
-    x0, x1, x2 = xT[0], xT[1], xT[2]
-    d00, d01, d02, d10, d11, d12, d20, d21, d22 = D.ravel()
-    e0, e1, e2 = d
     for i in range(xT.shape[1]):
         a = d00 * x0[i] + d01 * x1[i] + d02 * x2[i] + e0
         b = d10 * x0[i] + d11 * x1[i] + d12 * x2[i] + e1
         c = d20 * x0[i] + d21 * x1[i] + d22 * x2[i] + e2
-        out[i] = a * a + b * b + c * c
+        total += math.sqrt(a * a + b * b + c * c)
+    return total
 
 
-@njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
-def proj_sq_dists(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray, out: np.ndarray) -> None:
-    """``out[i] ~ |pi(P_e x~_i) - pi(P_g x~_i)|^2`` (px^2) for 3x4 projections ``K [R | t]``.
+# --------------------------------------------------------------------------- worst vertex
+# max_i of a per-vertex error in the loop that computes it (a second pass over the errors cost
+# ~20 % of MSPD): the loop stores each error and reads it back as its bit pattern, whose max
+# it takes. Non-negative doubles order like their bit patterns, and an integer max vectorises
+# where a float max with its NaN rules does not; without the sign bit, NaN of either sign
+# (x86's 0/0 is negative) is above inf, above every number.
+#
+# worst_projected indexes the vertices unsigned: numba wraps a signed index around if
+# negative, and the loop would gather instead of load. Its loop is written out in one
+# function: one called per block costs reference counting on every call, and LLVM keeping the
+# 24 matrix entries in registers is fragile. After a change check ``inspect_asm()``: ymm
+# vfmadd231pd, vdivpd and vpmaxuq in the loop, no gathers, a spill ("(%rsp)") at most.
+
+_BLOCK = 512  # vertices per block of worst_projected: its bound is tested per block
+_MAGNITUDE = 0x7FFF_FFFF_FFFF_FFFF  # all bits but the sign
+_INF = 0x7FF0_0000_0000_0000  # the bit pattern of inf: above it, NaN
+# Added to a positive double's bit pattern: ~1e-6 relative, above the errors' round-off
+# (~1e-13 relative for errors of a pixel, ~1e-12 px absolute: cancellation in du, dv).
+_MARGIN = 1 << 32
+# _FAST without "nnan" and "ninf": with those LLVM takes a quotient of squares for
+# non-negative and drops the sign-bit mask (a negative NaN would then rank lowest).
+_FAST_KEEP_NAN = {"reassoc", "contract"}
+
+
+@njit(cache=True, nogil=True, fastmath=_FAST_KEEP_NAN, error_model="numpy")
+def max_sq_dist(xT: np.ndarray, D: np.ndarray, d: np.ndarray) -> float:
+    """``max_i |D x_i + d|^2`` over the columns of ``xT`` (3, N), NaN or inf if any is.
+
+    MSSD of one symmetry is its root, with ``D = R_e - R_g R_s``, ``d = t_e - R_g t_s - t_g``.
+    """
+    x0, x1, x2 = xT[0], xT[1], xT[2]
+    # Matrix entries as locals: numba reloads array elements inside the loop otherwise.
+    d00, d01, d02, d10, d11, d12, d20, d21, d22 = D.ravel()
+    e0, e1, e2 = d
+    e = np.empty(xT.shape[1])
+    bits = e.view(np.int64)
+    top = 0
+    for i in range(xT.shape[1]):
+        a = d00 * x0[i] + d01 * x1[i] + d02 * x2[i] + e0
+        b = d10 * x0[i] + d11 * x1[i] + d12 * x2[i] + e1
+        c = d20 * x0[i] + d21 * x1[i] + d22 * x2[i] + e2
+        e[i] = a * a + b * b + c * c
+        v = bits[i] & _MAGNITUDE
+        top = v if v > top else top
+    bits[0] = top
+    return e[0]  # the max, from its bit pattern
+
+
+@njit(cache=True, nogil=True, fastmath=_FAST_KEEP_NAN, error_model="numpy")
+def worst_projected(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray,
+                    bound: int) -> tuple[int, int]:
+    """The vertex farthest from itself under the 3x4 projections ``K [R | t]`` P_e and P_g
+    (NaN and inf count as farthest), the argmax of ``e_i = |pi(P_e x~_i) - pi(P_g x~_i)|^2``,
+    and the bit pattern of its e_i; or (-1, -1) as soon as a block's max exceeds ``bound``
+    (a bit pattern; _MAGNITUDE: none).
 
     One division per vertex (the two projections over a common denominator), so the loop
     vectorises; the relative round-off (~1e-13) only matters for picking the worst vertex,
     whose distance :func:`proj_dist_at` then measures as the definition does.
     """
     x0, x1, x2 = xT[0], xT[1], xT[2]
-    # Matrix entries as locals: numba reloads array elements inside the loop otherwise.
     a00, a01, a02, a03, a10, a11, a12, a13, a20, a21, a22, a23 = P_e.ravel()
     b00, b01, b02, b03, b10, b11, b12, b13, b20, b21, b22, b23 = P_g.ravel()
-    for i in range(xT.shape[1]):
-        p, q, r = x0[i], x1[i], x2[i]
-        we = a20 * p + a21 * q + a22 * r + a23
-        wg = b20 * p + b21 * q + b22 * r + b23
-        du = (a00 * p + a01 * q + a02 * r + a03) * wg - (b00 * p + b01 * q + b02 * r + b03) * we
-        dv = (a10 * p + a11 * q + a12 * r + a13) * wg - (b10 * p + b11 * q + b12 * r + b13) * we
-        den = we * wg
-        out[i] = (du * du + dv * dv) / (den * den)
+    e = np.empty(xT.shape[1])
+    bits = e.view(np.int64)
+    best, best_lo = -1, 0
+    for lo in range(0, xT.shape[1], _BLOCK):
+        top = 0
+        for i in range(np.uint64(lo), np.uint64(min(lo + _BLOCK, xT.shape[1]))):
+            p, q, r = x0[i], x1[i], x2[i]
+            we = a20 * p + a21 * q + a22 * r + a23
+            wg = b20 * p + b21 * q + b22 * r + b23
+            du = (a00 * p + a01 * q + a02 * r + a03) * wg - (b00 * p + b01 * q + b02 * r + b03) * we
+            dv = (a10 * p + a11 * q + a12 * r + a13) * wg - (b10 * p + b11 * q + b12 * r + b13) * we
+            den = we * wg
+            e[i] = (du * du + dv * dv) / (den * den)
+            v = bits[i] & _MAGNITUDE
+            top = v if v > top else top
+        if top > bound:
+            return -1, -1
+        if top > best:
+            best, best_lo = top, lo
+    for i in range(best_lo, xT.shape[1]):  # the first vertex of the max, in the best block
+        if bits[i] & _MAGNITUDE == best:
+            return i, best
+    return best_lo, best  # not reached
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def proj_dist_at(xT: np.ndarray, i: int, P_e: np.ndarray, P_g: np.ndarray) -> float:
     """``|pi(P_e x~_i) - pi(P_g x~_i)|`` (px) of vertex i: each point projected, then subtracted."""
     p, q, r = xT[0, i], xT[1, i], xT[2, i]
@@ -192,62 +250,76 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
 # are paid once per batch instead of once per pose and metric.
 
 @njit(cache=True, nogil=True)
-def argmax_nonneg(buf: np.ndarray) -> int:
-    """Index of the largest of non-negative doubles (NaN and inf count as largest).
-
-    On their bit patterns as int64, which order like the values when non-negative: an
-    integer max that vectorises, where a float max with its NaN rules does not."""
-    iv = buf.view(np.int64)
-    m = iv[0]
-    for i in range(1, iv.shape[0]):
-        v = iv[i]
-        m = v if v > m else m
-    for i in range(iv.shape[0]):
-        if iv[i] == m:
-            return i
-    return 0
+def add_sums(xT: np.ndarray, R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray,
+             t_g: np.ndarray, out: np.ndarray) -> None:
+    """``out[k] = add_sum(xT, R_e[k], t_e[k], R_g[k], t_g[k])`` for every pose k."""
+    for k in range(R_e.shape[0]):
+        out[k] = add_sum(xT, R_e[k], t_e[k], R_g[k], t_g[k])
 
 
 @njit(cache=True, nogil=True)
-def add_sums(xT: np.ndarray, D: np.ndarray, d: np.ndarray, out: np.ndarray) -> None:
-    """``out[k] = add_sum(xT, D[k], d[k])`` for every pose k."""
-    for k in range(D.shape[0]):
-        out[k] = add_sum(xT, D[k], d[k])
-
-
-@njit(cache=True, nogil=True)
-def mssd_many(xT: np.ndarray, D: np.ndarray, d: np.ndarray, buf: np.ndarray,
-              out: np.ndarray) -> None:
+def mssd_many(xT: np.ndarray, D: np.ndarray, d: np.ndarray, out: np.ndarray) -> None:
     """``out[k] = min_s max_i |D[k, s] x_i + d[k, s]|``: MSSD of pose k over S symmetries."""
     for k in range(D.shape[0]):
         best = np.inf
         for s in range(D.shape[1]):
-            sq_dists(xT, D[k, s], d[k, s], buf)
-            best = min(best, buf[argmax_nonneg(buf)])
+            best = min(best, max_sq_dist(xT, D[k, s], d[k, s]))
         out[k] = math.sqrt(best)
 
 
 @njit(cache=True, nogil=True)
-def mspd_many(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray, buf: np.ndarray,
-              out: np.ndarray) -> None:
+def _min_over_symmetries(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray) -> float:
+    """``min_s max_i |pi(P_e x~_i) - pi(P_g[s] x~_i)|``: MSPD over the GT projections P_g[s].
+
+    A symmetry is dropped as soon as a vertex is farther off (by a margin for round-off) than
+    the worst of a symmetry measured before: it cannot be the minimum. With the identity
+    first and an estimate near it, the others take a block or so.
+    """
+    best, bound = np.inf, _MAGNITUDE
+    for s in range(P_g.shape[0]):
+        i, top = worst_projected(xT, P_e, P_g[s], bound)
+        if i >= 0:
+            best = min(best, proj_dist_at(xT, i, P_e, P_g[s]))
+            if top < _INF:  # NaN or inf bounds nothing
+                bound = min(bound, top + _MARGIN)
+    return best
+
+
+@njit(cache=True, nogil=True)
+def mspd_many(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray, out: np.ndarray) -> None:
     """``out[k] = min_s max_i |pi(P_e[k] x~_i) - pi(P_g[k, s] x~_i)|``: MSPD of pose k."""
     for k in range(P_e.shape[0]):
-        best = np.inf
-        for s in range(P_g.shape[1]):
-            proj_sq_dists(xT, P_e[k], P_g[k, s], buf)
-            best = min(best, proj_dist_at(xT, argmax_nonneg(buf), P_e[k], P_g[k, s]))
-        out[k] = best
+        out[k] = _min_over_symmetries(xT, P_e[k], P_g[k])
 
 
 # --------------------------------------------------------------------------- one pose
 # One call per metric and pose with the poses as given: the GT side under each symmetry is
-# formed here, and the inputs' finiteness is checked here (a negative result says "not
-# finite": the caller then names the bad input). A call costs a few microseconds instead
-# of the dozen numpy operations it would take in Python, which dominate a small model's.
+# formed here, and the inputs' shapes and values are checked here (a negative result says
+# which check failed: the caller then names the bad input). A call costs a few microseconds
+# instead of the dozen numpy operations it would take in Python, which dominate a small
+# model's metrics.
+#
+# They take the caller's arrays, so each is compiled for one signature only: float64 arrays
+# of any layout, read-only or not (and the model points C-contiguous, as they always are).
+# numba's dispatch refuses other types with TypeError, where a lazily compiled kernel would
+# compile a specialisation for each layout met; the caller needs to check no more than the
+# array type, dtype and dimensions (to skip the ~80 us a refused dispatch costs).
+
+BAD_POSE = -1.0  # a pose input is not 3x3 / 3 or not finite
+BAD_CAMERA = -2.0  # K fails the test of pose_error._camera
+
+_POINTS = types.Array(types.float64, 2, "C", readonly=True)  # writable arrays convert too
+_MAT = types.Array(types.float64, 2, "A", readonly=True)  # any strides: e.g. a transposed R
+_VEC = types.Array(types.float64, 1, "A", readonly=True)
+_MATS = types.Array(types.float64, 3, "A", readonly=True)
+
 
 @njit(cache=True, nogil=True)
-def poses_finite(R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray, t_g: np.ndarray) -> bool:
-    """Whether all 24 numbers of two poses are finite (no fastmath here: NaN must count)."""
+def poses_ok(R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray, t_g: np.ndarray) -> bool:
+    """Whether both rotations are 3x3 and both translations 3, and all 24 numbers finite
+    (no fastmath here: NaN must count)."""
+    if not (R_e.shape == R_g.shape == (3, 3) and t_e.shape == t_g.shape == (3,)):
+        return False
     for i in range(3):
         if not (math.isfinite(t_e[i]) and math.isfinite(t_g[i])):
             return False
@@ -255,6 +327,20 @@ def poses_finite(R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray, t_g: np.ndar
             if not (math.isfinite(R_e[i, j]) and math.isfinite(R_g[i, j])):
                 return False
     return True
+
+
+@njit(cache=True, nogil=True)
+def is_camera(K: np.ndarray) -> bool:
+    """Whether K is 3x3 and finite with positive focal lengths and last row 0 0 1 (to 1e-8):
+    the test of ``pose_error._camera``, which raises the error."""
+    if K.shape != (3, 3):
+        return False
+    for i in range(3):
+        for j in range(3):
+            if not math.isfinite(K[i, j]):
+                return False
+    return (K[0, 0] > 0.0 and K[1, 1] > 0.0 and abs(K[2, 0]) <= 1e-8 and abs(K[2, 1]) <= 1e-8
+            and abs(K[2, 2] - 1.0) <= 1e-8)
 
 
 @njit(cache=True, nogil=True)
@@ -267,27 +353,29 @@ def _gt_under_symmetry(R_g: np.ndarray, t_g: np.ndarray, R_s: np.ndarray, t_s: n
         c[i] = R_g[i, 0] * t_s[0] + R_g[i, 1] * t_s[1] + R_g[i, 2] * t_s[2] + t_g[i]
 
 
-@njit(cache=True, nogil=True)
-def add_one(xT: np.ndarray, R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray,
-            t_g: np.ndarray) -> float:
-    """``add_sum`` of one pose pair as given (-1 if an input is not finite)."""
-    if not poses_finite(R_e, t_e, R_g, t_g):
-        return -1.0
-    return add_sum(xT, R_e - R_g, t_e - t_g)
+def _add_one(xT: np.ndarray, R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray,
+             t_g: np.ndarray) -> float:
+    """ADD of one pose pair as given (BAD_POSE if a pose input is refused)."""
+    if not poses_ok(R_e, t_e, R_g, t_g):
+        return BAD_POSE
+    return add_sum(xT, R_e, t_e, R_g, t_g) / xT.shape[1]
 
 
-@njit(cache=True, nogil=True)
-def mssd_one(xT: np.ndarray, R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray,
-             t_g: np.ndarray, Rs: np.ndarray, ts: np.ndarray, buf: np.ndarray) -> float:
-    """MSSD of one pose pair over the symmetries ``(Rs, ts)`` (-1 if an input is not finite)."""
-    if not poses_finite(R_e, t_e, R_g, t_g):
-        return -1.0
-    A, c = np.empty((3, 3)), np.empty(3)
+def _mssd_one(xT: np.ndarray, R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray,
+              t_g: np.ndarray, Rs: np.ndarray, ts: np.ndarray) -> float:
+    """MSSD of one pose pair over the symmetries ``(Rs, ts)`` (BAD_POSE if a pose input is
+    refused)."""
+    if not poses_ok(R_e, t_e, R_g, t_g):
+        return BAD_POSE
+    D, d = np.empty((3, 3)), np.empty(3)
     best = np.inf
     for s in range(Rs.shape[0]):
-        _gt_under_symmetry(R_g, t_g, Rs[s], ts[s], A, c)
-        sq_dists(xT, R_e - A, t_e - c, buf)
-        best = min(best, buf[argmax_nonneg(buf)])
+        _gt_under_symmetry(R_g, t_g, Rs[s], ts[s], D, d)
+        for i in range(3):  # R_e x + t_e - (A x + c) = (R_e - A) x + (t_e - c)
+            for j in range(3):
+                D[i, j] = R_e[i, j] - D[i, j]
+            d[i] = t_e[i] - d[i]
+        best = min(best, max_sq_dist(xT, D, d))
     return math.sqrt(best)
 
 
@@ -300,21 +388,36 @@ def _projection(K: np.ndarray, R: np.ndarray, t: np.ndarray, P: np.ndarray) -> N
         P[i, 3] = K[i, 0] * t[0] + K[i, 1] * t[1] + K[i, 2] * t[2]
 
 
-@njit(cache=True, nogil=True)
-def mspd_one(xT: np.ndarray, R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray,
-             t_g: np.ndarray, Rs: np.ndarray, ts: np.ndarray, buf: np.ndarray,
-             K: np.ndarray) -> float:
-    """MSPD of one pose pair with intrinsics K over the symmetries ``(Rs, ts)`` (-1 if a pose
-    input is not finite)."""
-    if not poses_finite(R_e, t_e, R_g, t_g):
-        return -1.0
-    P_e, P_g = np.empty((3, 4)), np.empty((3, 4))
+def _mspd_one(xT: np.ndarray, R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray,
+              t_g: np.ndarray, Rs: np.ndarray, ts: np.ndarray, K: np.ndarray) -> float:
+    """MSPD of one pose pair with intrinsics K over the symmetries ``(Rs, ts)`` (BAD_CAMERA if
+    K is refused, else BAD_POSE if a pose input is)."""
+    if not is_camera(K):
+        return BAD_CAMERA
+    if not poses_ok(R_e, t_e, R_g, t_g):
+        return BAD_POSE
+    P_e, P_g = np.empty((3, 4)), np.empty((Rs.shape[0], 3, 4))
     A, c = np.empty((3, 3)), np.empty(3)
     _projection(K, R_e, t_e, P_e)
-    best = np.inf
     for s in range(Rs.shape[0]):
         _gt_under_symmetry(R_g, t_g, Rs[s], ts[s], A, c)
-        _projection(K, A, c, P_g)
-        proj_sq_dists(xT, P_e, P_g, buf)
-        best = min(best, proj_dist_at(xT, argmax_nonneg(buf), P_e, P_g))
-    return best
+        _projection(K, A, c, P_g[s])
+    return _min_over_symmetries(xT, P_e, P_g)
+
+
+_ONE_POSE = {  # name: (signature, function), compiled by __getattr__ on first use
+    "add_one": (types.float64(_POINTS, _MAT, _VEC, _MAT, _VEC), _add_one),
+    "mssd_one": (types.float64(_POINTS, _MAT, _VEC, _MAT, _VEC, _MATS, _MAT), _mssd_one),
+    "mspd_one": (types.float64(_POINTS, _MAT, _VEC, _MAT, _VEC, _MATS, _MAT, _MAT), _mspd_one),
+}
+
+
+def __getattr__(name: str) -> Any:
+    """``add_one``, ``mssd_one``, ``mspd_one``: compiled (or loaded from the cache) on first
+    use, like the other kernels. (With its signature given, numba compiles a kernel at once,
+    which at import would cost every importer of this module.)"""
+    if name not in _ONE_POSE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    signature, fn = _ONE_POSE[name]
+    kernel = globals()[name] = njit(signature, cache=True, nogil=True)(fn)
+    return kernel

@@ -22,13 +22,15 @@ built lazily), then per pose
   KD-tree per pose;
 - MSSD and MSPD are ``min_s max_x e_s(x)`` over up to ``315 x (1 + K)`` symmetries. MSSD's
   per-vertex error is convex, so only the hull's vertices count. Up to 16 symmetries each is
-  one compiled pass; beyond, an exact branch and bound bounds every symmetry from a few
+  one compiled pass (MSPD's stops once a vertex shows that the symmetry cannot be the
+  minimum); beyond, an exact branch and bound bounds every symmetry from a few
   hundred extreme vertices, evaluates the few that can still win on all vertices with
   matrix products (one number per (vertex, symmetry) pair, a chunk of symmetries at a time),
   and re-measures those candidates directly.
 One pose of ADD, or of MSSD and MSPD with up to 16 symmetries, is one compiled call that
-forms the GT side per symmetry and checks the poses itself: a few microseconds of Python
-per call, which otherwise dominated a small model's metrics.
+forms the GT side per symmetry and checks the poses (and K) itself, taking float64 arrays
+of any layout as they are: about a microsecond of Python and dispatch per call, which
+otherwise dominated a small model's metrics.
 :func:`surface_errors` does ADD(-S), MSSD and MSPD for many poses of one object in one call
 each, which is how ``metrics`` evaluates a submission.
 """
@@ -96,11 +98,12 @@ def _syms(syms: Symmetries) -> Symmetries:
         Rs, ts = syms
     except (TypeError, ValueError):
         raise InputError("symmetries must be a pair (R_s (S,3,3), t_s (S,3))") from None
+    # The common case first: a set seen before, found by identity, still read-only.
+    hit = _CHECKED_SYMS.get((id(Rs), id(ts)))
+    if hit is not None and hit[0] is Rs and hit[1] is ts \
+            and not (Rs.flags.writeable or ts.flags.writeable):
+        return hit[2]
     frozen = all(isinstance(a, np.ndarray) and not a.flags.writeable for a in (Rs, ts))
-    if frozen:
-        hit = _CHECKED_SYMS.get((id(Rs), id(ts)))
-        if hit is not None and hit[0] is Rs and hit[1] is ts:
-            return hit[2]
     checked = (np.ascontiguousarray(_finite(Rs, (None, 3, 3), "symmetry rotations")),
                np.ascontiguousarray(_finite(ts, (None, 3), "symmetry translations")))
     if len(checked[0]) == 0 or len(checked[0]) != len(checked[1]):
@@ -252,12 +255,12 @@ def model_points(pts: ArrayLike | ModelPoints) -> ModelPoints:
     """``pts`` prepared for the metrics (checked; cached for read-only arrays)."""
     if isinstance(pts, ModelPoints):
         return pts
-    if not (isinstance(pts, np.ndarray) and not pts.flags.writeable):
-        return ModelPoints(pts)
-    hit = _PREPARED.get(id(pts))
-    if hit is not None and hit[0] is pts:
+    hit = _PREPARED.get(id(pts))  # the common case first: an array seen before, still read-only
+    if hit is not None and hit[0] is pts and not pts.flags.writeable:
         _PREPARED.move_to_end(id(pts))
         return hit[1]
+    if not (isinstance(pts, np.ndarray) and not pts.flags.writeable):
+        return ModelPoints(pts)
     prepared = ModelPoints(pts)
     _PREPARED[id(pts)] = (pts, prepared)
     if len(_PREPARED) > _PREPARED_SIZE:
@@ -271,26 +274,33 @@ def add(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
         pts: ArrayLike | ModelPoints) -> float:
     """ADD (mm): mean distance between corresponding model points in the two poses."""
     m = model_points(pts)
-    return _per_pose(kernels.add_one, m.xT, (R_est, t_est, R_gt, t_gt), ()) / len(m)
-
-
-def _per_pose(kernel: Callable[..., float], xT: Array, pose: tuple[ArrayLike, ...],
-              extra: tuple) -> float:
-    """``kernel(xT, R_est, t_est, R_gt, t_gt, *extra)``, a one-pose kernel that checks its
-    poses' finiteness itself (negative: not finite).
-
-    Poses that are already contiguous float arrays of their shapes go in as they are (the
-    common case: a few microseconds a call); others, or non-finite ones, are checked first
-    (which names the bad input).
-    """
-    R_e, t_e, R_g, t_g = pose
-    if all(type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous
-           for a in pose) and R_e.shape == R_g.shape == (3, 3) and t_e.shape == t_g.shape == (3,):
-        value = kernel(xT, R_e, t_e, R_g, t_g, *extra)
+    if _float_arrays(R_est, t_est, R_gt, t_gt):
+        value = kernels.add_one(m.xT, R_est, t_est, R_gt, t_gt)
         if value >= 0.0:
-            return float(value)
-    checked = (_rot(R_e, "R_est"), _vec(t_e, "t_est"), _rot(R_g, "R_gt"), _vec(t_g, "t_gt"))
-    return float(kernel(xT, *(np.ascontiguousarray(a) for a in checked), *extra))
+            return value
+    return kernels.add_one(m.xT, *_checked_pose(R_est, t_est, R_gt, t_gt))
+
+
+_F64 = np.dtype(np.float64)
+
+
+def _float_arrays(R_e: Any, t_e: Any, R_g: Any, t_g: Any) -> bool:
+    """Whether a pose pair goes to a one-pose kernel as it is (the common case, a few
+    microseconds a call): float64 arrays, the rotations 2-D and the translations 1-D.
+
+    The kernels are compiled for float64 arrays of any layout alone (their dispatch refuses
+    anything else with TypeError, after ~80 us), and check shapes and values themselves: a
+    negative result means refused, and the caller's checks then name the bad input.
+    """
+    return (type(R_e) is type(t_e) is type(R_g) is type(t_g) is np.ndarray
+            and R_e.dtype is t_e.dtype is R_g.dtype is t_g.dtype is _F64
+            and R_e.ndim == R_g.ndim == 2 and t_e.ndim == t_g.ndim == 1)
+
+
+def _checked_pose(R_e: ArrayLike, t_e: ArrayLike, R_g: ArrayLike, t_g: ArrayLike
+                  ) -> tuple[Array, Array, Array, Array]:
+    """The pose pair checked (InputError naming a bad input), as float arrays."""
+    return _rot(R_e, "R_est"), _vec(t_e, "t_est"), _rot(R_g, "R_gt"), _vec(t_g, "t_gt")
 
 
 def _morton_order(p: Array, bits: int = 10) -> NDArray[np.intp]:
@@ -541,8 +551,11 @@ def mssd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
     """MSSD (mm), paper eq. 7: ``min_S max_x |T_est x - T_gt S x|``, in the camera frame."""
     m, (Rs, ts) = model_points(pts).hull, _syms(syms)  # the max is on a hull vertex
     if len(Rs) <= _DIRECT_SYMMETRIES:
-        return _per_pose(kernels.mssd_one, m.xT, (R_est, t_est, R_gt, t_gt),
-                         (Rs, ts, np.empty(len(m))))
+        if _float_arrays(R_est, t_est, R_gt, t_gt):
+            value = kernels.mssd_one(m.xT, R_est, t_est, R_gt, t_gt, Rs, ts)
+            if value >= 0.0:
+                return value
+        return kernels.mssd_one(m.xT, *_checked_pose(R_est, t_est, R_gt, t_gt), Rs, ts)
     R_e, t_e = _rot(R_est, "R_est"), _vec(t_est, "t_est")
     R_g, t_g = _rot(R_gt, "R_gt"), _vec(t_gt, "t_gt")
     x = m.x
@@ -562,7 +575,7 @@ def _mssd_direct(m: ModelPoints, R_e: Array, t_e: Array, A: Array, c: Array) -> 
     compiled pass per map (the same kernel as for a batch of poses)."""
     out = np.empty(1)
     kernels.mssd_many(m.xT, np.ascontiguousarray((R_e - A)[None]),
-                      np.ascontiguousarray((t_e - c)[None]), np.empty(len(m)), out)
+                      np.ascontiguousarray((t_e - c)[None]), out)
     return float(out[0])
 
 
@@ -611,10 +624,17 @@ def _max_sq_proj_dist(xh: Array, Au: Array, Av: Array, M: Array) -> Array:
 def mspd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
          pts: ArrayLike | ModelPoints, syms: Symmetries, K: ArrayLike) -> float:
     """MSPD (px), paper eq. 8: ``min_S max_x |pi(T_est x) - pi(T_gt S x)|`` with intrinsics K."""
-    m, (Rs, ts), K = model_points(pts), _syms(syms), _camera(K)
+    m, (Rs, ts) = model_points(pts), _syms(syms)
     if len(Rs) <= _DIRECT_SYMMETRIES:
-        return _per_pose(kernels.mspd_one, m.xT, (R_est, t_est, R_gt, t_gt),
-                         (Rs, ts, np.empty(len(m)), np.ascontiguousarray(K)))
+        if not (type(K) is np.ndarray and K.dtype is _F64 and K.ndim == 2):
+            K = _camera(K)  # a list, integers, 9 values: checked here, a float array after
+        if _float_arrays(R_est, t_est, R_gt, t_gt):
+            value = kernels.mspd_one(m.xT, R_est, t_est, R_gt, t_gt, Rs, ts, K)
+            if value >= 0.0:
+                return value
+        K = _camera(K)  # K is checked before the poses, as below
+        return kernels.mspd_one(m.xT, *_checked_pose(R_est, t_est, R_gt, t_gt), Rs, ts, K)
+    K = _camera(K)
     R_e, t_e = _rot(R_est, "R_est"), _vec(t_est, "t_est")
     R_g, t_g = _rot(R_gt, "R_gt"), _vec(t_gt, "t_gt")
     x = m.x
@@ -635,8 +655,7 @@ def _mspd_direct(m: ModelPoints, P_e: Array, M: Array) -> float:
     """``min_s max_x |pi(P_e x~) - pi(M_s x~)|`` over the given 3x4 projections, as defined
     (the worst vertex found in one compiled pass, then measured by projecting)."""
     out = np.empty(1)
-    kernels.mspd_many(m.xT, np.ascontiguousarray(P_e[None]), np.ascontiguousarray(M[None]),
-                      np.empty(len(m)), out)
+    kernels.mspd_many(m.xT, np.ascontiguousarray(P_e[None]), np.ascontiguousarray(M[None]), out)
     return float(out[0])
 
 
@@ -675,7 +694,7 @@ def surface_errors(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: Ar
         out["add_s_mm"] = np.array([adi(R_e[k], t_e[k], R_g[k], t_g[k], m) for k in range(n)])
     elif "add_s_mm" in keys:
         out["add_s_mm"] = np.empty(n)
-        kernels.add_sums(m.xT, np.ascontiguousarray(R_e - R_g), np.ascontiguousarray(t_e - t_g),
+        kernels.add_sums(m.xT, *(np.ascontiguousarray(a) for a in (R_e, t_e, R_g, t_g)),
                          out["add_s_mm"])
         out["add_s_mm"] /= len(m)
     if len(Rs) > _DIRECT_SYMMETRIES or n == 0:  # the branch and bound, pose by pose
@@ -692,14 +711,13 @@ def surface_errors(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: Ar
         h = m.hull
         out["mssd_mm"] = np.empty(n)
         kernels.mssd_many(h.xT, np.ascontiguousarray(R_e[:, None] - A),
-                          np.ascontiguousarray(t_e[:, None] - c), np.empty(len(h)),
-                          out["mssd_mm"])
+                          np.ascontiguousarray(t_e[:, None] - c), out["mssd_mm"])
     if "mspd_px" in keys:
         P_e = np.ascontiguousarray(Ks @ np.concatenate([R_e, t_e[:, :, None]], axis=2))
         P_g = np.ascontiguousarray(np.einsum("pij,psjk->psik", Ks,
                                              np.concatenate([A, c[..., None]], axis=3)))
         out["mspd_px"] = np.empty(n)
-        kernels.mspd_many(m.xT, P_e, P_g, np.empty(len(m)), out["mspd_px"])
+        kernels.mspd_many(m.xT, P_e, P_g, out["mspd_px"])
     return out
 
 
