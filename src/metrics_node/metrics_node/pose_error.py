@@ -273,12 +273,7 @@ def model_points(pts: ArrayLike | ModelPoints) -> ModelPoints:
 def add(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
         pts: ArrayLike | ModelPoints) -> float:
     """ADD (mm): mean distance between corresponding model points in the two poses."""
-    m = model_points(pts)
-    if _float_arrays(R_est, t_est, R_gt, t_gt):
-        value = kernels.add_one(m.xT, R_est, t_est, R_gt, t_gt)
-        if value >= 0.0:
-            return value
-    return kernels.add_one(m.xT, *_checked_pose(R_est, t_est, R_gt, t_gt))
+    return _one_pose(kernels.add_one, model_points(pts).xT, (R_est, t_est, R_gt, t_gt), ())
 
 
 _F64 = np.dtype(np.float64)
@@ -297,10 +292,21 @@ def _float_arrays(R_e: Any, t_e: Any, R_g: Any, t_g: Any) -> bool:
             and R_e.ndim == R_g.ndim == 2 and t_e.ndim == t_g.ndim == 1)
 
 
-def _checked_pose(R_e: ArrayLike, t_e: ArrayLike, R_g: ArrayLike, t_g: ArrayLike
-                  ) -> tuple[Array, Array, Array, Array]:
-    """The pose pair checked (InputError naming a bad input), as float arrays."""
-    return _rot(R_e, "R_est"), _vec(t_e, "t_est"), _rot(R_g, "R_gt"), _vec(t_g, "t_gt")
+def _one_pose(kernel: Callable[..., float], xT: Array, pose: tuple[ArrayLike, ...],
+              extra: tuple, K: ArrayLike | None = None) -> float:
+    """``kernel(xT, R_est, t_est, R_gt, t_gt, *extra[, K])``: a one-pose kernel, given the
+    arrays as they are when they are float arrays, else (or when the kernel refuses them)
+    after the checks that name the bad input; K, if given, is checked before the poses."""
+    if _float_arrays(*pose):
+        if K is not None and not (type(K) is np.ndarray and K.dtype is _F64 and K.ndim == 2):
+            K = _camera(K)  # a list, integers, 9 values: checked here, a float array after
+        value = kernel(xT, *pose, *extra, *(() if K is None else (K,)))
+        if value >= 0.0:
+            return value
+    R_e, t_e, R_g, t_g = pose
+    camera = () if K is None else (_camera(K),)
+    return kernel(xT, _rot(R_e, "R_est"), _vec(t_e, "t_est"), _rot(R_g, "R_gt"),
+                  _vec(t_g, "t_gt"), *extra, *camera)
 
 
 def _morton_order(p: Array, bits: int = 10) -> NDArray[np.intp]:
@@ -551,11 +557,7 @@ def mssd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
     """MSSD (mm), paper eq. 7: ``min_S max_x |T_est x - T_gt S x|``, in the camera frame."""
     m, (Rs, ts) = model_points(pts).hull, _syms(syms)  # the max is on a hull vertex
     if len(Rs) <= _DIRECT_SYMMETRIES:
-        if _float_arrays(R_est, t_est, R_gt, t_gt):
-            value = kernels.mssd_one(m.xT, R_est, t_est, R_gt, t_gt, Rs, ts)
-            if value >= 0.0:
-                return value
-        return kernels.mssd_one(m.xT, *_checked_pose(R_est, t_est, R_gt, t_gt), Rs, ts)
+        return _one_pose(kernels.mssd_one, m.xT, (R_est, t_est, R_gt, t_gt), (Rs, ts))
     R_e, t_e = _rot(R_est, "R_est"), _vec(t_est, "t_est")
     R_g, t_g = _rot(R_gt, "R_gt"), _vec(t_gt, "t_gt")
     x = m.x
@@ -626,14 +628,7 @@ def mspd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
     """MSPD (px), paper eq. 8: ``min_S max_x |pi(T_est x) - pi(T_gt S x)|`` with intrinsics K."""
     m, (Rs, ts) = model_points(pts), _syms(syms)
     if len(Rs) <= _DIRECT_SYMMETRIES:
-        if not (type(K) is np.ndarray and K.dtype is _F64 and K.ndim == 2):
-            K = _camera(K)  # a list, integers, 9 values: checked here, a float array after
-        if _float_arrays(R_est, t_est, R_gt, t_gt):
-            value = kernels.mspd_one(m.xT, R_est, t_est, R_gt, t_gt, Rs, ts, K)
-            if value >= 0.0:
-                return value
-        K = _camera(K)  # K is checked before the poses, as below
-        return kernels.mspd_one(m.xT, *_checked_pose(R_est, t_est, R_gt, t_gt), Rs, ts, K)
+        return _one_pose(kernels.mspd_one, m.xT, (R_est, t_est, R_gt, t_gt), (Rs, ts), K)
     K = _camera(K)
     R_e, t_e = _rot(R_est, "R_est"), _vec(t_est, "t_est")
     R_g, t_g = _rot(R_gt, "R_gt"), _vec(t_gt, "t_gt")
