@@ -53,17 +53,21 @@ def hand_frame(approach: Any, closing: Any) -> np.ndarray:
     return np.column_stack([np.cross(y, z), y, z])
 
 
+def _metres3(g: dict[str, Any], key: str) -> np.ndarray:
+    """Entry ``key``, 3 finite numbers in mm, in metres (ValueError otherwise)."""
+    v = np.asarray(g[key], dtype=float) / 1000.0
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{key} must be 3 finite numbers")
+    return v
+
+
 def grasp_from_entry(g: dict[str, Any], obj_id: int, gripper: str, tcp_offset: float) -> ReferenceGrasp:
     """A ReferenceGrasp from one reference_grasps/*.yaml entry (keys checked by the caller);
     KeyError/TypeError/ValueError on a bad entry."""
     R = hand_frame(g["approach"], g["closing"])
-    tcp = np.asarray(g["tcp_mm"], dtype=float) / 1000.0
-    if tcp.shape != (3,) or not np.all(np.isfinite(tcp)):
-        raise ValueError("tcp_mm must be 3 finite numbers")
+    tcp = _metres3(g, "tcp_mm")
     offset = float(g.get("tcp_offset_m", tcp_offset))
-    calibrated = np.asarray(g.get("calibrated_offset_mm", (0.0, 0.0, 0.0)), dtype=float) / 1000.0
-    if calibrated.shape != (3,) or not np.all(np.isfinite(calibrated)):
-        raise ValueError("calibrated_offset_mm must be 3 finite numbers")
+    calibrated = _metres3(g, "calibrated_offset_mm") if "calibrated_offset_mm" in g else np.zeros(3)
     return ReferenceGrasp(
         obj_id=int(obj_id), gripper=gripper, T_obj_hand=make_T(R, tcp - offset * R[:, 2]),
         standoff=float(g["standoff_mm"]) / 1000.0,

@@ -26,7 +26,7 @@ defaults:
   # squeezes) and the bottles (8.5-8.7 mm, real concavities) stay split; the two cans are
   # simulated as their hulls too (below).
   convex_hull_within_mm: 3.0
-coacd:                          # convex decomposition settings (part of the cache key)
+coacd: &coacd                   # convex decomposition settings (part of the cache key)
   threshold: 0.05
   max_convex_hull: 12
   preprocess_resolution: 40
@@ -44,8 +44,7 @@ objects:
     # slices, which the fingers touched two at a time (25 contacts in the hold instead of
     # 10). The parts stand out of the scan by at most 4.5 mm (four slices: 3.0 mm), where
     # the upper part spans the dent in its +x face below the grasp.
-    coacd: {threshold: 0.08, max_convex_hull: 12, preprocess_resolution: 40, resolution: 1000,
-            seed: 0, decimate: true, max_ch_vertex: 48}
+    coacd: {<<: *coacd, threshold: 0.08}  # the settings above, a coarser threshold
   3:
     name: 004_sugar_box         # 49.5 x 94 x 176 mm; stands upright
     mass_kg: 0.514
