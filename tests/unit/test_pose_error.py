@@ -590,3 +590,23 @@ def test_many_poses_at_once_equal_one_at_a_time(model):
         pe.surface_errors(R_e, t_e[:3], R_g, t_g, pts, info_, K, syms)
     with pytest.raises(InputError, match="camera matrices"):
         pe.surface_errors(R_e, t_e, R_g, t_g, pts, info_, Ks[:2], syms)
+
+
+def test_adi_walk_table_holds_each_sites_first_neighbours_as_lower_bounds():
+    # The walk stops a scan at the first neighbour whose tabled length reaches its bound: the
+    # table must never overstate a length, and must list the CSR neighbours in their order.
+    from metrics_node import kernels
+    s = pe.ModelPoints(MESHES["blob"]).sites
+    indptr, indices = s.graph
+    first, low = s.first
+    assert first.shape == low.shape == (len(s.sites), kernels.FIRST)
+    assert first.dtype == np.uint32 and low.dtype == np.float32
+    count = np.diff(indptr)
+    assert count.min() < kernels.FIRST < count.max()  # both padding and overflow occur
+    for site in range(len(s.sites)):
+        k = min(count[site], kernels.FIRST)
+        exact = s.length2[indptr[site]:indptr[site] + k]
+        np.testing.assert_array_equal(first[site, :k], indices[indptr[site]:indptr[site] + k])
+        assert np.all(low[site, :k].astype(np.float64) <= exact)
+        assert np.all(np.nextafter(low[site, :k], np.float32(np.inf)).astype(np.float64) >= exact)
+        assert np.all(first[site, k:] == site) and np.all(np.isinf(low[site, k:]))

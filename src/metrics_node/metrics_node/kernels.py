@@ -146,17 +146,46 @@ def proj_dist_at(xT: np.ndarray, i: int, P_e: np.ndarray, P_g: np.ndarray) -> fl
     return math.sqrt(du * du + dv * dv)
 
 
+FIRST = 8  # neighbours per site in adi_sum's 64-byte table: a scan reads ~2-6
+
+
+def first_neighbours(indptr: np.ndarray, indices: np.ndarray, length2: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Each site's first FIRST Delaunay neighbours as (U, FIRST) uint32 indices and float32
+    squared lengths, 64 bytes per site: one cache line where the CSR lists take two or more
+    (measured: 1.1-1.3x faster walks on LM-O's and the cylinder's models).
+
+    The lengths are rounded down to float32, so a scan that stops at one stops soundly (all
+    after it are at least as long), at worst one neighbour late. A site with fewer neighbours
+    is padded with itself at an infinite length (never read).
+    """
+    count = np.diff(indptr)
+    k = np.arange(FIRST)
+    have = k[None, :] < count[:, None]
+    at = np.minimum(indptr[:-1, None] + k[None, :], len(indices) - 1)
+    own = np.arange(len(count), dtype=np.uint32)
+    first = np.where(have, indices[at].astype(np.uint32), own[:, None])
+    exact = length2[at]
+    low = exact.astype(np.float32)
+    low = np.where(low.astype(np.float64) > exact, np.nextafter(low, np.float32(0)), low)
+    return (np.ascontiguousarray(first, dtype=np.uint32),
+            np.ascontiguousarray(np.where(have, low, np.float32(np.inf)), dtype=np.float32))
+
+
 @njit(cache=True, nogil=True)
 def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.ndarray,
-            indices: np.ndarray, length2: np.ndarray, grid: np.ndarray, lo: np.ndarray,
+            indices: np.ndarray, length2: np.ndarray, first: np.ndarray, first_length2: np.ndarray,
+            grid: np.ndarray, lo: np.ndarray,
             inv_h: float, M: np.ndarray, b: np.ndarray, R_e: np.ndarray, t_e: np.ndarray,
             R_g: np.ndarray, t_g: np.ndarray, kappa: float, slack: float
             ) -> tuple[float, np.ndarray, np.ndarray]:
     """``sum_i min_j |R_e s_j + t_e - (R_g x_i + t_g)|``: N times ADI, by walking a Delaunay graph.
 
-    ``x`` (N, 3) are the model's vertices, ``sites`` (U, 3) its distinct vertices
-    (``site_of[i]`` the site of vertex i), ``indptr``/``indices`` their Delaunay neighbours
-    sorted by squared edge length ``length2``, ``grid`` the nearest site of each cell centre of a box
+    ``x`` (N, 3) are the model's vertices, ``sites`` (U, 4) its distinct vertices padded to
+    32 bytes (``site_of[i]`` the site of vertex i), ``indptr``/``indices`` their Delaunay neighbours
+    sorted by squared edge length ``length2``; ``first`` (U, FIRST) / ``first_length2`` the first
+    FIRST of them per site in one 64-byte line (see ``first_neighbours``), which is where a scan
+    reads, ``grid`` the nearest site of each cell centre of a box
     ``lo + (k + 1/2) / inv_h``. The GT-posed vertex i is first taken into the estimate's
     model frame, ``y = M x_i + b`` (``M = R_e^-1 R_g``), where the metric is Euclidean up to
     the singular values of R_e (ratio ``kappa``).
@@ -218,17 +247,29 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
                 cur, dc = g, dg
         while True:
             limit2 = stop_a * dc + stop_b  # >= ((1 + kappa) |y - c| + slack)^2
-            second, moved = np.inf, False
-            for e in range(indptr[cur], indptr[cur + 1]):
-                if length2[e] >= limit2:
+            second, moved, ended = np.inf, False, False
+            for k in range(FIRST):  # the site's own line; past it (rare), the full list
+                if first_length2[cur, k] >= limit2:  # a lower bound of the length: stops soundly
+                    ended = True
                     break
-                j = indices[e]
+                j = first[cur, k]
                 p, q, r = sites[j, 0] - y0, sites[j, 1] - y1, sites[j, 2] - y2
                 dj = p * p + q * q + r * r
                 if dj < dc:
                     cur, dc, moved = j, dj, True
                     break
                 second = min(second, dj)
+            if not (moved or ended):
+                for e in range(indptr[cur] + FIRST, indptr[cur + 1]):
+                    if length2[e] >= limit2:
+                        break
+                    j = indices[e]
+                    p, q, r = sites[j, 0] - y0, sites[j, 1] - y1, sites[j, 2] - y2
+                    dj = p * p + q * q + r * r
+                    if dj < dc:
+                        cur, dc, moved = j, dj, True
+                        break
+                    second = min(second, dj)
             if not moved:
                 break
         prev = cur

@@ -364,6 +364,10 @@ class _NearestSites:
         order = np.lexsort((length, row))
         self.graph = (indptr, np.ascontiguousarray(indices[order]))
         self.length2 = np.ascontiguousarray(length[order] ** 2)
+        self.first = kernels.first_neighbours(*self.graph, self.length2)
+        # The walk's copy of the sites, 32 bytes each: a site never straddles two cache lines.
+        self.padded = np.zeros((len(self.sites), 4))
+        self.padded[:, :3] = self.sites
         lo, hi = self.sites.min(0), self.sites.max(0)
         margin = 0.25 * float(np.linalg.norm(hi - lo))
         lo, hi = lo - margin, hi + margin
@@ -394,7 +398,7 @@ def adi(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
     s = m.sites
     if s.graph is not None:
         total, unsure, chosen = kernels.adi_sum(
-            s.x, s.site_of, s.sites, *s.graph, s.length2, s.grid, s.lo, s.inv_h,
+            s.x, s.site_of, s.padded, *s.graph, s.length2, *s.first, s.grid, s.lo, s.inv_h,
             M, b, R_e, t_e, R_g, t_g, kappa, slack)
     else:
         y = s.x @ M.T + b
