@@ -2,9 +2,12 @@
 
 Needs ../shared/data (skips otherwise): the real BOP LM-O folder (``lmo/``), the real MegaPose
 LM-O submission (``bop_toolkit_results/``) and the authors' published pose pairs
-(``joyce2025/``). Each run takes the first pose pairs only (``--limit``), both grippers,
-so the test stays at a few minutes; ``./grasp-eval run`` without ``--limit`` is the same
-command on the whole submission.
+(``joyce2025/``). Each run takes the first pose pairs only (``--limit``), both grippers;
+``./grasp-eval run`` without ``--limit`` is the same command on the whole submission.
+
+Time: with the collision models cached a run takes about 20 s; in a clean clone the first
+run also decomposes the eight LM-O meshes with CoACD (about 220 s of one core on a 2-core
+2 GHz machine, two processes: about 2 minutes), hence a timeout above the suite's default.
 """
 from __future__ import annotations
 
@@ -22,13 +25,14 @@ from grasp_eval_core.trials import read_trials
 
 GRASP_EVAL = str(REPO_ROOT / "grasp-eval")
 PAIRS = 12
+RUN_TIMEOUT_S = 1100  # a cold cache on a loaded machine (see above)
 
 
 def _run(dataset: Path, results: list[Path], bags: Path) -> tuple[subprocess.CompletedProcess, Path]:
     proc = subprocess.run([GRASP_EVAL, "run", "--dataset", str(dataset), "--results",
                            *map(str, results), "--limit", str(PAIRS), "--bags-dir", str(bags),
                            "--bag", "lmo_run", "--quiet"],
-                          capture_output=True, text=True, timeout=900)
+                          capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
     return proc, bags / "lmo_run"
 
 
@@ -45,6 +49,7 @@ def _check_run(proc: subprocess.CompletedProcess, run_dir: Path) -> list:
 
 
 @pytest.mark.shared_data
+@pytest.mark.timeout(RUN_TIMEOUT_S + 100)
 def test_run_on_the_real_lmo_folder_with_the_megapose_submission(shared_data, tmp_path) -> None:
     (results,) = sorted((shared_data / "bop_toolkit_results").glob("cnos-fastsammegapose_lmo-test_*.csv"))
     proc, run_dir = _run(shared_data / "lmo", [results], tmp_path / "bags")
@@ -54,6 +59,7 @@ def test_run_on_the_real_lmo_folder_with_the_megapose_submission(shared_data, tm
 
 
 @pytest.mark.shared_data
+@pytest.mark.timeout(RUN_TIMEOUT_S + 700)
 def test_import_published_lmo_as_bop_inputs_and_run_them(shared_data, tmp_path) -> None:
     out = tmp_path / "published"
     proc = subprocess.run([GRASP_EVAL, "import-published", str(shared_data / "joyce2025"),

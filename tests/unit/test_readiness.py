@@ -76,3 +76,45 @@ def test_results_obj_ids_reads_the_third_column(tmp_path: Path) -> None:
     assert results_obj_ids(p) == {5, 12}
     with pytest.raises(InputError, match="cannot open results file"):
         results_obj_ids(tmp_path / "missing.csv")
+
+
+def test_uncached_collision_parts_are_computed_once_up_front(tmp_path: Path) -> None:
+    """An L-shaped prism needs CoACD, a box does not: only the prism is decomposed, in a
+    pool process, and a second check finds it cached and says nothing."""
+    import trimesh
+
+    from grasp_eval_core.bop import BopDataset
+    from mujoco_grasp_sim.readiness import prepare_collision_parts
+    from mujoco_grasp_sim.shapes import write_bop_models
+    from test_sim_objects import l_shape_mm
+
+    root = write_bop_models(tmp_path / "toys", {1: l_shape_mm(), 2: trimesh.creation.box([50, 80, 120])})
+    cache, notices = tmp_path / "cache", []
+    assert prepare_collision_parts(BopDataset(root, models_only=True), "default", [1, 2], jobs=2,
+                                   notice=notices.append, cache=cache) == [1]
+    assert len(list((cache / "coacd").glob("*.npz"))) == 1
+    assert notices[0].startswith("object 1 has no cached collision model: decomposing them into "
+                                 "convex parts with CoACD, once (1 process; cached in ")
+    assert notices[1].startswith("object 1: ") and "convex parts in" in notices[1]
+    notices.clear()
+    assert prepare_collision_parts(BopDataset(root, models_only=True), "default", [1, 2], jobs=2,
+                                   notice=notices.append, cache=cache) == []
+    assert notices == []
+
+
+def test_a_flat_model_is_named_with_its_file_before_anything_runs(tmp_path: Path) -> None:
+    import numpy as np
+    import trimesh
+
+    from grasp_eval_core.bop import BopDataset
+    from mujoco_grasp_sim.readiness import prepare_collision_parts
+    from mujoco_grasp_sim.shapes import write_bop_models
+
+    sheet = trimesh.Trimesh(np.array([[0, 0, 0], [60, 0, 0], [60, 60, 0], [0, 60, 0.0]]),
+                            np.array([[0, 1, 2], [0, 2, 3]]), process=False)
+    root = write_bop_models(tmp_path / "toys", {4: sheet})
+    with pytest.warns(Warning), pytest.raises(InputError) as err:  # the loader's: not watertight
+        prepare_collision_parts(BopDataset(root, models_only=True), "default", [4],
+                                notice=lambda m: None, cache=tmp_path / "cache")
+    assert str(err.value) == (f"{root / 'models' / 'obj_000004.ply'}: object 4: the mesh is flat "
+                              "(its vertices lie in one plane or line): no solid to simulate")

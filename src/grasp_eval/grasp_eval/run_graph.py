@@ -151,8 +151,9 @@ def run(args: argparse.Namespace) -> int:
 
     # Before anything starts: every object the inputs name must be one the simulator can run.
     obj_ids = set().union(*(results_obj_ids(r) for r in args.results))
+    # decomposes the uncached objects and plans missing grasps, once, before any worker starts
     check_can_simulate(args.dataset.resolve().name, obj_ids, grippers,
-                       dataset_dir=args.dataset.resolve())  # plans missing grasps, once
+                       dataset_dir=args.dataset.resolve(), jobs=max(1, args.workers))
     bridge = {"dataset": str(args.dataset.resolve()),
               "results": [str(r.resolve()) for r in args.results],
               "min_visib": args.min_visib, "on_bad_row": args.on_bad_row,
@@ -175,7 +176,7 @@ def run_live(args: argparse.Namespace, grippers: list[str], extra_procs: list[Pr
 
     wanted = parse_estimate_topics(args.estimate_topic, BopDataset(args.dataset))  # errors up front
     check_can_simulate(args.dataset.resolve().name, [obj for _, obj in wanted], grippers,
-                       dataset_dir=args.dataset.resolve())
+                       dataset_dir=args.dataset.resolve(), jobs=max(1, args.workers))
     bridge = {"dataset": str(args.dataset.resolve()), "estimate_topics": list(args.estimate_topic),
               "fps": float(args.fps), "estimator": args.estimator, "min_visib": float(args.min_visib),
               "frames": args.frames, "max_frames": int(args.max_frames),

@@ -173,6 +173,26 @@ def first_neighbours(indptr: np.ndarray, indices: np.ndarray, length2: np.ndarra
 
 
 @njit(cache=True, nogil=True)
+def _scan(ids: np.ndarray, lengths2: np.ndarray, start: int, stop: int, sites: np.ndarray,
+          y0: float, y1: float, y2: float, cur: int, dc: float, second: float,
+          limit2: float) -> tuple[int, float, float, bool]:
+    """One scan of ``adi_sum``'s walk over the neighbours ``ids[start:stop]`` (sorted by
+    squared length ``lengths2``) of site ``cur`` at squared distance ``dc`` from y: the first
+    closer one, with its distance, or ``cur`` again. Also returns the least distance of those
+    read (``second``, the second-nearest candidate) and whether the lengths passed ``limit2``."""
+    for k in range(start, stop):
+        if lengths2[k] >= limit2:
+            return cur, dc, second, True
+        j = ids[k]
+        p, q, r = sites[j, 0] - y0, sites[j, 1] - y1, sites[j, 2] - y2
+        dj = p * p + q * q + r * r
+        if dj < dc:
+            return j, dj, second, False
+        second = min(second, dj)
+    return cur, dc, second, False
+
+
+@njit(cache=True, nogil=True)
 def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.ndarray,
             indices: np.ndarray, length2: np.ndarray, first: np.ndarray, first_length2: np.ndarray,
             grid: np.ndarray, lo: np.ndarray,
@@ -222,6 +242,8 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
     g00, g01, g02, g10, g11, g12, g20, g21, g22 = R_g.ravel()
     # Both translations enter as their difference: R_e s + t_e - (R_g x + t_g).
     d0, d1_, d2 = t_e[0] - t_g[0], t_e[1] - t_g[1], t_e[2] - t_g[2]
+    # The first-neighbour table as one list, so that one scan reads it and the overflow alike.
+    first_flat, first_length2_flat = first.reshape(-1), first_length2.reshape(-1)
     for i in range(n):
         x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
         y0 = m00 * x0 + m01 * x1 + m02 * x2 + b0
@@ -247,31 +269,18 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
                 cur, dc = g, dg
         while True:
             limit2 = stop_a * dc + stop_b  # >= ((1 + kappa) |y - c| + slack)^2
-            second, moved, ended = np.inf, False, False
-            for k in range(FIRST):  # the site's own line; past it (rare), the full list
-                if first_length2[cur, k] >= limit2:  # a lower bound of the length: stops soundly
-                    ended = True
-                    break
-                j = first[cur, k]
-                p, q, r = sites[j, 0] - y0, sites[j, 1] - y1, sites[j, 2] - y2
-                dj = p * p + q * q + r * r
-                if dj < dc:
-                    cur, dc, moved = j, dj, True
-                    break
-                second = min(second, dj)
-            if not (moved or ended):
-                for e in range(indptr[cur] + FIRST, indptr[cur + 1]):
-                    if length2[e] >= limit2:
-                        break
-                    j = indices[e]
-                    p, q, r = sites[j, 0] - y0, sites[j, 1] - y1, sites[j, 2] - y2
-                    dj = p * p + q * q + r * r
-                    if dj < dc:
-                        cur, dc, moved = j, dj, True
-                        break
-                    second = min(second, dj)
-            if not moved:
+            # the site's own line (a lower bound of each length: it stops soundly); past
+            # it (rare), the full list
+            nxt, dc, second, ended = _scan(first_flat, first_length2_flat, cur * FIRST,
+                                           cur * FIRST + FIRST, sites, y0, y1, y2, cur, dc,
+                                           np.inf, limit2)
+            if nxt == cur and not ended:
+                nxt, dc, second, ended = _scan(indices, length2, indptr[cur] + FIRST,
+                                               indptr[cur + 1], sites, y0, y1, y2, cur, dc,
+                                               second, limit2)
+            if nxt == cur:
                 break
+            cur = nxt
         prev = cur
         # The camera-frame distance, computed as the metric defines it.
         s0, s1, s2 = sites[cur, 0], sites[cur, 1], sites[cur, 2]

@@ -130,7 +130,12 @@ def mesh_key(vertices: np.ndarray, faces: np.ndarray, coacd_params: dict[str, An
 
 
 def is_convex(mesh: trimesh.Trimesh) -> bool:
-    """True when the mesh volume is within 1% of its convex hull's volume."""
+    """True when the mesh volume is within 1% of its convex hull's volume. InputError for a
+    flat mesh (it has no hull; trimesh would fail deep inside)."""
+    centred = np.asarray(mesh.vertices, dtype=float) - np.mean(mesh.vertices, axis=0)
+    spread = np.linalg.svd(centred, compute_uv=False) if len(centred) >= 3 else np.zeros(3)
+    if len(spread) < 3 or spread[2] <= 1e-9 * max(float(spread[0]), 1e-300):
+        raise InputError("the mesh is flat (its vertices lie in one plane or line): no solid to simulate")
     hull_volume = mesh.convex_hull.volume
     return hull_volume > 0 and abs(hull_volume - abs(mesh.volume)) <= CONVEX_TOLERANCE * hull_volume
 
@@ -170,6 +175,15 @@ def _load_hulls(path: Path) -> list[tuple[np.ndarray, np.ndarray]]:
         return list(zip(np.split(data["vertices"], v_split), np.split(data["faces"], f_split)))
 
 
+def _parts_path(mesh: trimesh.Trimesh, coacd_params: dict[str, Any], cache: Path | str | None,
+                hull_within: float) -> Path | None:
+    """Where the mesh's convex parts are cached; None for a convex mesh (its hull, no file)."""
+    if is_convex(mesh):
+        return None
+    settings = dict(coacd_params, convex_hull_within=hull_within) if hull_within > 0 else coacd_params
+    return config.cache_dir(cache) / "coacd" / f"{mesh_key(mesh.vertices, mesh.faces, settings)}.npz"
+
+
 def convex_parts(mesh: trimesh.Trimesh, coacd_params: dict[str, Any],
                  cache: Path | str | None = None,
                  hull_within: float = 0.0) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -180,10 +194,9 @@ def convex_parts(mesh: trimesh.Trimesh, coacd_params: dict[str, Any],
     """
     hull = mesh.convex_hull
     single = [(np.asarray(hull.vertices, dtype=float), np.asarray(hull.faces, dtype=np.int64))]
-    if is_convex(mesh):
+    path = _parts_path(mesh, coacd_params, cache, hull_within)
+    if path is None:
         return single
-    settings = dict(coacd_params, convex_hull_within=hull_within) if hull_within > 0 else coacd_params
-    path = config.cache_dir(cache) / "coacd" / f"{mesh_key(mesh.vertices, mesh.faces, settings)}.npz"
     if path.is_file():
         return _load_hulls(path)
     hulls = single if hull_within > 0 and hull_stays_within(mesh, hull_within) else run_coacd(mesh, coacd_params)
@@ -288,6 +301,21 @@ def rest_rpy_deg(C: np.ndarray) -> list[float]:
     return [float(a) for a in rpy]
 
 
+def _decomposed_mesh(mesh_mm: trimesh.Trimesh) -> trimesh.Trimesh:
+    """The mesh CoACD runs on: model units (mm), as the cache key says; scaled afterwards."""
+    return trimesh.Trimesh(np.asarray(mesh_mm.vertices, dtype=float), np.asarray(mesh_mm.faces),
+                           process=True)
+
+
+def convex_parts_cached(mesh_mm: trimesh.Trimesh, params: config.ObjectParams,
+                        cache: Path | str | None = None) -> bool:
+    """True when build_object_model will not run CoACD for this mesh: it is convex, or its
+    parts are in the cache."""
+    path = _parts_path(_decomposed_mesh(mesh_mm), dict(params.coacd), cache,
+                       float(params.convex_hull_within_mm))
+    return path is None or path.is_file()
+
+
 def build_object_model(mesh_mm: trimesh.Trimesh, obj_id: int,
                        params: config.ObjectParams | dict[str, Any] | None = None,
                        cache: Path | str | None = None) -> ObjectModel:
@@ -317,11 +345,8 @@ def build_object_model(mesh_mm: trimesh.Trimesh, obj_id: int,
     com = np.asarray(solid.center_mass, dtype=float)
     # trimesh's moment_inertia is about the centroid for density 1: scale by the density.
     inertia = np.asarray(solid.moment_inertia, dtype=float) * (mass / volume) / solid.density
-    # CoACD runs on the mesh in model units (mm), as the cache key says; scale afterwards.
-    mesh_in_mm = trimesh.Trimesh(np.asarray(mesh_mm.vertices, dtype=float),
-                                 np.asarray(mesh_mm.faces), process=True)
     hulls = [(v / 1000.0, f) for v, f in convex_parts(
-        mesh_in_mm, dict(params.coacd), cache, float(params.convex_hull_within_mm))]
+        _decomposed_mesh(mesh_mm), dict(params.coacd), cache, float(params.convex_hull_within_mm))]
     friction = tuple(float(x) for x in np.broadcast_to(np.asarray(params.friction, dtype=float), (3,)))
     if params.canonical_rpy_deg is None:  # no canonical pose given: the most stable one
         # of the collision parts (what touches the table in the sim; their hull differs from

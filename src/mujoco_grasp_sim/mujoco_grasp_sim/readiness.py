@@ -5,15 +5,22 @@ failing inside a worker.
 Any BOP dataset can be simulated: an object without physical parameters in
 objects/<dataset>.yaml gets object_defaults.yaml's, and one without a hand-made reference
 grasp (reference_grasps/<dataset>.yaml) a grasp synthesised from its mesh
-(grasp_synthesis.py). Each such object gets one notice line saying which it uses; with the
-dataset folder given, missing grasps are planned here, once, so that the simulator workers
-find them in the cache."""
+(grasp_synthesis.py). Each such object gets one notice line saying which it uses. With the
+dataset folder given, the slow one-off work is done here, once, so that the simulator
+workers find it in the cache: the convex decomposition (CoACD) of every object whose parts
+are not cached yet, in parallel processes, then the missing grasps. Why not in the workers:
+there, each worker decomposed the same object at the same time (a cold LM-O run did its
+eight objects twice over) and the run showed no progress for minutes."""
 from __future__ import annotations
 
+import multiprocessing as mp
 import sys
+import time
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any, Callable
+
+from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from grasp_eval_core.errors import InputError
 
@@ -34,11 +41,12 @@ def grasp_kinds(dataset_name: str, obj_ids: Iterable[int], grippers: Sequence[st
 
 def check_can_simulate(dataset_name: str, obj_ids: Iterable[int], grippers: Sequence[str], *,
                        dataset_dir: Path | None = None,
-                       notice: Callable[[str], None] | None = None) -> str:
+                       notice: Callable[[str], None] | None = None, jobs: int = 1) -> str:
     """The parameter set the simulator will use. InputError for an unknown gripper or, with
     ``dataset_dir``, an object the dataset has no model of. Notices (stderr by default) name
     each object that uses default physical parameters or a synthesised grasp; with
-    ``dataset_dir`` the synthesised grasps are planned (or read from the cache) here."""
+    ``dataset_dir`` the collision parts missing from the cache are computed (``jobs``
+    processes) and the synthesised grasps planned (or read from the cache) here."""
     say = notice or (lambda msg: print(f"grasp-eval: {msg}", file=sys.stderr, flush=True))
     for g in grippers:
         config.check_gripper(g)
@@ -68,6 +76,8 @@ def check_can_simulate(dataset_name: str, obj_ids: Iterable[int], grippers: Sequ
         say(f"{_objects(defaults, 'no physical parameters')} in {objects_file}: using "
             f"object_defaults.yaml (density {d['density_kg_m3']} kg/m^3, friction "
             f"{d['friction'][0]}, the mesh's most stable resting pose)")
+    if dataset is not None:
+        prepare_collision_parts(dataset, params, objects, jobs=jobs, notice=say)
     kinds = grasp_kinds(dataset_name, objects, grippers)
     for g in grippers:
         synth = [o for o in objects if kinds[(o, g)] == "synthesised"]
@@ -83,6 +93,72 @@ def check_can_simulate(dataset_name: str, obj_ids: Iterable[int], grippers: Sequ
             for o in synth:
                 runner.reference_grasp(o)  # plans and caches; prints its own notice
     return params
+
+
+def prepare_collision_parts(dataset: Any, params: str, objects: Sequence[int], *, jobs: int = 1,
+                            notice: Callable[[str], None] | None = None,
+                            cache: Path | str | None = None) -> list[int]:
+    """Decompose (CoACD) the objects whose convex parts are not cached, largest mesh first,
+    in up to ``jobs`` processes; returns those objects. A mesh that cannot be built is an
+    InputError naming the object and its file."""
+    from .trial import TrialRunner
+
+    say = notice or (lambda msg: print(f"grasp-eval: {msg}", file=sys.stderr, flush=True))
+    runner = TrialRunner(dataset, "parallel", config={"dataset": params, "cache_dir": cache})
+    missing = [o for o in objects if not _parts_cached(runner, o)]  # reads each mesh
+    if not missing:
+        return []
+    missing.sort(key=lambda o: -len(runner.mesh(o).faces))  # the longest first: less idle at the end
+    n = max(1, min(int(jobs), len(missing)))
+    say(f"{_objects(missing, 'no cached collision model')}: decomposing them into convex "
+        f"parts with CoACD, once ({n} process{'es' if n > 1 else ''}; cached in "
+        f"{config.cache_dir(cache) / 'coacd'})")
+    t0 = time.monotonic()
+    # spawn: fresh interpreters, nothing inherited from this process's threads
+    with ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as pool:
+        futures = {pool.submit(_decompose, str(dataset.root), params, o, cache): o for o in missing}
+        for i, future in enumerate(as_completed(futures), 1):
+            o = futures[future]
+            parts, seconds, error = future.result()
+            if error is not None:
+                for f in futures:
+                    f.cancel()
+                raise InputError(error, source=dataset.model_path(o))
+            say(f"object {o}: {parts} convex parts in {seconds:.0f} s ({i}/{len(missing)}, "
+                f"{time.monotonic() - t0:.0f} s)")
+    return missing
+
+
+def _parts_cached(runner: Any, obj_id: int) -> bool:
+    try:
+        return runner.collision_parts_cached(obj_id)
+    except InputError as exc:
+        if exc.source is not None:  # the mesh file's own error, named already
+            raise
+        raise InputError(f"object {obj_id}: {exc.problem}",
+                         source=runner.dataset.model_path(obj_id)) from None
+
+
+def _decompose(dataset_dir: str, params: str, obj_id: int,
+               cache: Path | str | None) -> tuple[int, float, str | None]:
+    """In a pool process: build one object's model, which caches its convex parts.
+    Returns (parts, seconds, error or None); an error travels as text naming the object
+    (so that any exception crosses the process boundary)."""
+    from grasp_eval_core.bop import BopDataset
+
+    from .trial import TrialRunner
+
+    t = time.monotonic()
+    try:
+        runner = TrialRunner(BopDataset(dataset_dir, models_only=True), "parallel",
+                             config={"dataset": params, "cache_dir": cache})
+        model = runner.object_model(obj_id)
+    except Exception as exc:  # noqa: BLE001 - reported by the parent with the object's file
+        problem = exc.problem if isinstance(exc, InputError) else f"{type(exc).__name__}: {exc}"
+        if not problem.startswith(f"object {obj_id}"):
+            problem = f"object {obj_id}: {problem}"
+        return 0, time.monotonic() - t, problem
+    return len(model.hulls), time.monotonic() - t, None
 
 
 def _objects(ids: list[int], what: str) -> str:

@@ -42,7 +42,8 @@ from grasp_eval_core.se3 import make_T, rotation_angle
 
 from . import config as cfg
 from .config import GRIPPERS
-from .objects import DEFAULT_PARAM_SET, ObjectModel, build_object_model, object_params
+from .objects import (DEFAULT_PARAM_SET, ObjectModel, build_object_model, convex_parts_cached,
+                      object_params)
 from .plan import GraspPlan, ReferenceGrasp, load_reference_grasps, make_plan
 from .scene import Scene, build_scene
 
@@ -403,6 +404,11 @@ class TrialRunner:
     def object_model(self, obj_id: int) -> ObjectModel:
         return build_object_model(self.mesh(obj_id), int(obj_id), self.object_params(obj_id),
                                   self.config.get("cache_dir"))
+
+    def collision_parts_cached(self, obj_id: int) -> bool:
+        """False when building the object's model would first run CoACD (tens of seconds)."""
+        return convex_parts_cached(self.mesh(obj_id), self.object_params(obj_id),
+                                   self.config.get("cache_dir"))
 
     def scene(self, obj_id: int) -> tuple[Scene, mujoco.MjData]:
         """Compiled model and data for one object (built once, then cached)."""

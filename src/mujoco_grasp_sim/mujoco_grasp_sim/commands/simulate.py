@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"simulate: skipping {n_other} rows of dataset(s) {', '.join(other)} "
               f"(--dataset is {name!r})", file=sys.stderr)
     todo = [r for r in select(rows, grippers, args.trials) if r.dataset == name]
-    _check_reference_grasps(todo, args.dataset)
+    _check_reference_grasps(todo, args.dataset, args.jobs)
     with TrialsWriter(args.out) as writer:
         pending = [r for r in todo if not writer.has(r.id)]
         done_before = len(todo) - len(pending)
@@ -142,13 +142,13 @@ def _results(rows: list[Any], jobs: int, dataset_dir: str):  # type: ignore[no-u
         yield from pool.imap(simulate_row, rows, chunksize=1)
 
 
-def _check_reference_grasps(rows: list[Any], dataset_dir: Path) -> None:
-    """Before any work: every object of the table has a model; those without a hand-made
-    reference grasp get a synthesised one, planned here once (a notice line each) so the
-    worker processes find it in the cache."""
+def _check_reference_grasps(rows: list[Any], dataset_dir: Path, jobs: int) -> None:
+    """Before any work: every object of the table has a model; uncached collision parts are
+    computed and those without a hand-made reference grasp get a synthesised one, here once
+    (a notice line each), so the worker processes find them in the cache."""
     from grasp_eval_core.bop import BopDataset
 
     from ..readiness import check_can_simulate
 
     check_can_simulate(BopDataset(dataset_dir, models_only=True).name, {r.obj_id for r in rows},
-                       sorted({r.gripper for r in rows}), dataset_dir=dataset_dir)
+                       sorted({r.gripper for r in rows}), dataset_dir=dataset_dir, jobs=jobs)
