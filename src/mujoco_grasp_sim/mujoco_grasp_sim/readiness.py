@@ -9,8 +9,9 @@ grasp (reference_grasps/<dataset>.yaml) a grasp synthesised from its mesh
 dataset folder given, the slow one-off work is done here, once, so that the simulator
 workers find it in the cache: the convex decomposition (CoACD) of every object whose parts
 are not cached yet, in parallel processes, then the missing grasps. Why not in the workers:
-there, each worker decomposed the same object at the same time (a cold LM-O run did its
-eight objects twice over) and the run showed no progress for minutes."""
+there, two workers given pose pairs of one object decompose it both at once, a mesh that
+cannot be built fails every one of its trials, and a cold LM-O run showed no progress for
+its first minutes."""
 from __future__ import annotations
 
 import multiprocessing as mp
