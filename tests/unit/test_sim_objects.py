@@ -185,3 +185,11 @@ def test_deeper_dents_and_true_concavities_are_still_decomposed(tmp_path, monkey
     # without the tolerance even a slight dent is decomposed (the old rule, volume only)
     build_object_model(dented_box_mm(2.0), 3, {"mass_kg": 0.5}, cache=tmp_path)
     assert calls == [1, 1, 1]
+
+
+def test_a_flat_mesh_is_a_clear_error(tmp_path) -> None:
+    sheet = trimesh.Trimesh(np.array([[0, 0, 0], [60, 0, 0], [60, 60, 0], [0, 60, 0.0]]),
+                            np.array([[0, 1, 2], [0, 2, 3]]), process=False)
+    with pytest.raises(InputError, match=r"^object 4: the mesh is flat \(its vertices lie in one "
+                                         r"plane or line\): no solid to simulate$"):
+        build_object_model(sheet, 4, {"mass_kg": 0.1}, cache=tmp_path)

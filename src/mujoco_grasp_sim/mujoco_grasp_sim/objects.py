@@ -129,13 +129,19 @@ def mesh_key(vertices: np.ndarray, faces: np.ndarray, coacd_params: dict[str, An
     return h.hexdigest()
 
 
-def is_convex(mesh: trimesh.Trimesh) -> bool:
-    """True when the mesh volume is within 1% of its convex hull's volume. InputError for a
-    flat mesh (it has no hull; trimesh would fail deep inside)."""
-    centred = np.asarray(mesh.vertices, dtype=float) - np.mean(mesh.vertices, axis=0)
+def check_not_flat(vertices: np.ndarray) -> None:
+    """InputError for vertices in one plane or line: no solid, and no hull (trimesh would
+    fail deep inside taking one)."""
+    centred = np.asarray(vertices, dtype=float) - np.mean(vertices, axis=0)
     spread = np.linalg.svd(centred, compute_uv=False) if len(centred) >= 3 else np.zeros(3)
     if len(spread) < 3 or spread[2] <= 1e-9 * max(float(spread[0]), 1e-300):
         raise InputError("the mesh is flat (its vertices lie in one plane or line): no solid to simulate")
+
+
+def is_convex(mesh: trimesh.Trimesh) -> bool:
+    """True when the mesh volume is within 1% of its convex hull's volume (InputError for a
+    flat mesh)."""
+    check_not_flat(mesh.vertices)
     hull_volume = mesh.convex_hull.volume
     return hull_volume > 0 and abs(hull_volume - abs(mesh.volume)) <= CONVEX_TOLERANCE * hull_volume
 
@@ -332,6 +338,10 @@ def build_object_model(mesh_mm: trimesh.Trimesh, obj_id: int,
         mesh = trimesh.Trimesh(verts_m, faces, process=True)
     if len(mesh.faces) == 0:
         raise InputError(f"object {obj_id}: the mesh has no faces")
+    try:
+        check_not_flat(mesh.vertices)
+    except InputError as exc:
+        raise InputError(f"object {obj_id}: {exc.problem}") from None
     solid = mesh if mesh.is_watertight else mesh.convex_hull
     if solid is not mesh:
         warnings.warn(f"object {obj_id}: mesh is not watertight; mass properties from its "
