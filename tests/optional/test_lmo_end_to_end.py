@@ -6,8 +6,9 @@ LM-O submission (``bop_toolkit_results/``) and the authors' published pose pairs
 ``./grasp-eval run`` without ``--limit`` is the same command on the whole submission.
 
 Time: with the collision models cached a run takes about 20 s; in a clean clone the first
-run also decomposes the eight LM-O meshes with CoACD (about 220 s of one core on a 2-core
-2 GHz machine, two processes: about 2 minutes), hence a timeout above the suite's default.
+run also decomposes the eight LM-O meshes with CoACD up front (measured on a 2-core machine
+inside a whole-suite run: 295 s for the first test, 56 s for the second, which finds them
+cached), hence a timeout above the suite's default, with room for a machine twice as slow.
 """
 from __future__ import annotations
 
