@@ -129,13 +129,13 @@ def mesh_key(vertices: np.ndarray, faces: np.ndarray, coacd_params: dict[str, An
     return h.hexdigest()
 
 
-def check_not_flat(vertices: np.ndarray) -> None:
+def check_not_flat(vertices: np.ndarray, what: str = "the mesh") -> None:
     """InputError for vertices in one plane or line: no solid, and no hull (trimesh would
-    fail deep inside taking one)."""
+    fail deep inside taking one). ``what`` names the mesh in the message."""
     centred = np.asarray(vertices, dtype=float) - np.mean(vertices, axis=0)
     spread = np.linalg.svd(centred, compute_uv=False) if len(centred) >= 3 else np.zeros(3)
     if len(spread) < 3 or spread[2] <= 1e-9 * max(float(spread[0]), 1e-300):
-        raise InputError("the mesh is flat (its vertices lie in one plane or line): no solid to simulate")
+        raise InputError(f"{what} is flat (its vertices lie in one plane or line): no solid to simulate")
 
 
 def is_convex(mesh: trimesh.Trimesh) -> bool:
@@ -338,10 +338,7 @@ def build_object_model(mesh_mm: trimesh.Trimesh, obj_id: int,
         mesh = trimesh.Trimesh(verts_m, faces, process=True)
     if len(mesh.faces) == 0:
         raise InputError(f"object {obj_id}: the mesh has no faces")
-    try:
-        check_not_flat(mesh.vertices)
-    except InputError as exc:
-        raise InputError(f"object {obj_id}: {exc.problem}") from None
+    check_not_flat(mesh.vertices, f"object {obj_id}: the mesh")
     solid = mesh if mesh.is_watertight else mesh.convex_hull
     if solid is not mesh:
         warnings.warn(f"object {obj_id}: mesh is not watertight; mass properties from its "
