@@ -592,21 +592,26 @@ def test_many_poses_at_once_equal_one_at_a_time(model):
         pe.surface_errors(R_e, t_e, R_g, t_g, pts, info_, Ks[:2], syms)
 
 
-def test_adi_walk_table_holds_each_sites_first_neighbours_as_lower_bounds():
-    # The walk stops a scan at the first neighbour whose tabled length reaches its bound: the
-    # table must never overstate a length, and must list the CSR neighbours in their order.
+def test_adi_walk_table_holds_each_sites_first_neighbours_and_the_next_length():
+    # A walk step reads the tabled neighbours and the CSR list past them only while the next
+    # length is below its bound: the table must list the CSR neighbours in their order, give
+    # the next one's exact length, and pad with the NaN site (never closer than any).
     from metrics_node import kernels
     s = pe.ModelPoints(MESHES["blob"]).sites
     indptr, indices = s.graph
-    first, low = s.first
-    assert first.shape == low.shape == (len(s.sites), kernels.FIRST)
-    assert first.dtype == np.uint32 and low.dtype == np.float32
+    first, next_length2 = s.first
+    U = len(s.sites)
+    assert first.shape == (U, kernels.FIRST) and first.dtype == np.uint32
+    assert next_length2.shape == (U,) and next_length2.dtype == np.float64
+    assert s.padded.shape == (U + 1, 4) and np.all(np.isnan(s.padded[U]))
+    np.testing.assert_array_equal(s.padded[:U, :3], s.sites)
     count = np.diff(indptr)
     assert count.min() < kernels.FIRST < count.max()  # both padding and overflow occur
-    for site in range(len(s.sites)):
+    for site in range(U):
         k = min(count[site], kernels.FIRST)
-        exact = s.length2[indptr[site]:indptr[site] + k]
         np.testing.assert_array_equal(first[site, :k], indices[indptr[site]:indptr[site] + k])
-        assert np.all(low[site, :k].astype(np.float64) <= exact)
-        assert np.all(np.nextafter(low[site, :k], np.float32(np.inf)).astype(np.float64) >= exact)
-        assert np.all(first[site, k:] == site) and np.all(np.isinf(low[site, k:]))
+        assert np.all(first[site, k:] == U)
+        if count[site] > kernels.FIRST:
+            assert next_length2[site] == s.length2[indptr[site] + kernels.FIRST]
+        else:
+            assert np.isinf(next_length2[site])

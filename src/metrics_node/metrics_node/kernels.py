@@ -146,83 +146,81 @@ def proj_dist_at(xT: np.ndarray, i: int, P_e: np.ndarray, P_g: np.ndarray) -> fl
     return math.sqrt(du * du + dv * dv)
 
 
-FIRST = 8  # neighbours per site in adi_sum's 64-byte table: a scan reads ~2-6
+FIRST = 8  # neighbours per site in adi_sum's table: one 32-byte half line, read as one step
 
 
 def first_neighbours(indptr: np.ndarray, indices: np.ndarray, length2: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray]:
-    """Each site's first FIRST Delaunay neighbours as (U, FIRST) uint32 indices and float32
-    squared lengths, 64 bytes per site: one cache line where the CSR lists take two or more
-    (measured: 1.1-1.3x faster walks on LM-O's and the cylinder's models).
+    """Each site's first FIRST Delaunay neighbours as (U, FIRST) uint32 indices, and the
+    squared length of the first neighbour not in the table (U,), inf where there is none.
 
-    The lengths are rounded down to float32, so a scan that stops at one stops soundly (all
-    after it are at least as long), at worst one neighbour late. A site with fewer neighbours
-    is padded with itself at an infinite length (never read).
+    A walk step reads all FIRST at once (no branch per neighbour), and reads the CSR list
+    past them only when that next length is below its bound. A site with fewer neighbours is
+    padded with index U: ``adi_sum``'s sites have a NaN row there, never closer than any.
     """
     count = np.diff(indptr)
     k = np.arange(FIRST)
     have = k[None, :] < count[:, None]
     at = np.minimum(indptr[:-1, None] + k[None, :], len(indices) - 1)
-    own = np.arange(len(count), dtype=np.uint32)
-    first = np.where(have, indices[at].astype(np.uint32), own[:, None])
-    exact = length2[at]
-    low = exact.astype(np.float32)
-    low = np.where(low.astype(np.float64) > exact, np.nextafter(low, np.float32(0)), low)
-    return (np.ascontiguousarray(first, dtype=np.uint32),
-            np.ascontiguousarray(np.where(have, low, np.float32(np.inf)), dtype=np.float32))
+    first = np.where(have, indices[at], len(count))
+    next_length2 = np.full(len(count), np.inf)
+    more = count > FIRST
+    next_length2[more] = length2[indptr[:-1][more] + FIRST]
+    return np.ascontiguousarray(first, dtype=np.uint32), next_length2
 
 
 @njit(cache=True, nogil=True)
 def _scan(ids: np.ndarray, lengths2: np.ndarray, start: int, stop: int, sites: np.ndarray,
           y0: float, y1: float, y2: float, cur: int, dc: float, second: float,
-          limit2: float) -> tuple[int, float, float, bool]:
-    """One scan of ``adi_sum``'s walk over the neighbours ``ids[start:stop]`` (sorted by
-    squared length ``lengths2``) of site ``cur`` at squared distance ``dc`` from y: the first
-    closer one, with its distance, or ``cur`` again. Also returns the least distance of those
-    read (``second``, the second-nearest candidate) and whether the lengths passed ``limit2``."""
+          limit2: float) -> tuple[int, float, float]:
+    """The scan of ``adi_sum``'s walk past the tabled neighbours: over ``ids[start:stop]``
+    (sorted by squared length ``lengths2``, read up to the first ``>= limit2``) of site
+    ``cur`` at squared distance ``dc`` from y, the first closer one, with its distance, or
+    ``cur`` again. Also returns the least distance of those read and ``second`` (the
+    second-nearest candidate)."""
     for k in range(start, stop):
-        if lengths2[k] >= limit2:
-            return cur, dc, second, True
+        if lengths2[k] >= limit2:  # a return, not a break: with a break the walk ran 0.85x
+            return cur, dc, second
         j = ids[k]
         p, q, r = sites[j, 0] - y0, sites[j, 1] - y1, sites[j, 2] - y2
         dj = p * p + q * q + r * r
         if dj < dc:
-            return j, dj, second, False
+            return j, dj, second
         second = min(second, dj)
-    return cur, dc, second, False
+    return cur, dc, second
 
 
 @njit(cache=True, nogil=True)
 def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.ndarray,
-            indices: np.ndarray, length2: np.ndarray, first: np.ndarray, first_length2: np.ndarray,
+            indices: np.ndarray, length2: np.ndarray, first: np.ndarray, next_length2: np.ndarray,
             grid: np.ndarray, lo: np.ndarray,
             inv_h: float, M: np.ndarray, b: np.ndarray, R_e: np.ndarray, t_e: np.ndarray,
             R_g: np.ndarray, t_g: np.ndarray, kappa: float, slack: float
             ) -> tuple[float, np.ndarray, np.ndarray]:
     """``sum_i min_j |R_e s_j + t_e - (R_g x_i + t_g)|``: N times ADI, by walking a Delaunay graph.
 
-    ``x`` (N, 3) are the model's vertices, ``sites`` (U, 4) its distinct vertices padded to
-    32 bytes (``site_of[i]`` the site of vertex i), ``indptr``/``indices`` their Delaunay neighbours
-    sorted by squared edge length ``length2``; ``first`` (U, FIRST) / ``first_length2`` the first
-    FIRST of them per site in one 64-byte line (see ``first_neighbours``), which is where a scan
-    reads, ``grid`` the nearest site of each cell centre of a box
-    ``lo + (k + 1/2) / inv_h``. The GT-posed vertex i is first taken into the estimate's
-    model frame, ``y = M x_i + b`` (``M = R_e^-1 R_g``), where the metric is Euclidean up to
-    the singular values of R_e (ratio ``kappa``).
+    ``x`` (N, 3) are the model's vertices, ``sites`` (U + 1, 4) its distinct vertices padded
+    to 32 bytes (``site_of[i]`` the site of vertex i) and a last row of NaN (the table's
+    padding), ``indptr``/``indices`` their Delaunay neighbours sorted by squared edge length
+    ``length2``; ``first`` (U, FIRST) the first FIRST of them per site and ``next_length2``
+    the squared length of the next (see ``first_neighbours``), ``grid`` the nearest site of
+    each cell centre of a box ``lo + (k + 1/2) / inv_h``. The GT-posed vertex i is first
+    taken into the estimate's model frame, ``y = M x_i + b`` (``M = R_e^-1 R_g``), where the
+    metric is Euclidean up to the singular values of R_e (ratio ``kappa``).
 
     The nearest site of y is exact: a site none of whose Delaunay neighbours is closer is the
     nearest (its Voronoi cell is bounded by exactly those bisectors), so a greedy walk from a
     close start (vertex i's own site, the previous vertex's nearest, or the grid cell's) ends
-    on it. A neighbour n of the
-    current site c at edge length L is at least L - |y - c| from y, so the scan of c's neighbours stops at the first ``L >= (1 + kappa) |y - c| + slack``:
-    none beyond can be closer, nor within ``kappa`` of c (near the surface a few are read,
-    not the whole list). The walk moves on at the first closer neighbour (fewer reads than
-    finding the closest one first); the last scan, which finds none, is complete. The
-    second-nearest site is a Delaunay neighbour of the nearest, so that scan also tells
+    on it. Each step reads the current site c's tabled neighbours and moves to the closest
+    if it is closer than c. Where none is, the rest of c's list is read only up to the first
+    ``L >= (1 + kappa) |y - c| + slack``: a neighbour at edge length L is at least
+    L - |y - c| from y, so none beyond can be closer, nor within ``kappa`` of c. The
+    second-nearest site is a Delaunay neighbour of the nearest, so the last step also tells
     whether another site is within ``kappa`` (plus ``slack``) of the nearest: then the
     camera-frame nearest could be that one, and the vertex is returned as unsure for the
-    caller to settle. Returns the sum of camera-frame distances to the chosen sites, the
-    unsure vertices and the site counted for each of them.
+    caller to settle (a neighbour read beyond the bound can only add such vertices, never
+    hide one). Returns the sum of camera-frame distances to the chosen sites, the unsure
+    vertices and the site counted for each of them.
     """
     n = x.shape[0]
     gx, gy, gz = grid.shape
@@ -242,8 +240,6 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
     g00, g01, g02, g10, g11, g12, g20, g21, g22 = R_g.ravel()
     # Both translations enter as their difference: R_e s + t_e - (R_g x + t_g).
     d0, d1_, d2 = t_e[0] - t_g[0], t_e[1] - t_g[1], t_e[2] - t_g[2]
-    # The first-neighbour table as one list, so that one scan reads it and the overflow alike.
-    first_flat, first_length2_flat = first.reshape(-1), first_length2.reshape(-1)
     for i in range(n):
         x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
         y0 = m00 * x0 + m01 * x1 + m02 * x2 + b0
@@ -268,19 +264,29 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
             if dg < dc:
                 cur, dc = g, dg
         while True:
+            # One step: the FIRST tabled neighbours at once, moving to the closest (steepest
+            # descent, one branch per step rather than one per neighbour read).
+            best, at = np.inf, cur
+            for k in range(FIRST):
+                j = first[cur, k]
+                p, q, r = sites[j, 0] - y0, sites[j, 1] - y1, sites[j, 2] - y2
+                dj = p * p + q * q + r * r
+                closer = dj < best  # False for the NaN padding
+                at = j if closer else at
+                best = dj if closer else best
+            if best < dc:
+                cur, dc = at, best
+                continue
+            second = best
             limit2 = stop_a * dc + stop_b  # >= ((1 + kappa) |y - c| + slack)^2
-            # the site's own line (a lower bound of each length: it stops soundly); past
-            # it (rare), the full list
-            nxt, dc, second, ended = _scan(first_flat, first_length2_flat, cur * FIRST,
-                                           cur * FIRST + FIRST, sites, y0, y1, y2, cur, dc,
-                                           np.inf, limit2)
-            if nxt == cur and not ended:
-                nxt, dc, second, ended = _scan(indices, length2, indptr[cur] + FIRST,
-                                               indptr[cur + 1], sites, y0, y1, y2, cur, dc,
-                                               second, limit2)
-            if nxt == cur:
-                break
-            cur = nxt
+            if next_length2[cur] < limit2:  # rare: the bound reaches past the table
+                nxt, dc, second = _scan(indices, length2, indptr[cur] + FIRST,
+                                        indptr[cur + 1], sites, y0, y1, y2, cur, dc, second,
+                                        limit2)
+                if nxt != cur:
+                    cur = nxt
+                    continue
+            break
         prev = cur
         # The camera-frame distance, computed as the metric defines it.
         s0, s1, s2 = sites[cur, 0], sites[cur, 1], sites[cur, 2]
