@@ -74,6 +74,13 @@ def test_holdout_tunes_on_its_own_part_only() -> None:
     assert fold["settings"] == {"parallel": "as_configured"}
     assert cell["chosen"] == ref and cell["tune_agreement"] == 1.0
     assert cell["sim"]["agreement"] == 0.0 and fold["pooled"]["sim"]["kappa"] == pytest.approx(-1.0)
+    # the ceiling looks at the held-out part itself: there the deeper placement is exact
+    assert cell["ceiling_placement"] == "deeper_5mm" and cell["ceiling"]["agreement"] == 1.0
+    assert fold["pooled"]["ceiling"]["agreement"] == 1.0
+    report = {"dataset": "lmo", "meshes": "test meshes", "n_sampled": 40, "per_cell": 20,
+              "seed": 0, "estimators": ["gdrnpp", "zebrapose"], "folds": [fold]}
+    assert ("Ceiling of the per-cell placement (chosen on the held-out trials themselves): "
+            "1.00 / 1.00.") in calibration.markdown(report)
     other = holdout(rows, zebra + gdr, tune_on="gdrnpp")
     assert other["cells"][0]["chosen"] == deeper and other["cells"][0]["sim"]["agreement"] == 0.0
     # baselines fitted on the tuning part: success iff te <= 9 separates both parts exactly

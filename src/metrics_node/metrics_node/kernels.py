@@ -176,7 +176,7 @@ def _scan(ids: np.ndarray, lengths2: np.ndarray, start: int, stop: int, sites: n
     """The scan of ``adi_sum``'s walk past the tabled neighbours: over ``ids[start:stop]``
     (sorted by squared length ``lengths2``, read up to the first ``>= limit2``) of site
     ``cur`` at squared distance ``dc`` from y, the first closer one, with its distance, or
-    ``cur`` again. Also returns the least distance of those read and ``second`` (the
+    ``cur`` again; and ``second`` lowered to the least distance of those read (the
     second-nearest candidate)."""
     for k in range(start, stop):
         if lengths2[k] >= limit2:  # a return, not a break: with a break the walk ran 0.85x

@@ -22,7 +22,10 @@ The protocol cannot flatter itself:
 - beside it, on the same held-out trials, two baselines fitted on the tuning part: the
   constant predictor (the tuning part's majority outcome in the cell) and a threshold rule
   (success iff translation error <= a and rotation error <= b, the (a, b) that agrees best
-  with the tuning part). The simulator is worth running only where it beats them.
+  with the tuning part). The simulator is worth running only where it beats them;
+- and, as an upper bound and not a result, the ceiling of the per-cell choice: the
+  placement that agrees best with the held-out trials themselves. Where even that misses
+  a goal, no tuning of the placements can reach it.
 
     python -m mujoco_grasp_sim.calibration --published DIR --dataset ycbv|lmo --out FILE.json
         [--dataset-dir BOP_DIR] [--per-cell N] [--seed S] [--jobs J] [--gripper G,...]
@@ -220,6 +223,14 @@ def holdout(rows: list[dict[str, Any]], published: list[PublishedTrial], tune_on
         placement = max((p for p in agree if agree[p] >= 0),
                         key=lambda p: (agree[p], -list(PLACEMENTS).index(p)))
         chosen = names[placement]
+        # The ceiling: the placement that agrees best on the held-out trials themselves, what
+        # no choice made on the tuning part can beat (an upper bound, not a result).
+        held = {p: _agreement(r for r in test if r["candidate"] == c) for p, c in names.items()}
+        best = max((p for p in held if held[p] >= 0),
+                   key=lambda p: (held[p], -list(PLACEMENTS).index(p)))
+        ceiling = np.array([r["sim"] for r in sorted(
+            (r for r in test if r["candidate"] == names[best]),
+            key=lambda r: (r["estimator"], r["index"]))], dtype=bool)
         test = sorted((r for r in test if r["candidate"] == chosen),
                       key=lambda r: (r["estimator"], r["index"]))
         truth = np.array([r["published"] for r in test], dtype=bool)
@@ -233,9 +244,11 @@ def holdout(rows: list[dict[str, Any]], published: list[PublishedTrial], tune_on
         cell = {"obj_id": obj, "gripper": grip, "n": len(test), "chosen": chosen,
                 "tune_agreement": float(agree[placement]), "published_rate": float(truth.mean()),
                 "sim": _scores(sim, truth), "constant": _scores(const, truth),
-                "threshold": _scores(rule, truth), "threshold_te_mm": a, "threshold_re_deg": b}
+                "threshold": _scores(rule, truth), "threshold_te_mm": a, "threshold_re_deg": b,
+                "ceiling": _scores(ceiling, truth), "ceiling_placement": best}
         cells.append(cell)
-        for name, pred in (("sim", sim), ("constant", const), ("threshold", rule)):
+        for name, pred in (("sim", sim), ("constant", const), ("threshold", rule),
+                           ("ceiling", ceiling)):
             pooled[name].append((pred, truth))
     total = {}
     for name, parts in pooled.items():
@@ -371,7 +384,10 @@ def markdown(report: dict[str, Any]) -> str:
                   f"{_fmt(p['constant']['kappa'])}, threshold rule "
                   f"{_fmt(p['threshold']['agreement'])} / {_fmt(p['threshold']['kappa'])}; "
                   f"cells with the success rate within 0.10: {fold['cells_rate_within_0.10']}"
-                  f"/{fold['n_cells']}.", "",
+                  f"/{fold['n_cells']}."
+                  + (f" Ceiling of the per-cell placement (chosen on the held-out trials "
+                     f"themselves): {_fmt(p['ceiling']['agreement'])} / "
+                     f"{_fmt(p['ceiling']['kappa'])}." if "ceiling" in p else ""), "",
                   "| object | gripper | n | theirs | ours | agree | kappa | const agree | rule agree "
                   "| rule kappa | rule (te mm, re deg) | grasp chosen |",
                   "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
