@@ -228,11 +228,12 @@ def holdout(rows: list[dict[str, Any]], published: list[PublishedTrial], tune_on
         held = {p: _agreement(r for r in test if r["candidate"] == c) for p, c in names.items()}
         best = max((p for p in held if held[p] >= 0),
                    key=lambda p: (held[p], -list(PLACEMENTS).index(p)))
-        ceiling = np.array([r["sim"] for r in sorted(
-            (r for r in test if r["candidate"] == names[best]),
-            key=lambda r: (r["estimator"], r["index"]))], dtype=bool)
+        best_sim = {(r["estimator"], r["index"]): r["sim"] for r in test
+                    if r["candidate"] == names[best]}
         test = sorted((r for r in test if r["candidate"] == chosen),
                       key=lambda r: (r["estimator"], r["index"]))
+        # every placement is simulated on the same pose pairs: the ceiling on the same trials
+        ceiling = np.array([best_sim[(r["estimator"], r["index"])] for r in test], dtype=bool)
         truth = np.array([r["published"] for r in test], dtype=bool)
         sim = np.array([r["sim"] for r in test], dtype=bool)
         fit = fit_rows[(obj, grip)]
