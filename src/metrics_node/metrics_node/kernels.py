@@ -156,7 +156,7 @@ def first_neighbours(indptr: np.ndarray, indices: np.ndarray, length2: np.ndarra
 
     A walk step reads all FIRST at once (no branch per neighbour), and reads the CSR list
     past them only when that next length is below its bound. A site with fewer neighbours is
-    padded with index U: ``adi_sum``'s sites have a NaN row there, never closer than any.
+    padded with index U, the NaN row that :func:`walk_sites` appends (never closer than any).
     """
     count = np.diff(indptr)
     k = np.arange(FIRST)
@@ -167,6 +167,15 @@ def first_neighbours(indptr: np.ndarray, indices: np.ndarray, length2: np.ndarra
     more = count > FIRST
     next_length2[more] = length2[indptr[:-1][more] + FIRST]
     return np.ascontiguousarray(first, dtype=np.uint32), next_length2
+
+
+def walk_sites(sites: np.ndarray) -> np.ndarray:
+    """``adi_sum``'s copy of the sites (U, 3): 32 bytes each, so that a site never straddles
+    two cache lines, and a last row of NaN, where ``first_neighbours`` pads."""
+    padded = np.zeros((len(sites) + 1, 4))
+    padded[:-1, :3] = sites
+    padded[-1] = np.nan
+    return padded
 
 
 @njit(cache=True, nogil=True)
@@ -201,12 +210,13 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
 
     ``x`` (N, 3) are the model's vertices, ``sites`` (U + 1, 4) its distinct vertices padded
     to 32 bytes (``site_of[i]`` the site of vertex i) and a last row of NaN (the table's
-    padding), ``indptr``/``indices`` their Delaunay neighbours sorted by squared edge length
-    ``length2``; ``first`` (U, FIRST) the first FIRST of them per site and ``next_length2``
-    the squared length of the next (see ``first_neighbours``), ``grid`` the nearest site of
-    each cell centre of a box ``lo + (k + 1/2) / inv_h``. The GT-posed vertex i is first
-    taken into the estimate's model frame, ``y = M x_i + b`` (``M = R_e^-1 R_g``), where the
-    metric is Euclidean up to the singular values of R_e (ratio ``kappa``).
+    padding; see ``walk_sites``), ``indptr``/``indices`` their Delaunay neighbours sorted by
+    squared edge length ``length2``; ``first`` (U, FIRST) the first FIRST of them per site
+    and ``next_length2`` the squared length of the next (see ``first_neighbours``), ``grid``
+    the nearest site of each cell centre of a box ``lo + (k + 1/2) / inv_h``. The GT-posed
+    vertex i is first taken into the estimate's model frame, ``y = M x_i + b``
+    (``M = R_e^-1 R_g``), where the metric is Euclidean up to the singular values of R_e
+    (ratio ``kappa``).
 
     The nearest site of y is exact: a site none of whose Delaunay neighbours is closer is the
     nearest (its Voronoi cell is bounded by exactly those bisectors), so a greedy walk from a

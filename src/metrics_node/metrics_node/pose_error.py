@@ -365,11 +365,7 @@ class _NearestSites:
         self.graph = (indptr, np.ascontiguousarray(indices[order]))
         self.length2 = np.ascontiguousarray(length[order] ** 2)
         self.first = kernels.first_neighbours(*self.graph, self.length2)
-        # The walk's copy of the sites, 32 bytes each: a site never straddles two cache lines;
-        # the last row, NaN, is where the neighbour table's padding points.
-        self.padded = np.zeros((len(self.sites) + 1, 4))
-        self.padded[:-1, :3] = self.sites
-        self.padded[-1] = np.nan
+        self.padded = kernels.walk_sites(self.sites)
         lo, hi = self.sites.min(0), self.sites.max(0)
         margin = 0.25 * float(np.linalg.norm(hi - lo))
         lo, hi = lo - margin, hi + margin

@@ -197,6 +197,15 @@ def _scores(pred: np.ndarray, truth: np.ndarray) -> dict[str, float]:
             "kappa": cohen_kappa(pred, truth), "rate": float(np.mean(pred)) if len(pred) else float("nan")}
 
 
+def _best_placement(rows: list[dict[str, Any]], names: dict[str, str]) -> tuple[str, float]:
+    """The placement whose candidate (``names[placement]``) agrees best with ``rows``, and
+    its agreement (ties: PLACEMENTS order; placements not simulated on them are skipped)."""
+    agree = {p: _agreement(r for r in rows if r["candidate"] == c) for p, c in names.items()}
+    best = max((p for p in agree if agree[p] >= 0),
+               key=lambda p: (agree[p], -list(PLACEMENTS).index(p)))
+    return best, agree[best]
+
+
 def holdout(rows: list[dict[str, Any]], published: list[PublishedTrial], tune_on: str) -> dict[str, Any]:
     """One fold: tune on estimator ``tune_on``, score every other estimator's sampled trials.
 
@@ -217,17 +226,12 @@ def holdout(rows: list[dict[str, Any]], published: list[PublishedTrial], tune_on
         test = [r for r in rs if r["estimator"] != tune_on]
         if not tune or not test:
             continue
-        # the placement that agrees best on the tuning part (ties: PLACEMENTS order)
         names = {p: candidate_name(settings[grip], p) for p in PLACEMENTS}
-        agree = {p: _agreement(r for r in tune if r["candidate"] == c) for p, c in names.items()}
-        placement = max((p for p in agree if agree[p] >= 0),
-                        key=lambda p: (agree[p], -list(PLACEMENTS).index(p)))
+        placement, tune_agreement = _best_placement(tune, names)
         chosen = names[placement]
         # The ceiling: the placement that agrees best on the held-out trials themselves, what
         # no choice made on the tuning part can beat (an upper bound, not a result).
-        held = {p: _agreement(r for r in test if r["candidate"] == c) for p, c in names.items()}
-        best = max((p for p in held if held[p] >= 0),
-                   key=lambda p: (held[p], -list(PLACEMENTS).index(p)))
+        best, _ = _best_placement(test, names)
         best_sim = {(r["estimator"], r["index"]): r["sim"] for r in test
                     if r["candidate"] == names[best]}
         test = sorted((r for r in test if r["candidate"] == chosen),
@@ -243,7 +247,7 @@ def holdout(rows: list[dict[str, Any]], published: list[PublishedTrial], tune_on
                                   [t.success for t in fit])
         rule = np.array([r["te_mm"] <= a and r["re_deg"] <= b for r in test], dtype=bool)
         cell = {"obj_id": obj, "gripper": grip, "n": len(test), "chosen": chosen,
-                "tune_agreement": float(agree[placement]), "published_rate": float(truth.mean()),
+                "tune_agreement": tune_agreement, "published_rate": float(truth.mean()),
                 "sim": _scores(sim, truth), "constant": _scores(const, truth),
                 "threshold": _scores(rule, truth), "threshold_te_mm": a, "threshold_re_deg": b,
                 "ceiling": _scores(ceiling, truth), "ceiling_placement": best}
