@@ -320,9 +320,9 @@ def test_a_bad_camera_matrix_is_named_on_every_path(bad, match):
         for t_e in (t + 1.0, np.array([np.nan, 0.0, 1.0])):
             with pytest.raises(InputError, match=match):
                 pe.mspd(R, t_e, R, t, PTS_ASYM, syms, K_bad)
-    xT = pe.model_points(PTS_ASYM).xT
-    assert kernels.mspd_one(xT, R, t, R, t, *syms, np.array(bad)) == kernels.BAD_CAMERA
-    assert kernels.mspd_one(xT, R, t * np.nan, R, t, *syms, K) == kernels.BAD_POSE
+    pr = pe.model_points(PTS_ASYM).projection
+    assert kernels.mspd_one(pr.xT, R, t, R, t, *syms, *pr.arrays, np.array(bad)) == kernels.BAD_CAMERA
+    assert kernels.mspd_one(pr.xT, R, t * np.nan, R, t, *syms, *pr.arrays, K) == kernels.BAD_POSE
 
 
 @pytest.mark.parametrize("k20, k22", [(1e-8, 1.0), (-1.1e-8, 1.0), (0.0, 1.0 - 1e-8),
@@ -338,11 +338,11 @@ def test_the_kernel_camera_test_is_the_python_one(k20, k22):
     assert kernels.is_camera(K_) == accepted
 
 
-_BIG = 3 * kernels._BLOCK + 77  # three full blocks of the worst-vertex search and a partial one
+_BIG = 3 * kernels.PROJECTED_BLOCK + 77  # three full blocks of MSPD's search and a partial one
 
 
-@pytest.mark.parametrize("where", [0, kernels._BLOCK - 1, kernels._BLOCK, 2 * kernels._BLOCK + 5,
-                                   _BIG - 1])
+@pytest.mark.parametrize("where", [0, kernels.PROJECTED_BLOCK - 1, kernels.PROJECTED_BLOCK,
+                                   2 * kernels.PROJECTED_BLOCK + 5, _BIG - 1])
 def test_the_worst_vertex_counts_in_any_block(where):
     # One far vertex decides MSSD and MSPD, in any block of MSPD's worst-vertex search.
     rng = np.random.default_rng(where)
@@ -615,3 +615,88 @@ def test_adi_walk_table_holds_each_sites_first_neighbours_and_the_next_length():
             assert next_length2[site] == s.length2[indptr[site] + kernels.FIRST]
         else:
             assert np.isinf(next_length2[site])
+
+
+def _projection_errors(P_e, P_g, x):
+    """|pi(P_e x~) - pi(P_g x~)|^2 per point, as worst_projected forms it."""
+    h = np.c_[x, np.ones(len(x))]
+    (ue, ve, we), (ug, vg, wg) = (h @ P_e.T).T, (h @ P_g.T).T
+    den = we * wg
+    return ((ue * wg - ug * we) ** 2 + (ve * wg - vg * we) ** 2) / (den * den)
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), depth=st.floats(60.0, 3000.0),
+       size=st.floats(0.01, 60.0), rot=st.floats(0.0, 1.0), shift=st.floats(0.0, 50.0))
+def test_the_projected_bound_holds_over_its_box(seed, depth, size, rot, shift):
+    # Near and far, tiny and large boxes, small and large errors: no point of a box is ever
+    # above its bound (inf where the box reaches the camera plane).
+    rng = np.random.default_rng(seed)
+    R_g = Rotation.random(random_state=rng).as_matrix()
+    t_g = np.r_[rng.normal(size=2) * 0.3 * depth, depth]
+    R_e = Rotation.from_rotvec(rng.normal(size=3) * rot).as_matrix() @ R_g
+    t_e = t_g + rng.normal(size=3) * shift
+    P_e, P_g = K @ np.c_[R_e, t_e], K @ np.c_[R_g, t_g]
+    centre = rng.normal(size=3) * 40.0
+    half = rng.uniform(0.0, size, 3)
+    corners = np.array(np.meshgrid(*[[-1.0, 1.0]] * 3)).reshape(3, -1).T
+    x = centre + np.r_[corners, rng.uniform(-1.0, 1.0, (200, 3))] * half
+    out = np.empty(1)
+    kernels.projected_bounds(P_e, P_g, centre[:, None].copy(), half[:, None].copy(), out)
+    e = _projection_errors(P_e, P_g, x)
+    w_min = min(float((x @ R_e.T + t_e)[:, 2].min()), float((x @ R_g.T + t_g)[:, 2].min()))
+    if np.isinf(out[0]):
+        return  # measured instead of bounded: always safe
+    assert w_min > 0.0
+    assert e.max() <= out[0], (e.max(), out[0])
+
+
+@pytest.mark.parametrize("n_probe", [0, 1, 7, "all"])
+def test_worst_projected_finds_the_max_whatever_the_probes(n_probe):
+    # The probes only give a floor for skipping blocks: with none, a few arbitrary ones or
+    # all of them the search returns a vertex of the maximal error.
+    rng = np.random.default_rng(3)
+    x = np.r_[rng.normal(size=(700, 3)) * [40.0, 25.0, 15.0], rng.uniform(-60, 60, (300, 3))]
+    m = pe.ModelPoints(x)
+    pr = m.projection
+    for spread in (1e-7, 1e-3, 0.05, 0.5):
+        R_e = Rotation.from_rotvec(rng.normal(size=3) * spread).as_matrix() @ R_G
+        t_e = T_GT + rng.normal(size=3) * 100 * spread
+        P_e, P_g = K @ np.c_[R_e, t_e], K @ np.c_[R_G, T_GT]
+        probe = (pr.probe if n_probe == "all"
+                 else np.sort(rng.choice(len(x), n_probe, replace=False)).astype(np.int64))
+        i, _ = kernels.worst_projected(pr.xT, P_e, P_g, kernels._MAGNITUDE, pr.centre, pr.half,
+                                       probe)
+        e = _projection_errors(P_e, P_g, pr.xT.T)
+        assert e[i] == pytest.approx(e.max(), rel=1e-12), spread
+
+
+def test_mspd_is_exact_at_close_range_and_at_tiny_errors():
+    # Strong perspective (a 120 mm object 150 mm from the camera) and errors of 1e-8 px.
+    rng = np.random.default_rng(11)
+    x = rng.normal(size=(3000, 3)) * [40.0, 30.0, 20.0]
+    syms = symmetry_transformations(ASYM)
+    for depth, spread in ((150.0, 0.3), (150.0, 1e-9), (700.0, 1e-9), (2500.0, 0.02)):
+        R_g = Rotation.random(random_state=rng).as_matrix()
+        t_g = np.array([10.0, -5.0, depth])
+        R_e = Rotation.from_rotvec(rng.normal(size=3) * spread).as_matrix() @ R_g
+        t_e = t_g + rng.normal(size=3) * 10 * spread
+        assert pe.mspd(R_e, t_e, R_g, t_g, x, syms, K) == pytest.approx(
+            mspd_loop(R_e, t_e, R_g, t_g, x, syms, K), rel=1e-9, abs=1e-12), (depth, spread)
+
+
+def test_the_projected_bounds_are_tight_enough_to_skip_most_blocks():
+    # The bound is what makes the search fast: near a block it is within a few percent of
+    # the block's true max, and at a fair error most blocks lie below the probes' floor.
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(6000, 3)) * [40.0, 25.0, 15.0]
+    pr = pe.ModelPoints(x).projection
+    R_e = Rotation.from_rotvec([0.01, -0.008, 0.012]).as_matrix() @ R_G
+    P_e, P_g = K @ np.c_[R_e, T_GT + [1.5, -1.0, 2.0]], K @ np.c_[R_G, T_GT]
+    bounds = np.empty(pr.centre.shape[1])
+    kernels.projected_bounds(P_e, P_g, pr.centre, pr.half, bounds)
+    e = _projection_errors(P_e, P_g, pr.xT.T)
+    per_block = np.maximum.reduceat(e, np.arange(0, len(e), kernels.PROJECTED_BLOCK))
+    assert np.all(per_block <= bounds)
+    assert np.median(bounds / per_block) < 1.5
+    assert np.mean(bounds < e[pr.probe].max()) > 0.5

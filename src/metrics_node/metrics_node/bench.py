@@ -23,6 +23,7 @@ import argparse
 import statistics
 import time
 from collections.abc import Callable, Sequence
+from typing import Any
 from pathlib import Path
 
 import numpy as np
@@ -40,13 +41,23 @@ def _cylinder_points(n: int, rng: np.random.Generator) -> np.ndarray:
     return np.c_[r * np.cos(a), r * np.sin(a), z]
 
 
-def _median_ms(fn: Callable[[], float], repeats: int) -> tuple[list[float], float]:
-    values, times = [], []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        values.append(fn())
-        times.append(time.perf_counter() - t0)
-    return values, 1e3 * statistics.median(times)
+def _best_ms(fn: Callable[..., Any], poses: Sequence[tuple], rounds: int) -> tuple[list, list[float]]:
+    """``fn(*pose)`` for every pose, ``rounds`` times over the whole list: the values (of the
+    last round) and per pose its best time in ms.
+
+    Best of rounds, because a shared VM's timings jump by up to 2x between calls; a round
+    goes over all the poses before a pose is timed again, so no call repeats the one just
+    before it (caches and branch predictors see the same sequence as a single pass would).
+    """
+    best = [np.inf] * len(poses)
+    values: list = []
+    for _ in range(rounds):
+        values = []
+        for k, pose in enumerate(poses):
+            t0 = time.perf_counter()
+            values.append(fn(*pose))
+            best[k] = min(best[k], 1e3 * (time.perf_counter() - t0))
+    return values, best
 
 
 def _bench_model(name: str, pts: np.ndarray, info, K: np.ndarray, args, rng) -> bool:
@@ -84,16 +95,18 @@ def _bench_model(name: str, pts: np.ndarray, info, K: np.ndarray, args, rng) -> 
             "MSPD": (lambda R, t: pe.mspd(R, t, R_g, t_g, pts, syms, K),
                      lambda R, t: ref.mspd(R, t, R_g, t_g, pts, syms, K)),
         }
+        n_ref = min(len(poses), args.reference_repeats)
         for metric, (ours, theirs) in cases.items():
             ours(*poses[0])  # first call: compiled kernels loaded from the cache
-            it = iter(poses)
-            a, a_ms = _median_ms(lambda: ours(*next(it)), len(poses))
-            n_ref = min(len(poses), args.reference_repeats)
-            it = iter(poses)
-            b, b_ms = _median_ms(lambda: theirs(*next(it)), n_ref)
+            a, a_ms = _best_ms(ours, poses, args.rounds)
+            b, b_ms = _best_ms(theirs, poses[:n_ref], args.rounds)
             diff = max(abs(x - y) / max(abs(y), 1e-12) for x, y in zip(a, b))
             ok &= diff <= 1e-9
-            print(f"  {metric:<10}{level:<9}{a_ms:>9.3f}{b_ms:>14.3f}{b_ms / a_ms:>9.1f}x{diff:>14.1e}")
+            # The speed-up on the same poses: per pose, then the median (a pose's cost varies
+            # with its error, so medians over different pose sets would not compare).
+            ratio = statistics.median(r / o for r, o in zip(b_ms, a_ms))
+            print(f"  {metric:<10}{level:<9}{statistics.median(a_ms):>9.3f}"
+                  f"{statistics.median(b_ms):>14.3f}{ratio:>9.1f}x{diff:>14.1e}")
             ref_ms[(level, metric)] = b_ms
         # All poses in one call (what `metrics` does per object), per pose.
         # A submission has ~100-200 instances per object: the batch is the poses 10 times.
@@ -104,13 +117,13 @@ def _bench_model(name: str, pts: np.ndarray, info, K: np.ndarray, args, rng) -> 
             def batch() -> np.ndarray:
                 return pe.surface_errors(stack[0], stack[1], Rg, tg, pts, info, K, syms,
                                          keys=(key,))[key]
-            values, all_ms = _median_ms(batch, 5)
-            per_pose = all_ms / len(stack[0])
+            values, all_ms = _best_ms(batch, [()], args.rounds)
+            per_pose = all_ms[0] / len(stack[0])
             theirs = cases[metric][1]
-            diff = max(abs(values[-1][k] - theirs(*poses[k])) / max(abs(theirs(*poses[k])), 1e-12)
+            diff = max(abs(values[0][k] - theirs(*poses[k])) / max(abs(theirs(*poses[k])), 1e-12)
                        for k in range(min(3, len(poses))))
             ok &= diff <= 1e-9
-            b_ms = ref_ms[(level, metric)]
+            b_ms = statistics.median(ref_ms[(level, metric)])
             print(f"  {metric + ' x' + str(len(stack[0])):<10}{level:<9}{per_pose:>9.3f}{b_ms:>14.3f}"
                   f"{b_ms / per_pose:>9.1f}x{diff:>14.1e}")
     return ok
@@ -161,6 +174,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=21, help="poses per metric and error level")
     p.add_argument("--reference-repeats", type=int, default=5,
                    help="of those, timed with the (slow) references")
+    p.add_argument("--rounds", type=int, default=3,
+                   help="times over the poses; each pose's best time counts")
     p.add_argument("--gt-skew", type=float, default=5e-3,
                    help="GT rotation times (I + E), |E_ij| <= this (0: an exact rotation)")
     p.add_argument("--dataset", type=Path, help="also every model of this BOP dataset")
@@ -174,7 +189,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     rng = np.random.default_rng(args.seed)
     print(f"metrics benchmark: medians of {args.repeats} poses (references: "
-          f"{args.reference_repeats}) per metric and error level "
+          f"{args.reference_repeats}; speed-up: the median of per-pose ratios on those), each "
+          f"pose's best of {args.rounds} rounds, per metric and error level "
           + ", ".join(f"{k} ~{np.degrees(r):.1f} deg {s:g} mm per axis"
                       for k, (r, s) in ERROR_LEVELS.items()))
     ok = True

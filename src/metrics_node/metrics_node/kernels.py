@@ -58,7 +58,7 @@ def add_sum(xT: np.ndarray, R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray,
 # 24 matrix entries in registers is fragile. After a change check ``inspect_asm()``: ymm
 # vfmadd231pd, vdivpd and vpmaxuq in the loop, no gathers, a spill ("(%rsp)") at most.
 
-_BLOCK = 512  # vertices per block of worst_projected: its bound is tested per block
+PROJECTED_BLOCK = 64  # vertices per block of worst_projected (its boxes: ModelPoints.projection)
 _MAGNITUDE = 0x7FFF_FFFF_FFFF_FFFF  # all bits but the sign
 _INF = 0x7FF0_0000_0000_0000  # the bit pattern of inf: above it, NaN
 # Added to a positive double's bit pattern: ~1e-6 relative, above the errors' round-off
@@ -94,12 +94,78 @@ def max_sq_dist(xT: np.ndarray, D: np.ndarray, d: np.ndarray) -> float:
 
 
 @njit(cache=True, nogil=True, fastmath=_FAST_KEEP_NAN, error_model="numpy")
-def worst_projected(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray,
-                    bound: int) -> tuple[int, int]:
+def projected_bounds(P_e: np.ndarray, P_g: np.ndarray, centre: np.ndarray, half: np.ndarray,
+                     out: np.ndarray) -> None:
+    """``out[k]``: an upper bound of ``e(x) = |pi(P_e x~) - pi(P_g x~)|^2`` over the box
+    ``|x - centre[:, k]| <= half[:, k]`` (per axis; centre and half (3, B)), or inf where the
+    box reaches depth 0 in either pose.
+
+    Per image axis the difference is ``N(x) / (w_e w_g)`` with ``N = u_e w_g - u_g w_e``
+    quadratic in x: ``N(c + d) = N(c) + grad . d + (a . d)((q - g) . d) + ((a - b) . d)(g . d)``
+    (a, b the estimate's and the GT's rows of that axis, g, q their depth rows), so
+    ``|N| <= |N(c)| + |grad| . h + (|a| . h)(|q - g| . h) + (|a - b| . h)(|g| . h)``: the
+    second-order terms hold the two poses' differences, small where the poses are close.
+    The depths are at least ``w(c) - |row| . h``. Round-off (~1e-15 of the products, in any
+    order of summation) is covered by a slack of 1e-9 of an upper bound of them.
+    One loop over the boxes, vectorised across them.
+    """
+    g0, g1, g2, g3 = P_e[2, 0], P_e[2, 1], P_e[2, 2], P_e[2, 3]
+    q0, q1, q2, q3 = P_g[2, 0], P_g[2, 1], P_g[2, 2], P_g[2, 3]
+    ea00, ea01, ea02, ea03, ea10, ea11, ea12, ea13 = P_e[0, 0], P_e[0, 1], P_e[0, 2], P_e[0, 3], \
+        P_e[1, 0], P_e[1, 1], P_e[1, 2], P_e[1, 3]
+    gb00, gb01, gb02, gb03, gb10, gb11, gb12, gb13 = P_g[0, 0], P_g[0, 1], P_g[0, 2], P_g[0, 3], \
+        P_g[1, 0], P_g[1, 1], P_g[1, 2], P_g[1, 3]
+    cx, cy, cz, hx, hy, hz = centre[0], centre[1], centre[2], half[0], half[1], half[2]
+    for k in range(out.shape[0]):
+        c0, c1, c2, h0, h1, h2 = cx[k], cy[k], cz[k], hx[k], hy[k], hz[k]
+        we = g0 * c0 + g1 * c1 + g2 * c2 + g3
+        wg = q0 * c0 + q1 * c1 + q2 * c2 + q3
+        g_h = abs(g0) * h0 + abs(g1) * h1 + abs(g2) * h2
+        q_h = abs(q0) * h0 + abs(q1) * h1 + abs(q2) * h2
+        qg_h = abs(q0 - g0) * h0 + abs(q1 - g1) * h1 + abs(q2 - g2) * h2
+        we_min, wg_min = we - g_h, wg - q_h
+        w_scale = abs(we) + abs(wg) + g_h + q_h
+        # u axis
+        ue = ea00 * c0 + ea01 * c1 + ea02 * c2 + ea03
+        ug = gb00 * c0 + gb01 * c1 + gb02 * c2 + gb03
+        grad_h = (abs(ea00 * wg + q0 * ue - gb00 * we - g0 * ug) * h0
+                  + abs(ea01 * wg + q1 * ue - gb01 * we - g1 * ug) * h1
+                  + abs(ea02 * wg + q2 * ue - gb02 * we - g2 * ug) * h2)
+        a_h = abs(ea00) * h0 + abs(ea01) * h1 + abs(ea02) * h2
+        b_h = abs(gb00) * h0 + abs(gb01) * h1 + abs(gb02) * h2
+        ab_h = abs(ea00 - gb00) * h0 + abs(ea01 - gb01) * h1 + abs(ea02 - gb02) * h2
+        nu = (abs(ue * wg - ug * we) + grad_h + a_h * qg_h + ab_h * g_h
+              + 1e-9 * (abs(ue) + abs(ug) + a_h + b_h) * w_scale)
+        # v axis
+        ue = ea10 * c0 + ea11 * c1 + ea12 * c2 + ea13
+        ug = gb10 * c0 + gb11 * c1 + gb12 * c2 + gb13
+        grad_h = (abs(ea10 * wg + q0 * ue - gb10 * we - g0 * ug) * h0
+                  + abs(ea11 * wg + q1 * ue - gb11 * we - g1 * ug) * h1
+                  + abs(ea12 * wg + q2 * ue - gb12 * we - g2 * ug) * h2)
+        a_h = abs(ea10) * h0 + abs(ea11) * h1 + abs(ea12) * h2
+        b_h = abs(gb10) * h0 + abs(gb11) * h1 + abs(gb12) * h2
+        ab_h = abs(ea10 - gb10) * h0 + abs(ea11 - gb11) * h1 + abs(ea12 - gb12) * h2
+        nv = (abs(ue * wg - ug * we) + grad_h + a_h * qg_h + ab_h * g_h
+              + 1e-9 * (abs(ue) + abs(ug) + a_h + b_h) * w_scale)
+        den = we_min * wg_min * (1.0 - 1e-9)
+        bound = (nu * nu + nv * nv) / (den * den) * (1.0 + 1e-9)
+        out[k] = bound if (we_min > 0.0 and wg_min > 0.0) else np.inf
+
+
+@njit(cache=True, nogil=True, fastmath=_FAST_KEEP_NAN, error_model="numpy")
+def worst_projected(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray, bound: int,
+                    centre: np.ndarray, half: np.ndarray, probe: np.ndarray) -> tuple[int, int]:
     """The vertex farthest from itself under the 3x4 projections ``K [R | t]`` P_e and P_g
     (NaN and inf count as farthest), the argmax of ``e_i = |pi(P_e x~_i) - pi(P_g x~_i)|^2``,
-    and the bit pattern of its e_i; or (-1, -1) as soon as a block's max exceeds ``bound``
-    (a bit pattern; _MAGNITUDE: none).
+    and the bit pattern of its e_i; or (-1, -1) as soon as a vertex is known to exceed
+    ``bound`` (a bit pattern; _MAGNITUDE: none).
+
+    The vertices come in blocks of PROJECTED_BLOCK, block k in the box ``centre[:, k] +- half[:, k]``
+    (see ``pose_error.ModelPoints.projection``). The max over the ``probe`` vertices is a
+    floor under the max; a block whose bound (:func:`projected_bounds`) is below it (by 1e-6, far
+    above round-off) cannot hold the max and is skipped, so only the blocks near the worst
+    vertex are measured (a tenth to a third of a real model's blocks). Each measured block
+    gives its errors exactly as a pass over every vertex would: the same argmax.
 
     One division per vertex (the two projections over a common denominator), so the loop
     vectorises; the relative round-off (~1e-13) only matters for picking the worst vertex,
@@ -108,29 +174,55 @@ def worst_projected(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray,
     x0, x1, x2 = xT[0], xT[1], xT[2]
     a00, a01, a02, a03, a10, a11, a12, a13, a20, a21, a22, a23 = P_e.ravel()
     b00, b01, b02, b03, b10, b11, b12, b13, b20, b21, b22, b23 = P_g.ravel()
-    e = np.empty(xT.shape[1])
+    e = np.empty(PROJECTED_BLOCK)
     bits = e.view(np.int64)
-    best, best_lo = -1, 0
-    for lo in range(0, xT.shape[1], _BLOCK):
+    floor = 0.0
+    for j in range(probe.shape[0]):
+        i = probe[j]
+        p, q, r = x0[i], x1[i], x2[i]
+        we = a20 * p + a21 * q + a22 * r + a23
+        wg = b20 * p + b21 * q + b22 * r + b23
+        du = (a00 * p + a01 * q + a02 * r + a03) * wg - (b00 * p + b01 * q + b02 * r + b03) * we
+        dv = (a10 * p + a11 * q + a12 * r + a13) * wg - (b10 * p + b11 * q + b12 * r + b13) * we
+        den = we * wg
+        e[0] = (du * du + dv * dv) / (den * den)
+        if bits[0] & _MAGNITUDE > bound:  # a vertex already beyond the bound
+            return -1, -1
+        # NaN or inf: no floor (such a vertex is in a block whose bound is inf, never skipped)
+        floor = max(floor, e[0]) if e[0] <= 1e300 else np.inf
+    n_blocks = centre.shape[1]
+    block_bound = np.zeros(n_blocks)  # 0: measure every block (no floor)
+    skip_below = floor * (1.0 - 1e-6) if floor < np.inf else 0.0
+    if skip_below > 0.0:
+        projected_bounds(P_e, P_g, centre, half, block_bound)
+    n = xT.shape[1]
+    best, best_i = -1, 0
+    for k in range(n_blocks):
+        lo = k * PROJECTED_BLOCK
+        if block_bound[k] < skip_below:
+            continue
+        count = min(PROJECTED_BLOCK, n - lo)
         top = 0
-        for i in range(np.uint64(lo), np.uint64(min(lo + _BLOCK, xT.shape[1]))):
+        for m in range(np.uint64(0), np.uint64(count)):
+            i = np.uint64(lo) + m
             p, q, r = x0[i], x1[i], x2[i]
             we = a20 * p + a21 * q + a22 * r + a23
             wg = b20 * p + b21 * q + b22 * r + b23
             du = (a00 * p + a01 * q + a02 * r + a03) * wg - (b00 * p + b01 * q + b02 * r + b03) * we
             dv = (a10 * p + a11 * q + a12 * r + a13) * wg - (b10 * p + b11 * q + b12 * r + b13) * we
             den = we * wg
-            e[i] = (du * du + dv * dv) / (den * den)
-            v = bits[i] & _MAGNITUDE
+            e[m] = (du * du + dv * dv) / (den * den)
+            v = bits[m] & _MAGNITUDE
             top = v if v > top else top
         if top > bound:
             return -1, -1
-        if top > best:
-            best, best_lo = top, lo
-    for i in range(best_lo, xT.shape[1]):  # the first vertex of the max, in the best block
-        if bits[i] & _MAGNITUDE == best:
-            return i, best
-    return best_lo, best  # not reached
+        if top > best:  # a new max: its first vertex, while the block is in the buffer
+            best = top
+            for m in range(count):
+                if bits[m] & _MAGNITUDE == top:
+                    best_i = lo + m
+                    break
+    return best_i, best
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -334,7 +426,8 @@ def mssd_many(xT: np.ndarray, D: np.ndarray, d: np.ndarray, out: np.ndarray) -> 
 
 
 @njit(cache=True, nogil=True)
-def _min_over_symmetries(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray) -> float:
+def _min_over_symmetries(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray, centre: np.ndarray,
+                         half: np.ndarray, probe: np.ndarray) -> float:
     """``min_s max_i |pi(P_e x~_i) - pi(P_g[s] x~_i)|``: MSPD over the GT projections P_g[s].
 
     A symmetry is dropped as soon as a vertex is farther off (by a margin for round-off) than
@@ -343,7 +436,7 @@ def _min_over_symmetries(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray) -> fl
     """
     best, bound = np.inf, _MAGNITUDE
     for s in range(P_g.shape[0]):
-        i, top = worst_projected(xT, P_e, P_g[s], bound)
+        i, top = worst_projected(xT, P_e, P_g[s], bound, centre, half, probe)
         if i >= 0:
             best = min(best, proj_dist_at(xT, i, P_e, P_g[s]))
             if top < _INF:  # NaN or inf bounds nothing
@@ -352,10 +445,12 @@ def _min_over_symmetries(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray) -> fl
 
 
 @njit(cache=True, nogil=True)
-def mspd_many(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray, out: np.ndarray) -> None:
-    """``out[k] = min_s max_i |pi(P_e[k] x~_i) - pi(P_g[k, s] x~_i)|``: MSPD of pose k."""
+def mspd_many(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray, centre: np.ndarray,
+              half: np.ndarray, probe: np.ndarray, out: np.ndarray) -> None:
+    """``out[k] = min_s max_i |pi(P_e[k] x~_i) - pi(P_g[k, s] x~_i)|``: MSPD of pose k (the
+    vertices in blocks, see :func:`worst_projected`)."""
     for k in range(P_e.shape[0]):
-        out[k] = _min_over_symmetries(xT, P_e[k], P_g[k])
+        out[k] = _min_over_symmetries(xT, P_e[k], P_g[k], centre, half, probe)
 
 
 # --------------------------------------------------------------------------- one pose
@@ -378,6 +473,7 @@ _POINTS = types.Array(types.float64, 2, "C", readonly=True)  # writable arrays c
 _MAT = types.Array(types.float64, 2, "A", readonly=True)  # any strides: e.g. a transposed R
 _VEC = types.Array(types.float64, 1, "A", readonly=True)
 _MATS = types.Array(types.float64, 3, "A", readonly=True)
+_INDICES = types.Array(types.int64, 1, "C", readonly=True)
 
 
 @njit(cache=True, nogil=True)
@@ -455,7 +551,8 @@ def _projection(K: np.ndarray, R: np.ndarray, t: np.ndarray, P: np.ndarray) -> N
 
 
 def _mspd_one(xT: np.ndarray, R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray,
-              t_g: np.ndarray, Rs: np.ndarray, ts: np.ndarray, K: np.ndarray) -> float:
+              t_g: np.ndarray, Rs: np.ndarray, ts: np.ndarray, centre: np.ndarray,
+              half: np.ndarray, probe: np.ndarray, K: np.ndarray) -> float:
     """MSPD of one pose pair with intrinsics K over the symmetries ``(Rs, ts)`` (BAD_CAMERA if
     K is refused, else BAD_POSE if a pose input is)."""
     if not is_camera(K):
@@ -468,13 +565,14 @@ def _mspd_one(xT: np.ndarray, R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray,
     for s in range(Rs.shape[0]):
         _gt_under_symmetry(R_g, t_g, Rs[s], ts[s], A, c)
         _projection(K, A, c, P_g[s])
-    return _min_over_symmetries(xT, P_e, P_g)
+    return _min_over_symmetries(xT, P_e, P_g, centre, half, probe)
 
 
 _ONE_POSE = {  # name: (signature, function), compiled by __getattr__ on first use
     "add_one": (types.float64(_POINTS, _MAT, _VEC, _MAT, _VEC), _add_one),
     "mssd_one": (types.float64(_POINTS, _MAT, _VEC, _MAT, _VEC, _MATS, _MAT), _mssd_one),
-    "mspd_one": (types.float64(_POINTS, _MAT, _VEC, _MAT, _VEC, _MATS, _MAT, _MAT), _mspd_one),
+    "mspd_one": (types.float64(_POINTS, _MAT, _VEC, _MAT, _VEC, _MATS, _MAT, _POINTS, _POINTS,
+                               _INDICES, _MAT), _mspd_one),
 }
 
 

@@ -212,6 +212,7 @@ class ModelPoints:
         self._probe: NDArray[np.intp] | None = None
         self._sites: _NearestSites | None = None
         self._hull: ModelPoints | None = None
+        self._projection: ProjectionBlocks | None = None
 
     def __len__(self) -> int:
         return len(self.x)
@@ -237,6 +238,13 @@ class ModelPoints:
                 keep = np.arange(len(self.x))
             self._hull = self if len(keep) == len(self.x) else ModelPoints(self.x[keep])
         return self._hull
+
+    @property
+    def projection(self) -> "ProjectionBlocks":
+        """The vertices as MSPD's kernel reads them (see :class:`ProjectionBlocks`)."""
+        if self._projection is None:
+            self._projection = ProjectionBlocks(self.x, self.probe)
+        return self._projection
 
     @property
     def sites(self) -> "_NearestSites":
@@ -317,6 +325,35 @@ def _morton_order(p: Array, bits: int = 10) -> NDArray[np.intp]:
         for k in range(3):
             code |= ((q[:, k] >> np.uint64(bit)) & np.uint64(1)) << np.uint64(3 * bit + k)
     return np.argsort(code, kind="stable")
+
+
+class ProjectionBlocks:
+    """A model's vertices for ``kernels.worst_projected``, built once per model: in Morton
+    (Z-curve) order as ``xT`` (3, N), so that each run of PROJECTED_BLOCK of them is compact,
+    with each block's box ``centre`` +- ``half`` (3, B), and the probe vertices' positions in
+    that order. MSPD's worst vertex is searched only in the blocks whose box can hold it."""
+
+    def __init__(self, x: Array, probe: NDArray[np.intp]) -> None:
+        order = _morton_order(x)
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order))
+        xm = x[order]
+        self.xT: Array = np.ascontiguousarray(xm.T)
+        starts = np.arange(0, len(xm), kernels.PROJECTED_BLOCK)
+        lo, hi = np.minimum.reduceat(xm, starts, axis=0), np.maximum.reduceat(xm, starts, axis=0)
+        centre = 0.5 * (lo + hi)
+        # Wide enough that every vertex is inside whatever the rounding of the centre.
+        reach = np.maximum(hi - centre, centre - lo) * (1.0 + 1e-9) + 1e-12 * (np.abs(x).max() + 1.0)
+        self.centre: Array = np.ascontiguousarray(centre.T)  # (3, B): the bounds vectorise
+        self.half: Array = np.ascontiguousarray(reach.T)
+        self.probe: NDArray[np.int64] = np.ascontiguousarray(rank[probe], dtype=np.int64)
+        for a in (self.xT, self.centre, self.half, self.probe):
+            a.setflags(write=False)
+
+    @property
+    def arrays(self) -> tuple[Array, Array, NDArray[np.int64]]:
+        """``(centre, half, probe)``, the kernels' arguments after the projections."""
+        return self.centre, self.half, self.probe
 
 
 class _NearestSites:
@@ -630,7 +667,9 @@ def mspd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
     """MSPD (px), paper eq. 8: ``min_S max_x |pi(T_est x) - pi(T_gt S x)|`` with intrinsics K."""
     m, (Rs, ts) = model_points(pts), _syms(syms)
     if len(Rs) <= _DIRECT_SYMMETRIES:
-        return _one_pose(kernels.mspd_one, m.xT, (R_est, t_est, R_gt, t_gt), (Rs, ts), K)
+        pr = m.projection
+        return _one_pose(kernels.mspd_one, pr.xT, (R_est, t_est, R_gt, t_gt),
+                         (Rs, ts, *pr.arrays), K)
     K = _camera(K)
     R_e, t_e = _rot(R_est, "R_est"), _vec(t_est, "t_est")
     R_g, t_g = _rot(R_gt, "R_gt"), _vec(t_gt, "t_gt")
@@ -651,8 +690,9 @@ def mspd(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
 def _mspd_direct(m: ModelPoints, P_e: Array, M: Array) -> float:
     """``min_s max_x |pi(P_e x~) - pi(M_s x~)|`` over the given 3x4 projections, as defined
     (the worst vertex found in one compiled pass, then measured by projecting)."""
-    out = np.empty(1)
-    kernels.mspd_many(m.xT, np.ascontiguousarray(P_e[None]), np.ascontiguousarray(M[None]), out)
+    out, pr = np.empty(1), m.projection
+    kernels.mspd_many(pr.xT, np.ascontiguousarray(P_e[None]), np.ascontiguousarray(M[None]),
+                      *pr.arrays, out)
     return float(out[0])
 
 
@@ -713,8 +753,8 @@ def surface_errors(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: Ar
         P_e = np.ascontiguousarray(Ks @ np.concatenate([R_e, t_e[:, :, None]], axis=2))
         P_g = np.ascontiguousarray(np.einsum("pij,psjk->psik", Ks,
                                              np.concatenate([A, c[..., None]], axis=3)))
-        out["mspd_px"] = np.empty(n)
-        kernels.mspd_many(m.xT, P_e, P_g, out["mspd_px"])
+        out["mspd_px"], pr = np.empty(n), m.projection
+        kernels.mspd_many(pr.xT, P_e, P_g, *pr.arrays, out["mspd_px"])
     return out
 
 
