@@ -10,8 +10,10 @@ an end-for-end flip (315 x 2 = 630 symmetry transforms), and with ``--dataset DI
 model of a BOP dataset (``--models DIR``: of a BOP models folder; or ``--obj-id``) with its
 own symmetries. GT rotations are skewed by
 ``--gt-skew`` (a real annotation's non-orthonormality, LM-O's is ~1e-2). Poses at two error
-levels; the table shows medians per pose and the speed-up, measured in this run: one call
-per pose, and (rows "x210") a batch of 210 poses (those of a level, ten times) in one call per metric
+levels; each pose is timed ``--rounds`` times (a round goes over every pose) and its best time
+counts. The table shows medians per pose, and the speed-up as the median of the per-pose
+ratios on the poses the reference is timed on, measured in this run: one call per pose, and
+(rows "x210") a batch of 210 poses (those of a level, ten times) in one call per metric
 (``surface_errors``, the way ``metrics`` evaluates a submission: per object), per pose.
 
 With ``--results FILE`` (and ``--dataset``) it also times ``metrics`` on a whole submission:
