@@ -568,7 +568,33 @@ def _mspd_one(xT: np.ndarray, R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray,
     return _min_over_symmetries(xT, P_e, P_g, centre, half, probe)
 
 
+SINGULAR = -3.0  # adi_frame: R_est is (numerically) singular
+
+
+def _adi_frame(R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray, t_g: np.ndarray,
+               M: np.ndarray, b: np.ndarray) -> float:
+    """The estimate's model frame for ADI: ``y = M x + b`` with ``M = R_e^-1 R_g`` and
+    ``b = R_e^-1 (t_g - t_e)`` written to M and b, and the ratio kappa of R_e's singular
+    values returned (BAD_POSE if a pose input is refused, SINGULAR if R_e is singular)."""
+    if not poses_ok(R_e, t_e, R_g, t_g):
+        return BAD_POSE
+    sigma = np.linalg.svd(np.ascontiguousarray(R_e))[1]
+    if not sigma[2] > 1e-6 * sigma[0]:
+        return SINGULAR
+    inv = np.linalg.inv(np.ascontiguousarray(R_e))
+    for i in range(3):
+        b[i] = 0.0
+        for j in range(3):
+            M[i, j] = inv[i, 0] * R_g[0, j] + inv[i, 1] * R_g[1, j] + inv[i, 2] * R_g[2, j]
+            b[i] += inv[i, j] * (t_g[j] - t_e[j])
+    return sigma[0] / sigma[2] * (1.0 + 1e-12)
+
+
+_OUT_MAT = types.Array(types.float64, 2, "C")
+_OUT_VEC = types.Array(types.float64, 1, "C")
+
 _ONE_POSE = {  # name: (signature, function), compiled by __getattr__ on first use
+    "adi_frame": (types.float64(_MAT, _VEC, _MAT, _VEC, _OUT_MAT, _OUT_VEC), _adi_frame),
     "add_one": (types.float64(_POINTS, _MAT, _VEC, _MAT, _VEC), _add_one),
     "mssd_one": (types.float64(_POINTS, _MAT, _VEC, _MAT, _VEC, _MATS, _MAT), _mssd_one),
     "mspd_one": (types.float64(_POINTS, _MAT, _VEC, _MAT, _VEC, _MATS, _MAT, _POINTS, _POINTS,
@@ -577,7 +603,7 @@ _ONE_POSE = {  # name: (signature, function), compiled by __getattr__ on first u
 
 
 def __getattr__(name: str) -> Any:
-    """``add_one``, ``mssd_one``, ``mspd_one``: compiled (or loaded from the cache) on first
+    """``adi_frame``, ``add_one``, ``mssd_one``, ``mspd_one``: compiled (or loaded from the cache) on first
     use, like the other kernels. (With its signature given, numba compiles a kernel at once,
     which at import would cost every importer of this module.)"""
     if name not in _ONE_POSE:

@@ -419,16 +419,25 @@ def adi(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
         pts: ArrayLike | ModelPoints) -> float:
     """ADI (mm): mean distance from each GT-posed point to the nearest estimate-posed point."""
     m = model_points(pts)
-    R_e, t_e = _rot(R_est, "R_est"), _vec(t_est, "t_est")
-    R_g, t_g = _rot(R_gt, "R_gt"), _vec(t_gt, "t_gt")
-    sigma = np.linalg.svd(R_e, compute_uv=False)
-    if not sigma[-1] > 1e-6 * sigma[0]:
-        raise InputError(f"R_est is singular (singular values {sigma.tolist()})")
     # In the estimate's model frame, y = R_e^-1 (R_g x + t_g - t_e), the camera distance to a
     # site s is |R_e (s - y)|: Euclidean up to the ratio kappa of R_e's singular values.
-    R_e_inv = np.linalg.inv(R_e)
-    M, b = R_e_inv @ R_g, R_e_inv @ (t_g - t_e)
-    kappa = float(sigma[0] / sigma[-1]) * (1.0 + 1e-12)
+    # One compiled call for float arrays (~40 us of numpy calls otherwise); any other input,
+    # or one it refuses, goes through the checks that name what is wrong.
+    M, b = np.empty((3, 3)), np.empty(3)
+    kappa = kernels.BAD_POSE
+    if _float_arrays(R_est, t_est, R_gt, t_gt):
+        kappa = kernels.adi_frame(R_est, t_est, R_gt, t_gt, M, b)
+    if kappa >= 0.0:
+        R_e, t_e, R_g, t_g = R_est, t_est, R_gt, t_gt
+    else:
+        R_e, t_e = _rot(R_est, "R_est"), _vec(t_est, "t_est")
+        R_g, t_g = _rot(R_gt, "R_gt"), _vec(t_gt, "t_gt")
+        sigma = np.linalg.svd(R_e, compute_uv=False)
+        if not sigma[-1] > 1e-6 * sigma[0]:
+            raise InputError(f"R_est is singular (singular values {sigma.tolist()})")
+        R_e_inv = np.linalg.inv(R_e)
+        M, b = R_e_inv @ R_g, R_e_inv @ (t_g - t_e)
+        kappa = float(sigma[0] / sigma[-1]) * (1.0 + 1e-12)
     slack = 1e-9 * (m.extent + float(np.abs(b).max()) + 1.0)  # >> round-off of y (mm)
     s = m.sites
     if s.graph is not None:
