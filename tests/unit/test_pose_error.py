@@ -700,3 +700,18 @@ def test_the_projected_bounds_are_tight_enough_to_skip_most_blocks():
     assert np.all(per_block <= bounds)
     assert np.median(bounds / per_block) < 1.5
     assert np.mean(bounds < e[pr.probe].max()) > 0.5
+
+
+def test_adi_names_a_singular_or_bad_estimate():
+    # The compiled frame refuses a singular R_est or a NaN; the checks then say which input.
+    R, t = np.eye(3), T_GT
+    with pytest.raises(InputError, match="R_est is singular"):
+        pe.adi(np.diag([1.0, 1.0, 0.0]), t, R, t, PTS_ASYM)
+    with pytest.raises(InputError, match="t_est contains NaN"):
+        pe.adi(R, t * np.nan, R, t, PTS_ASYM)
+    with pytest.raises(InputError, match="R_gt must have shape 3x3"):
+        pe.adi(R, t, np.eye(4), t, PTS_ASYM)
+    # A skewed estimate (singular values 0.98-1.02) is measured as given, in the camera frame.
+    R_e = np.diag([1.02, 1.0, 0.98]) @ Rotation.from_rotvec([0.02, 0.01, -0.03]).as_matrix()
+    assert pe.adi(R_e, t + 1.0, R, t, PTS_ASYM) == pytest.approx(
+        ref.adi(R_e, t + 1.0, R, t, PTS_ASYM), rel=1e-12)
