@@ -93,6 +93,25 @@ def max_sq_dist(xT: np.ndarray, D: np.ndarray, d: np.ndarray) -> float:
     return e[0]  # the max, from its bit pattern
 
 
+@njit(cache=True, nogil=True, fastmath=_FAST_KEEP_NAN, error_model="numpy", inline="always")
+def _numerator_bound(a0: float, a1: float, a2: float, a3: float, b0: float, b1: float, b2: float,
+                     b3: float, c0: float, c1: float, c2: float, h0: float, h1: float, h2: float,
+                     we: float, wg: float, g0: float, g1: float, g2: float, q0: float, q1: float,
+                     q2: float, g_h: float, qg_h: float, w_scale: float) -> float:
+    """``projected_bounds``' bound of ``|u_e w_g - u_g w_e|`` over a box for one image axis
+    (estimate row a, GT row b; depths we, wg at the centre c)."""
+    ue = a0 * c0 + a1 * c1 + a2 * c2 + a3
+    ug = b0 * c0 + b1 * c1 + b2 * c2 + b3
+    grad_h = (abs(a0 * wg + q0 * ue - b0 * we - g0 * ug) * h0
+              + abs(a1 * wg + q1 * ue - b1 * we - g1 * ug) * h1
+              + abs(a2 * wg + q2 * ue - b2 * we - g2 * ug) * h2)
+    a_h = abs(a0) * h0 + abs(a1) * h1 + abs(a2) * h2
+    b_h = abs(b0) * h0 + abs(b1) * h1 + abs(b2) * h2
+    ab_h = abs(a0 - b0) * h0 + abs(a1 - b1) * h1 + abs(a2 - b2) * h2
+    return (abs(ue * wg - ug * we) + grad_h + a_h * qg_h + ab_h * g_h
+            + 1e-9 * (abs(ue) + abs(ug) + a_h + b_h) * w_scale)
+
+
 @njit(cache=True, nogil=True, fastmath=_FAST_KEEP_NAN, error_model="numpy")
 def projected_bounds(P_e: np.ndarray, P_g: np.ndarray, centre: np.ndarray, half: np.ndarray,
                      out: np.ndarray) -> None:
@@ -125,31 +144,27 @@ def projected_bounds(P_e: np.ndarray, P_g: np.ndarray, centre: np.ndarray, half:
         qg_h = abs(q0 - g0) * h0 + abs(q1 - g1) * h1 + abs(q2 - g2) * h2
         we_min, wg_min = we - g_h, wg - q_h
         w_scale = abs(we) + abs(wg) + g_h + q_h
-        # u axis
-        ue = ea00 * c0 + ea01 * c1 + ea02 * c2 + ea03
-        ug = gb00 * c0 + gb01 * c1 + gb02 * c2 + gb03
-        grad_h = (abs(ea00 * wg + q0 * ue - gb00 * we - g0 * ug) * h0
-                  + abs(ea01 * wg + q1 * ue - gb01 * we - g1 * ug) * h1
-                  + abs(ea02 * wg + q2 * ue - gb02 * we - g2 * ug) * h2)
-        a_h = abs(ea00) * h0 + abs(ea01) * h1 + abs(ea02) * h2
-        b_h = abs(gb00) * h0 + abs(gb01) * h1 + abs(gb02) * h2
-        ab_h = abs(ea00 - gb00) * h0 + abs(ea01 - gb01) * h1 + abs(ea02 - gb02) * h2
-        nu = (abs(ue * wg - ug * we) + grad_h + a_h * qg_h + ab_h * g_h
-              + 1e-9 * (abs(ue) + abs(ug) + a_h + b_h) * w_scale)
-        # v axis
-        ue = ea10 * c0 + ea11 * c1 + ea12 * c2 + ea13
-        ug = gb10 * c0 + gb11 * c1 + gb12 * c2 + gb13
-        grad_h = (abs(ea10 * wg + q0 * ue - gb10 * we - g0 * ug) * h0
-                  + abs(ea11 * wg + q1 * ue - gb11 * we - g1 * ug) * h1
-                  + abs(ea12 * wg + q2 * ue - gb12 * we - g2 * ug) * h2)
-        a_h = abs(ea10) * h0 + abs(ea11) * h1 + abs(ea12) * h2
-        b_h = abs(gb10) * h0 + abs(gb11) * h1 + abs(gb12) * h2
-        ab_h = abs(ea10 - gb10) * h0 + abs(ea11 - gb11) * h1 + abs(ea12 - gb12) * h2
-        nv = (abs(ue * wg - ug * we) + grad_h + a_h * qg_h + ab_h * g_h
-              + 1e-9 * (abs(ue) + abs(ug) + a_h + b_h) * w_scale)
+        nu = _numerator_bound(ea00, ea01, ea02, ea03, gb00, gb01, gb02, gb03, c0, c1, c2, h0, h1,
+                              h2, we, wg, g0, g1, g2, q0, q1, q2, g_h, qg_h, w_scale)
+        nv = _numerator_bound(ea10, ea11, ea12, ea13, gb10, gb11, gb12, gb13, c0, c1, c2, h0, h1,
+                              h2, we, wg, g0, g1, g2, q0, q1, q2, g_h, qg_h, w_scale)
         den = we_min * wg_min * (1.0 - 1e-9)
         bound = (nu * nu + nv * nv) / (den * den) * (1.0 + 1e-9)
         out[k] = bound if (we_min > 0.0 and wg_min > 0.0) else np.inf
+
+
+@njit(cache=True, nogil=True, fastmath=_FAST_KEEP_NAN, error_model="numpy", inline="always")
+def _projected_error(p: float, q: float, r: float, P: tuple) -> float:
+    """``|pi(P_e x~) - pi(P_g x~)|^2`` at x = (p, q, r), P the 24 entries of P_e and P_g (row
+    major): the two projections over their common denominator, one division."""
+    a00, a01, a02, a03, a10, a11, a12, a13, a20, a21, a22, a23, \
+        b00, b01, b02, b03, b10, b11, b12, b13, b20, b21, b22, b23 = P
+    we = a20 * p + a21 * q + a22 * r + a23
+    wg = b20 * p + b21 * q + b22 * r + b23
+    du = (a00 * p + a01 * q + a02 * r + a03) * wg - (b00 * p + b01 * q + b02 * r + b03) * we
+    dv = (a10 * p + a11 * q + a12 * r + a13) * wg - (b10 * p + b11 * q + b12 * r + b13) * we
+    den = we * wg
+    return (du * du + dv * dv) / (den * den)
 
 
 @njit(cache=True, nogil=True, fastmath=_FAST_KEEP_NAN, error_model="numpy")
@@ -174,18 +189,14 @@ def worst_projected(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray, bound: int
     x0, x1, x2 = xT[0], xT[1], xT[2]
     a00, a01, a02, a03, a10, a11, a12, a13, a20, a21, a22, a23 = P_e.ravel()
     b00, b01, b02, b03, b10, b11, b12, b13, b20, b21, b22, b23 = P_g.ravel()
+    P = (a00, a01, a02, a03, a10, a11, a12, a13, a20, a21, a22, a23,
+         b00, b01, b02, b03, b10, b11, b12, b13, b20, b21, b22, b23)
     e = np.empty(PROJECTED_BLOCK)
     bits = e.view(np.int64)
     floor = 0.0
     for j in range(probe.shape[0]):
         i = probe[j]
-        p, q, r = x0[i], x1[i], x2[i]
-        we = a20 * p + a21 * q + a22 * r + a23
-        wg = b20 * p + b21 * q + b22 * r + b23
-        du = (a00 * p + a01 * q + a02 * r + a03) * wg - (b00 * p + b01 * q + b02 * r + b03) * we
-        dv = (a10 * p + a11 * q + a12 * r + a13) * wg - (b10 * p + b11 * q + b12 * r + b13) * we
-        den = we * wg
-        e[0] = (du * du + dv * dv) / (den * den)
+        e[0] = _projected_error(x0[i], x1[i], x2[i], P)
         if bits[0] & _MAGNITUDE > bound:  # a vertex already beyond the bound
             return -1, -1
         # NaN or inf: no floor (such a vertex is in a block whose bound is inf, never skipped)
@@ -205,13 +216,7 @@ def worst_projected(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray, bound: int
         top = 0
         for m in range(np.uint64(0), np.uint64(count)):
             i = np.uint64(lo) + m
-            p, q, r = x0[i], x1[i], x2[i]
-            we = a20 * p + a21 * q + a22 * r + a23
-            wg = b20 * p + b21 * q + b22 * r + b23
-            du = (a00 * p + a01 * q + a02 * r + a03) * wg - (b00 * p + b01 * q + b02 * r + b03) * we
-            dv = (a10 * p + a11 * q + a12 * r + a13) * wg - (b10 * p + b11 * q + b12 * r + b13) * we
-            den = we * wg
-            e[m] = (du * du + dv * dv) / (den * den)
+            e[m] = _projected_error(x0[i], x1[i], x2[i], P)
             v = bits[m] & _MAGNITUDE
             top = v if v > top else top
         if top > bound:
