@@ -23,7 +23,8 @@ built lazily), then per pose
 - MSSD and MSPD are ``min_s max_x e_s(x)`` over up to ``315 x (1 + K)`` symmetries. MSSD's
   per-vertex error is convex, so only the hull's vertices count. Up to 16 symmetries each is
   one compiled pass (MSPD's stops once a vertex shows that the symmetry cannot be the
-  minimum); beyond, an exact branch and bound bounds every symmetry from a few
+  minimum, and measures only the blocks of vertices whose bounding box can hold the worst
+  one, see ``kernels.worst_projected``); beyond, an exact branch and bound bounds every symmetry from a few
   hundred extreme vertices, evaluates the few that can still win on all vertices with
   matrix products (one number per (vertex, symmetry) pair, a chunk of symmetries at a time),
   and re-measures those candidates directly.
