@@ -321,7 +321,8 @@ def test_a_bad_camera_matrix_is_named_on_every_path(bad, match):
             with pytest.raises(InputError, match=match):
                 pe.mspd(R, t_e, R, t, PTS_ASYM, syms, K_bad)
     pr = pe.model_points(PTS_ASYM).projection
-    assert kernels.mspd_one(pr.xT, R, t, R, t, *syms, *pr.arrays, np.array(bad)) == kernels.BAD_CAMERA
+    bad_camera = kernels.mspd_one(pr.xT, R, t, R, t, *syms, *pr.arrays, np.array(bad))
+    assert bad_camera == kernels.BAD_CAMERA
     assert kernels.mspd_one(pr.xT, R, t * np.nan, R, t, *syms, *pr.arrays, K) == kernels.BAD_POSE
 
 

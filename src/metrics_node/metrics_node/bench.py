@@ -25,8 +25,8 @@ import argparse
 import statistics
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -43,7 +43,8 @@ def _cylinder_points(n: int, rng: np.random.Generator) -> np.ndarray:
     return np.c_[r * np.cos(a), r * np.sin(a), z]
 
 
-def _best_ms(fn: Callable[..., Any], poses: Sequence[tuple], rounds: int) -> tuple[list, list[float]]:
+def _best_ms(fn: Callable[..., Any], poses: Sequence[tuple], rounds: int
+             ) -> tuple[list, list[float]]:
     """``fn(*pose)`` for every pose, ``rounds`` times over the whole list: the values (of the
     last round) and per pose its best time in ms.
 

@@ -53,10 +53,12 @@ def add_sum(xT: np.ndarray, R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray,
 # (x86's 0/0 is negative) is above inf, above every number.
 #
 # worst_projected indexes the vertices unsigned: numba wraps a signed index around if
-# negative, and the loop would gather instead of load. Its loop is written out in one
-# function: one called per block costs reference counting on every call, and LLVM keeping the
-# 24 matrix entries in registers is fragile. After a change check ``inspect_asm()``: ymm
-# vfmadd231pd, vdivpd and vpmaxuq in the loop, no gathers, a spill ("(%rsp)") at most.
+# negative, and the loop would gather instead of load. The per-vertex error and the per-box
+# bound are inline helpers (``inline="always"``: merged at numba's IR level; a helper called
+# per block would cost reference counting on every call), and LLVM keeping the 24 matrix
+# entries in registers is fragile. After a change check ``inspect_asm()`` (with an empty
+# NUMBA_CACHE_DIR: cached code cannot be inspected): ymm vfmadd231pd and vdivpd in the loops,
+# no gathers.
 
 PROJECTED_BLOCK = 64  # vertices per block of worst_projected (its boxes: ModelPoints.projection)
 _MAGNITUDE = 0x7FFF_FFFF_FFFF_FFFF  # all bits but the sign
@@ -175,8 +177,8 @@ def worst_projected(xT: np.ndarray, P_e: np.ndarray, P_g: np.ndarray, bound: int
     and the bit pattern of its e_i; or (-1, -1) as soon as a vertex is known to exceed
     ``bound`` (a bit pattern; _MAGNITUDE: none).
 
-    The vertices come in blocks of PROJECTED_BLOCK, block k in the box ``centre[:, k] +- half[:, k]``
-    (see ``pose_error.ModelPoints.projection``). The max over the ``probe`` vertices is a
+    The vertices come in blocks of PROJECTED_BLOCK, block k in the box
+    ``centre[:, k] +- half[:, k]`` (see ``pose_error.ModelPoints.projection``). The max over the ``probe`` vertices is a
     floor under the max; a block whose bound (:func:`projected_bounds`) is below it (by 1e-6, far
     above round-off) cannot hold the max and is skipped, so only the blocks near the worst
     vertex are measured (a tenth to a third of a real model's blocks). Each measured block
@@ -608,8 +610,8 @@ _ONE_POSE = {  # name: (signature, function), compiled by __getattr__ on first u
 
 
 def __getattr__(name: str) -> Any:
-    """``adi_frame``, ``add_one``, ``mssd_one``, ``mspd_one``: compiled (or loaded from the cache) on first
-    use, like the other kernels. (With its signature given, numba compiles a kernel at once,
+    """``adi_frame``, ``add_one``, ``mssd_one``, ``mspd_one``: compiled (or loaded from the
+    cache) on first use, like the other kernels. (With its signature given, numba compiles a kernel at once,
     which at import would cost every importer of this module.)"""
     if name not in _ONE_POSE:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -244,7 +244,7 @@ class ModelPoints:
     def projection(self) -> "ProjectionBlocks":
         """The vertices as MSPD's kernel reads them (see :class:`ProjectionBlocks`)."""
         if self._projection is None:
-            self._projection = ProjectionBlocks(self.x, self.probe)
+            self._projection = ProjectionBlocks(self.x, self.probe, self.extent)
         return self._projection
 
     @property
@@ -334,7 +334,7 @@ class ProjectionBlocks:
     with each block's box ``centre`` +- ``half`` (3, B), and the probe vertices' positions in
     that order. MSPD's worst vertex is searched only in the blocks whose box can hold it."""
 
-    def __init__(self, x: Array, probe: NDArray[np.intp]) -> None:
+    def __init__(self, x: Array, probe: NDArray[np.intp], extent: float) -> None:
         order = _morton_order(x)
         rank = np.empty_like(order)
         rank[order] = np.arange(len(order))
@@ -344,7 +344,7 @@ class ProjectionBlocks:
         lo, hi = np.minimum.reduceat(xm, starts, axis=0), np.maximum.reduceat(xm, starts, axis=0)
         centre = 0.5 * (lo + hi)
         # Wide enough that every vertex is inside whatever the rounding of the centre.
-        reach = np.maximum(hi - centre, centre - lo) * (1.0 + 1e-9) + 1e-12 * (np.abs(x).max() + 1.0)
+        reach = np.maximum(hi - centre, centre - lo) * (1.0 + 1e-9) + 1e-12 * (extent + 1.0)
         self.centre: Array = np.ascontiguousarray(centre.T)  # (3, B): the bounds vectorise
         self.half: Array = np.ascontiguousarray(reach.T)
         self.probe: NDArray[np.int64] = np.ascontiguousarray(rank[probe], dtype=np.int64)
@@ -422,23 +422,21 @@ def adi(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
     m = model_points(pts)
     # In the estimate's model frame, y = R_e^-1 (R_g x + t_g - t_e), the camera distance to a
     # site s is |R_e (s - y)|: Euclidean up to the ratio kappa of R_e's singular values.
-    # One compiled call for float arrays (~40 us of numpy calls otherwise); any other input,
-    # or one it refuses, goes through the checks that name what is wrong.
+    # One compiled call (~40 us of numpy calls otherwise); the poses go to it as given when
+    # they are float arrays, else (or when it refuses them) after the checks that name what is
+    # wrong.
     M, b = np.empty((3, 3)), np.empty(3)
+    R_e, t_e, R_g, t_g = R_est, t_est, R_gt, t_gt
     kappa = kernels.BAD_POSE
-    if _float_arrays(R_est, t_est, R_gt, t_gt):
-        kappa = kernels.adi_frame(R_est, t_est, R_gt, t_gt, M, b)
-    if kappa >= 0.0:
-        R_e, t_e, R_g, t_g = R_est, t_est, R_gt, t_gt
-    else:
+    if _float_arrays(R_e, t_e, R_g, t_g):
+        kappa = kernels.adi_frame(R_e, t_e, R_g, t_g, M, b)
+    if kappa == kernels.BAD_POSE:
         R_e, t_e = _rot(R_est, "R_est"), _vec(t_est, "t_est")
         R_g, t_g = _rot(R_gt, "R_gt"), _vec(t_gt, "t_gt")
+        kappa = kernels.adi_frame(R_e, t_e, R_g, t_g, M, b)
+    if kappa == kernels.SINGULAR:
         sigma = np.linalg.svd(R_e, compute_uv=False)
-        if not sigma[-1] > 1e-6 * sigma[0]:
-            raise InputError(f"R_est is singular (singular values {sigma.tolist()})")
-        R_e_inv = np.linalg.inv(R_e)
-        M, b = R_e_inv @ R_g, R_e_inv @ (t_g - t_e)
-        kappa = float(sigma[0] / sigma[-1]) * (1.0 + 1e-12)
+        raise InputError(f"R_est is singular (singular values {sigma.tolist()})")
     slack = 1e-9 * (m.extent + float(np.abs(b).max()) + 1.0)  # >> round-off of y (mm)
     s = m.sites
     if s.graph is not None:
