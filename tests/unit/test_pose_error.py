@@ -549,6 +549,20 @@ def test_adi_is_exact_on_ties_degenerate_models_and_a_skewed_estimate(mesh, dev)
             ref.adi(R_e, t_e, R_g, T_GT, pts), rel=1e-9, abs=1e-12), spread
 
 
+def test_adi_walk_stops_without_a_read_only_where_no_other_site_can_be_as_near():
+    # A translation-only error moves vertex c by f of the way to its nearest other site s:
+    # below f = 1/2 the walk may stop at c without reading a neighbour (the bound
+    # 2|y - c| < |s - c| holds only there), at f > 1/2 s is the nearest and must be found.
+    s = pe.ModelPoints(MESHES["blob"]).sites
+    rng = np.random.default_rng(5)
+    _, near = s.tree.query(s.sites, k=2)
+    for c in rng.choice(len(s.sites), 6, replace=False):
+        for f in (0.3, 0.49, 0.499999, 0.500001, 0.51, 0.7):
+            shift = f * (s.sites[near[c, 1]] - s.sites[c])
+            args = (np.eye(3), T_GT - shift, np.eye(3), T_GT, MESHES["blob"])
+            assert pe.adi(*args) == pytest.approx(ref.adi(*args), rel=1e-12), (c, f)
+
+
 def test_adi_settles_near_ties_in_the_camera_frame():
     # A vertex exactly between two others in the model frame: under a stretched estimate
     # rotation the camera-frame nearest is the one along the stretched axis' short side.
@@ -596,16 +610,26 @@ def test_many_poses_at_once_equal_one_at_a_time(model):
 def test_adi_walk_table_holds_each_sites_first_neighbours_and_the_next_length():
     # A walk step reads the tabled neighbours and the CSR list past them only while the next
     # length is below its bound: the table must list the CSR neighbours in their order, give
-    # the next one's exact length, and pad with the NaN site (never closer than any).
+    # the next one's exact length, and pad with the NaN site (never closer than any); each
+    # site carries its nearest other site's squared distance.
     from metrics_node import kernels
     s = pe.ModelPoints(MESHES["blob"]).sites
     indptr, indices = s.graph
-    first, next_length2 = s.first
+    words, next_length2 = s.first
     U = len(s.sites)
-    assert first.shape == (U, kernels.FIRST) and first.dtype == np.uint32
+    # One 64-byte row a site: seen as float64 the site and its nearest distance, as uint32
+    # (columns 8 on) its tabled neighbours; both views of the same memory.
+    assert words.shape == (U + 1, 16) and words.dtype == np.uint32
+    assert np.shares_memory(words, s.padded)
+    first = words[:U, 8:]
+    assert first.shape == (U, kernels.FIRST) and np.all(words[U, 8:] == U)
     assert next_length2.shape == (U,) and next_length2.dtype == np.float64
-    assert s.padded.shape == (U + 1, 4) and np.all(np.isnan(s.padded[U]))
+    assert s.padded.shape == (U + 1, 8) and np.all(np.isnan(s.padded[U, :4]))
     np.testing.assert_array_equal(s.padded[:U, :3], s.sites)
+    # The fourth column: the squared distance to the nearest other site (what lets a walk
+    # stop without reading a neighbour), which the KD-tree confirms.
+    d, _ = s.tree.query(s.sites, k=2)
+    np.testing.assert_allclose(s.padded[:U, 3], d[:, 1] ** 2, rtol=1e-12)
     count = np.diff(indptr)
     assert count.min() < kernels.FIRST < count.max()  # both padding and overflow occur
     for site in range(U):

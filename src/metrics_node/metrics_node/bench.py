@@ -10,8 +10,9 @@ an end-for-end flip (315 x 2 = 630 symmetry transforms), and with ``--dataset DI
 model of a BOP dataset (``--models DIR``: of a BOP models folder; or ``--obj-id``) with its
 own symmetries. GT rotations are skewed by
 ``--gt-skew`` (a real annotation's non-orthonormality, LM-O's is ~1e-2). Poses at two error
-levels; each pose is timed ``--rounds`` times (a round goes over every pose) and its best time
-counts. The table shows medians per pose, and the speed-up as the median of the per-pose
+levels; each pose is timed ``--rounds`` times (a round goes over every pose, ours and then
+the reference's, so both sides of a ratio see the same spells of a shared machine) and its
+best time counts. The table shows medians per pose, and the speed-up as the median of the per-pose
 ratios on the poses the reference is timed on, measured in this run: one call per pose, and
 (rows "x210") a batch of 210 poses (those of a level, ten times) in one call per metric
 (``surface_errors``, the way ``metrics`` evaluates a submission: per object), per pose.
@@ -52,15 +53,25 @@ def _best_ms(fn: Callable[..., Any], poses: Sequence[tuple], rounds: int
     goes over all the poses before a pose is timed again, so no call repeats the one just
     before it (caches and branch predictors see the same sequence as a single pass would).
     """
-    best = [np.inf] * len(poses)
-    values: list = []
-    for _ in range(rounds):
-        values = []
-        for k, pose in enumerate(poses):
-            t0 = time.perf_counter()
-            values.append(fn(*pose))
-            best[k] = min(best[k], 1e3 * (time.perf_counter() - t0))
+    (values, best), = _side_by_side([(fn, poses)], rounds)
     return values, best
+
+
+def _side_by_side(runs: Sequence[tuple[Callable[..., Any], Sequence[tuple]]], rounds: int
+                  ) -> list[tuple[list, list[float]]]:
+    """:func:`_best_ms` of several ``(fn, poses)`` at once: each round times every one of
+    them in turn, so that all see the same spells of a shared machine (a slow minute no
+    longer lands on one side of a ratio only)."""
+    best = [[np.inf] * len(poses) for _, poses in runs]
+    values: list[list] = [[] for _ in runs]
+    for _ in range(rounds):
+        for r, (fn, poses) in enumerate(runs):
+            values[r] = []
+            for k, pose in enumerate(poses):
+                t0 = time.perf_counter()
+                values[r].append(fn(*pose))
+                best[r][k] = min(best[r][k], 1e3 * (time.perf_counter() - t0))
+    return list(zip(values, best))
 
 
 def _bench_model(name: str, pts: np.ndarray, info, K: np.ndarray, args, rng) -> bool:
@@ -101,8 +112,8 @@ def _bench_model(name: str, pts: np.ndarray, info, K: np.ndarray, args, rng) -> 
         n_ref = min(len(poses), args.reference_repeats)
         for metric, (ours, theirs) in cases.items():
             ours(*poses[0])  # first call: compiled kernels loaded from the cache
-            a, a_ms = _best_ms(ours, poses, args.rounds)
-            b, b_ms = _best_ms(theirs, poses[:n_ref], args.rounds)
+            (a, a_ms), (b, b_ms) = _side_by_side([(ours, poses), (theirs, poses[:n_ref])],
+                                                 args.rounds)
             diff = max(abs(x - y) / max(abs(y), 1e-12) for x, y in zip(a, b))
             ok &= diff <= 1e-9
             # The speed-up on the same poses: per pose, then the median (a pose's cost varies

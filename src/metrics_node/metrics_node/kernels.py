@@ -245,7 +245,7 @@ def proj_dist_at(xT: np.ndarray, i: int, P_e: np.ndarray, P_g: np.ndarray) -> fl
     return math.sqrt(du * du + dv * dv)
 
 
-FIRST = 8  # neighbours per site in adi_sum's table: one 32-byte half line, read as one step
+FIRST = 8  # neighbours per site in adi_sum's table: the 32-byte second half of its row
 
 
 def first_neighbours(indptr: np.ndarray, indices: np.ndarray, length2: np.ndarray
@@ -268,13 +268,27 @@ def first_neighbours(indptr: np.ndarray, indices: np.ndarray, length2: np.ndarra
     return np.ascontiguousarray(first, dtype=np.uint32), next_length2
 
 
-def walk_sites(sites: np.ndarray) -> np.ndarray:
-    """``adi_sum``'s copy of the sites (U, 3): 32 bytes each, so that a site never straddles
-    two cache lines, and a last row of NaN, where ``first_neighbours`` pads."""
-    padded = np.zeros((len(sites) + 1, 4))
-    padded[:-1, :3] = sites
-    padded[-1] = np.nan
-    return padded
+def walk_sites(sites: np.ndarray, nearest_length2: np.ndarray, first: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """``adi_sum``'s rows of the sites: one 64-byte cache line a site, and a last row where
+    ``first_neighbours`` pads; returned as two views of the same memory.
+
+    As float64 (U + 1, 8): the site (U, 3), the squared distance to its nearest other site
+    (``nearest_length2``, its first Delaunay neighbour's), then the table's 32 bytes; as uint32
+    (U + 1, 16): from column 8 on, the site's tabled neighbours ``first`` (U, FIRST). A step
+    reads the neighbours' rows for their distances, and so has the row of the one it moves to,
+    with that site's own neighbours, already in the cache. The last row is NaN, its
+    neighbours itself (never closer than any).
+    """
+    n = len(sites)
+    words = np.zeros((n + 1, 16), np.uint32)
+    rows = words.view(np.float64)
+    rows[:-1, :3] = sites
+    rows[:-1, 3] = nearest_length2
+    rows[-1, :4] = np.nan
+    words[:-1, 8:] = first
+    words[-1, 8:] = n
+    return rows, words
 
 
 @njit(cache=True, nogil=True)
@@ -307,11 +321,13 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
             ) -> tuple[float, np.ndarray, np.ndarray]:
     """``sum_i min_j |R_e s_j + t_e - (R_g x_i + t_g)|``: N times ADI, by walking a Delaunay graph.
 
-    ``x`` (N, 3) are the model's vertices, ``sites`` (U + 1, 4) its distinct vertices padded
-    to 32 bytes (``site_of[i]`` the site of vertex i) and a last row of NaN (the table's
-    padding; see ``walk_sites``), ``indptr``/``indices`` their Delaunay neighbours sorted by
-    squared edge length ``length2``; ``first`` (U, FIRST) the first FIRST of them per site
-    and ``next_length2`` the squared length of the next (see ``first_neighbours``), ``grid``
+    ``x`` (N, 3) are the model's vertices, ``sites`` (U + 1, 8) its distinct vertices, each
+    with the squared distance to its nearest other site (``site_of[i]`` the site of vertex i),
+    and a last row of NaN (the table's padding), ``indptr``/``indices`` their Delaunay
+    neighbours sorted by squared edge length ``length2``; ``first`` (U + 1, 16) the same rows
+    as uint32, whose columns 8 on hold the first FIRST neighbours per site (see
+    ``walk_sites``), and ``next_length2`` the squared length of the next (see
+    ``first_neighbours``), ``grid``
     the nearest site of each cell centre of a box ``lo + (k + 1/2) / inv_h``. The GT-posed
     vertex i is first taken into the estimate's model frame, ``y = M x_i + b``
     (``M = R_e^-1 R_g``), where the metric is Euclidean up to the singular values of R_e
@@ -319,11 +335,12 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
 
     The nearest site of y is exact: a site none of whose Delaunay neighbours is closer is the
     nearest (its Voronoi cell is bounded by exactly those bisectors), so a greedy walk from a
-    close start (vertex i's own site, the previous vertex's nearest, or the grid cell's) ends
-    on it. Each step reads the current site c's tabled neighbours and moves to the closest
-    if it is closer than c. Where none is, the rest of c's list is read only up to the first
+    close start (vertex i's own site, or the grid cell's where that is far) ends on it. Each
+    step reads the current site c's tabled neighbours and moves to the closest if it is
+    closer than c. Where none is, the rest of c's list is read only up to the first
     ``L >= (1 + kappa) |y - c| + slack``: a neighbour at edge length L is at least
-    L - |y - c| from y, so none beyond can be closer, nor within ``kappa`` of c. The
+    L - |y - c| from y, so none beyond can be closer, nor within ``kappa`` of c; where the
+    bound is below even the nearest other site's distance, c is settled without a read. The
     second-nearest site is a Delaunay neighbour of the nearest, so the last step also tells
     whether another site is within ``kappa`` (plus ``slack``) of the nearest: then the
     camera-frame nearest could be that one, and the vertex is returned as unsure for the
@@ -338,7 +355,6 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
     nearest = np.empty(n, np.int64)
     n_unsure = 0
     far = 1.0 / (inv_h * inv_h)  # (grid cell size)^2
-    prev = site_of[0]
     # Squared forms without square roots: (a d + s)^2 <= (1 + 1e-6) a^2 d^2 + (1 + 1e6) s^2.
     stop_a, stop_b = (1.0 + kappa) ** 2 * (1.0 + 1e-6), slack * slack * (1.0 + 1e6)
     tie_a = kappa * kappa * (1.0 + 1e-6)
@@ -354,15 +370,12 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
         y0 = m00 * x0 + m01 * x1 + m02 * x2 + b0
         y1 = m10 * x0 + m11 * x1 + m12 * x2 + b1
         y2 = m20 * x0 + m21 * x1 + m22 * x2 + b2
-        # Start: the vertex's own site (small errors) or the previous vertex's nearest site
-        # (consecutive vertices are neighbours), else the grid cell's nearest site.
+        # Start: the vertex's own site, else (far from it) the grid cell's nearest site. Not
+        # the previous vertex's nearest: that ties each vertex's walk to the one before, and
+        # the walks overlap in the CPU without it (1.04-1.21x at small errors, measured).
         cur = site_of[i]
         p, q, r = sites[cur, 0] - y0, sites[cur, 1] - y1, sites[cur, 2] - y2
         dc = p * p + q * q + r * r
-        p, q, r = sites[prev, 0] - y0, sites[prev, 1] - y1, sites[prev, 2] - y2
-        dp = p * p + q * q + r * r
-        cur = prev if dp < dc else cur
-        dc = min(dc, dp)
         if dc > far:
             gi = min(max(int((y0 - lo[0]) * inv_h), 0), gx - 1)
             gj = min(max(int((y1 - lo[1]) * inv_h), 0), gy - 1)
@@ -372,12 +385,15 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
             dg = p * p + q * q + r * r
             if dg < dc:
                 cur, dc = g, dg
+        second = np.inf
         while True:
+            if stop_a * dc + stop_b <= sites[cur, 3]:  # no other site within the bound: done
+                break
             # One step: the FIRST tabled neighbours at once, moving to the closest (steepest
             # descent, one branch per step rather than one per neighbour read).
             best, at = np.inf, cur
             for k in range(FIRST):
-                j = first[cur, k]
+                j = first[cur, 8 + k]
                 p, q, r = sites[j, 0] - y0, sites[j, 1] - y1, sites[j, 2] - y2
                 dj = p * p + q * q + r * r
                 closer = dj < best  # False for the NaN padding
@@ -396,7 +412,6 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
                     cur = nxt
                     continue
             break
-        prev = cur
         # The camera-frame distance, computed as the metric defines it.
         s0, s1, s2 = sites[cur, 0], sites[cur, 1], sites[cur, 2]
         p = (e00 * s0 + e01 * s1 + e02 * s2) - (g00 * x0 + g01 * x1 + g02 * x2) + d0

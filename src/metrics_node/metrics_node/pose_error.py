@@ -402,8 +402,9 @@ class _NearestSites:
         order = np.lexsort((length, row))
         self.graph = (indptr, np.ascontiguousarray(indices[order]))
         self.length2 = np.ascontiguousarray(length[order] ** 2)
-        self.first = kernels.first_neighbours(*self.graph, self.length2)
-        self.padded = kernels.walk_sites(self.sites)
+        first, next_length2 = kernels.first_neighbours(*self.graph, self.length2)
+        self.padded, words = kernels.walk_sites(self.sites, self.length2[indptr[:-1]], first)
+        self.first = (words, next_length2)
         lo, hi = self.sites.min(0), self.sites.max(0)
         margin = 0.25 * float(np.linalg.norm(hi - lo))
         lo, hi = lo - margin, hi + margin
