@@ -46,3 +46,22 @@ def test_bench_metrics_reports_a_difference_and_exits_non_zero(capsys, monkeypat
     assert "values DIFFER from the reference" in out
     adi_rows = [diff for name, _, diff in _rows(out) if name == "ADI"]
     assert adi_rows and all(diff == pytest.approx(1e-6, rel=1e-3) for diff in adi_rows)
+
+
+def test_ours_and_the_reference_are_timed_side_by_side_in_every_round():
+    # Each round runs every pose of one side, then of the other, so a slow spell of a shared
+    # machine falls on both; each pose keeps its best time and the last round's values.
+    calls = []
+
+    def ours(k):
+        calls.append(("ours", k))
+        return 10 * k
+
+    def theirs(k):
+        calls.append(("theirs", k))
+        return 20 * k
+
+    (a, a_ms), (b, b_ms) = bench._side_by_side([(ours, [(1,), (2,), (3,)]), (theirs, [(1,)])], 2)
+    assert calls == [("ours", 1), ("ours", 2), ("ours", 3), ("theirs", 1)] * 2
+    assert a == [10, 20, 30] and b == [20]
+    assert len(a_ms) == 3 and len(b_ms) == 1 and all(0.0 <= t < 1e3 for t in a_ms + b_ms)

@@ -188,7 +188,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=21, help="poses per metric and error level")
     p.add_argument("--reference-repeats", type=int, default=5,
                    help="of those, timed with the (slow) references")
-    p.add_argument("--rounds", type=int, default=3,
+    p.add_argument("--rounds", type=int, default=5,
                    help="times over the poses; each pose's best time counts")
     p.add_argument("--gt-skew", type=float, default=5e-3,
                    help="GT rotation times (I + E), |E_ij| <= this (0: an exact rotation)")
