@@ -615,21 +615,21 @@ def test_adi_walk_table_holds_each_sites_first_neighbours_and_the_next_length():
     from metrics_node import kernels
     s = pe.ModelPoints(MESHES["blob"]).sites
     indptr, indices = s.graph
-    words, next_length2 = s.first
+    words, next_length2 = s.table
     U = len(s.sites)
     # One 64-byte row a site: seen as float64 the site and its nearest distance, as uint32
-    # (columns 8 on) its tabled neighbours; both views of the same memory.
+    # (columns TABLE on) its tabled neighbours; both views of the same memory.
     assert words.shape == (U + 1, 16) and words.dtype == np.uint32
-    assert np.shares_memory(words, s.padded)
-    first = words[:U, 8:]
-    assert first.shape == (U, kernels.FIRST) and np.all(words[U, 8:] == U)
+    assert np.shares_memory(words, s.rows)
+    first = words[:U, kernels.TABLE:]
+    assert first.shape == (U, kernels.FIRST) and np.all(words[U, kernels.TABLE:] == U)
     assert next_length2.shape == (U,) and next_length2.dtype == np.float64
-    assert s.padded.shape == (U + 1, 8) and np.all(np.isnan(s.padded[U, :4]))
-    np.testing.assert_array_equal(s.padded[:U, :3], s.sites)
+    assert s.rows.shape == (U + 1, 8) and np.all(np.isnan(s.rows[U, :4]))
+    np.testing.assert_array_equal(s.rows[:U, :3], s.sites)
     # The fourth column: the squared distance to the nearest other site (what lets a walk
     # stop without reading a neighbour), which the KD-tree confirms.
     d, _ = s.tree.query(s.sites, k=2)
-    np.testing.assert_allclose(s.padded[:U, 3], d[:, 1] ** 2, rtol=1e-12)
+    np.testing.assert_allclose(s.rows[:U, 3], d[:, 1] ** 2, rtol=1e-12)
     count = np.diff(indptr)
     assert count.min() < kernels.FIRST < count.max()  # both padding and overflow occur
     for site in range(U):

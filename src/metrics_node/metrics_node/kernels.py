@@ -246,6 +246,7 @@ def proj_dist_at(xT: np.ndarray, i: int, P_e: np.ndarray, P_g: np.ndarray) -> fl
 
 
 FIRST = 8  # neighbours per site in adi_sum's table: the 32-byte second half of its row
+TABLE = 8  # the uint32 column of a row (see walk_sites) where that table starts
 
 
 def first_neighbours(indptr: np.ndarray, indices: np.ndarray, length2: np.ndarray
@@ -275,19 +276,19 @@ def walk_sites(sites: np.ndarray, nearest_length2: np.ndarray, first: np.ndarray
 
     As float64 (U + 1, 8): the site (U, 3), the squared distance to its nearest other site
     (``nearest_length2``, its first Delaunay neighbour's), then the table's 32 bytes; as uint32
-    (U + 1, 16): from column 8 on, the site's tabled neighbours ``first`` (U, FIRST). A step
+    (U + 1, 16): from column TABLE on, the site's tabled neighbours ``first`` (U, FIRST). A step
     reads the neighbours' rows for their distances, and so has the row of the one it moves to,
     with that site's own neighbours, already in the cache. The last row is NaN, its
     neighbours itself (never closer than any).
     """
     n = len(sites)
-    words = np.zeros((n + 1, 16), np.uint32)
+    words = np.zeros((n + 1, TABLE + FIRST), np.uint32)  # 64 bytes: 4 float64, FIRST uint32
     rows = words.view(np.float64)
     rows[:-1, :3] = sites
     rows[:-1, 3] = nearest_length2
     rows[-1, :4] = np.nan
-    words[:-1, 8:] = first
-    words[-1, 8:] = n
+    words[:-1, TABLE:] = first
+    words[-1, TABLE:] = n
     return rows, words
 
 
@@ -325,7 +326,7 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
     with the squared distance to its nearest other site (``site_of[i]`` the site of vertex i),
     and a last row of NaN (the table's padding), ``indptr``/``indices`` their Delaunay
     neighbours sorted by squared edge length ``length2``; ``first`` (U + 1, 16) the same rows
-    as uint32, whose columns 8 on hold the first FIRST neighbours per site (see
+    as uint32, whose columns TABLE on hold the first FIRST neighbours per site (see
     ``walk_sites``), and ``next_length2`` the squared length of the next (see
     ``first_neighbours``), ``grid``
     the nearest site of each cell centre of a box ``lo + (k + 1/2) / inv_h``. The GT-posed
@@ -393,7 +394,7 @@ def adi_sum(x: np.ndarray, site_of: np.ndarray, sites: np.ndarray, indptr: np.nd
             # descent, one branch per step rather than one per neighbour read).
             best, at = np.inf, cur
             for k in range(FIRST):
-                j = first[cur, 8 + k]
+                j = first[cur, TABLE + k]
                 p, q, r = sites[j, 0] - y0, sites[j, 1] - y1, sites[j, 2] - y2
                 dj = p * p + q * q + r * r
                 closer = dj < best  # False for the NaN padding

@@ -403,8 +403,9 @@ class _NearestSites:
         self.graph = (indptr, np.ascontiguousarray(indices[order]))
         self.length2 = np.ascontiguousarray(length[order] ** 2)
         first, next_length2 = kernels.first_neighbours(*self.graph, self.length2)
-        self.padded, words = kernels.walk_sites(self.sites, self.length2[indptr[:-1]], first)
-        self.first = (words, next_length2)
+        # The walk's rows (sites, nearest distances, tables) as float64 and as uint32.
+        self.rows, words = kernels.walk_sites(self.sites, self.length2[indptr[:-1]], first)
+        self.table = (words, next_length2)
         lo, hi = self.sites.min(0), self.sites.max(0)
         margin = 0.25 * float(np.linalg.norm(hi - lo))
         lo, hi = lo - margin, hi + margin
@@ -442,7 +443,7 @@ def adi(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: ArrayLike,
     s = m.sites
     if s.graph is not None:
         total, unsure, chosen = kernels.adi_sum(
-            s.x, s.site_of, s.padded, *s.graph, s.length2, *s.first, s.grid, s.lo, s.inv_h,
+            s.x, s.site_of, s.rows, *s.graph, s.length2, *s.table, s.grid, s.lo, s.inv_h,
             M, b, R_e, t_e, R_g, t_g, kappa, slack)
     else:
         y = s.x @ M.T + b
