@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,7 @@ from grasp_eval_core.bop import BopDataset
 from grasp_eval_core.study import GRIPPERS
 from mujoco_grasp_sim.commands import plan_grasps, simulate, trial, validate_grasps
 from mujoco_grasp_sim.config import gripper_params
-from mujoco_grasp_sim.grasp_synthesis import SynthesisSettings
+from mujoco_grasp_sim.grasp_synthesis import PROBE, SynthesisSettings
 from mujoco_grasp_sim.plan import load_reference_grasps
 from mujoco_grasp_sim.shapes import freeform_shapes, write_bop_models
 from mujoco_grasp_sim.trial import TrialRunner
@@ -29,7 +30,7 @@ from mujoco_grasp_sim.trial import TrialRunner
 # enough that the mug's handle stays a part of its own (~35 s)
 LIGHT_COACD = {"threshold": 0.05, "max_convex_hull": 12, "preprocess_resolution": 30,
                "resolution": 500, "seed": 0, "decimate": True, "max_ch_vertex": 32}
-FAST = SynthesisSettings(max_simulated=4, robust_candidates=1)
+FAST = SynthesisSettings(max_simulated=4, probe_candidates=1)
 SHAPES = freeform_shapes()
 
 
@@ -59,6 +60,7 @@ def test_synthesised_grasps_pick_up_free_form_shapes_at_zero_error(freeform, cac
         res = planner.synthesise_grasp(obj)
         assert res.entry is not None, f"{name} ({gripper}): {res.infeasible}; {res.simulated}"
         assert res.chosen["success"] and 0.0 <= res.chosen["robustness"] <= 1.0
+        assert res.chosen["probe_trials"] == len(PROBE)  # the first success: probed in full
         assert res.plan_s > 0.0  # timed, but speed is the benchmark's (plan-grasps --bench)
         results.append((res, False))
     # written in the reference_grasps format and read back by the ordinary loader ...
@@ -111,14 +113,20 @@ def test_plan_grasps_command_writes_yaml_caches_and_the_other_commands_use_it(
     assert plan_grasps.run(parse(plan_grasps, argv)) == 0
     err = capsys.readouterr().err
     assert "plan-grasps: 1 (object, gripper) pairs of plates" in err
-    assert "[1/1] object 2 parallel: candidate 1" in err and "1/1 grasps found" in err
+    assert "  object 2 parallel: candidate 1" in err and "1/1 grasps found" in err
     text = out.read_text()
     assert "dataset: plates\ngrasps:\n  2:\n    # " in text and "    parallel: {tcp_mm: [" in text
     assert plan_grasps.run(parse(plan_grasps, argv)) == 0  # again: from the cache
     assert "(cached;" in capsys.readouterr().err
-    # validate-grasps checks the file's grasps
-    assert validate_grasps.run(parse(validate_grasps, ["--dataset", str(root), "--gripper",
-                                                       "parallel", "--no-margins", "--grasps", str(out)])) == 0
+    # validate-grasps checks the file's grasps, and its --probe measures what the comment says
+    check = tmp_path / "check.json"
+    assert validate_grasps.run(parse(validate_grasps, ["--dataset", str(root), "--gripper", "parallel",
+                                                       "--no-margins", "--grasps", str(out), "--probe",
+                                                       "--json", str(check)])) == 0
+    [row] = json.loads(check.read_text())
+    written = int(re.search(r"; probe (\d+)%", text).group(1))
+    assert row["success"] and round(100 * row["probe"]) == written
+    assert len(row["probe_fails"]) == round((1 - row["probe"]) * len(PROBE))
     capsys.readouterr()
     # trial says which kind of grasp it used
     pose = "1 0 0 0 1 0 0 0 1 0 0 700"
@@ -137,3 +145,39 @@ def test_plan_grasps_command_writes_yaml_caches_and_the_other_commands_use_it(
                                          str(tmp_path / "o.csv"), "--gripper", "parallel"])) == 0
     assert "object 2 has no hand-made reference grasp for the parallel gripper" in capsys.readouterr().err
     assert [r.success for r in read_trials(tmp_path / "o.csv")] == [True]
+
+
+def test_plan_grasps_names_each_bad_mesh_and_still_plans_the_others(tmp_path, monkeypatch, capsys) -> None:
+    """An empty PLY, a flat mesh, a mesh far from its origin and a models_info entry without
+    a PLY: one line each naming the object and its file; the box is planned and written;
+    exit 2."""
+    import trimesh
+
+    monkeypatch.setenv("GRASP_EVAL_CACHE", str(tmp_path / "cache"))
+    far = trimesh.creation.box([40, 40, 40])
+    far.apply_translation([900.0, 0.0, 0.0])
+    flat = trimesh.Trimesh([[0, 0, 0], [50, 0, 0], [0, 50, 0], [50, 50, 0]], [[0, 1, 2], [1, 3, 2]],
+                           process=False)
+    root = write_bop_models(tmp_path / "mixed", {1: trimesh.creation.box([40, 50, 60]), 2: far, 3: flat,
+                                                 4: trimesh.creation.box([30, 30, 30])})
+    models = root / "models"
+    (models / "obj_000004.ply").unlink()  # listed in models_info, no file
+    info = json.loads((models / "models_info.json").read_text())
+    info["5"] = dict(info["1"])
+    (models / "models_info.json").write_text(json.dumps(info))
+    (models / "obj_000005.ply").write_text("ply\nformat ascii 1.0\nelement vertex 0\nelement face 0\n"
+                                           "property list uchar int vertex_indices\nend_header\n")
+    out = tmp_path / "grasps.yaml"
+    argv = ["--dataset", str(root), "--gripper", "parallel", "--out", str(out), "--jobs", "1"]
+    assert plan_grasps.run(parse(plan_grasps, argv)) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("plan-grasps: ")]
+    named = {o: [line for line in err if f"object {o}:" in line] for o in (2, 3, 4, 5)}
+    assert all(len(lines) == 1 for lines in named.values()), err
+    assert "obj_000002.ply" in named[2][0] and "far from its origin" in named[2][0]
+    assert "obj_000003.ply" in named[3][0] and "flat" in named[3][0]
+    assert "obj_000004.ply" in named[4][0] and "not found" in named[4][0]
+    assert "obj_000005.ply" in named[5][0] and "empty" in named[5][0]
+    assert err[-1] == "plan-grasps: 4 object(s) not planned (bad mesh): 2, 3, 4, 5"
+    text = out.read_text()
+    assert "\n  1:\n" in text and "    parallel: {tcp_mm: [" in text
+    assert all(f"# object {o} not planned: " in text for o in (2, 3, 4, 5))

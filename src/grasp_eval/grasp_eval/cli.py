@@ -67,7 +67,9 @@ def main(argv: list[str] | None = None) -> int:
     cmd_parser = argparse.ArgumentParser(prog=f"grasp-eval {name}", description=help_text)
     module.add_arguments(cmd_parser)
     args = cmd_parser.parse_args(argv[1:])
-    from grasp_eval_core.errors import InputError
+    from grasp_eval_core.errors import InputError, one_line_warnings
+
+    one_line_warnings()
 
     try:
         return int(module.run(args) or 0)

@@ -20,3 +20,15 @@ class InputError(Exception):
         if line is not None:
             where = f"{where}:{line}" if where else f"line {line}"
         super().__init__(f"{where}: {problem}" if where else problem)
+
+
+def one_line_warnings(prog: str = "grasp-eval") -> None:
+    """Print warnings as one line, ``PROG: warning: MESSAGE`` (each message names its object
+    or file), not Python's ``file:line: Category`` and the source line that raised it."""
+    import sys
+    import warnings
+
+    def show(message, category, filename, lineno, file=None, line=None):  # noqa: ANN001
+        print(f"{prog}: warning: {message}", file=file or sys.stderr, flush=True)
+
+    warnings.showwarning = show

@@ -18,11 +18,12 @@ AXES = ("x", "y", "z")
 
 
 def estimate_for_hand_error(runner: Any, obj_id: int, offset_hand: Any = (0, 0, 0),
-                            rotvec_hand: Any = (0, 0, 0)) -> tuple[np.ndarray, np.ndarray]:
-    """(T_gt, T_est) whose plan is the reference grasp moved by ``offset_hand`` (m, hand axes)
-    and turned by ``rotvec_hand`` (rad, hand axes, about the grasp centre)."""
+                            rotvec_hand: Any = (0, 0, 0), grasp: Any = None) -> tuple[np.ndarray, np.ndarray]:
+    """(T_gt, T_est) whose plan is the reference grasp (``grasp``, default the runner's)
+    moved by ``offset_hand`` (m, hand axes) and turned by ``rotvec_hand`` (rad, hand axes,
+    about the grasp centre)."""
     scene, _ = runner.scene(obj_id)
-    ref = runner.reference_grasp(obj_id)
+    ref = runner.reference_grasp(obj_id) if grasp is None else grasp
     C = scene.obj.canonical_pose
     hand = ref.hand_in_sim(C)
     tcp = hand @ make_T(np.eye(3), [0.0, 0.0, scene.gripper.tcp_offset])

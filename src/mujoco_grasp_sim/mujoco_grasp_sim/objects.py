@@ -138,6 +138,24 @@ def check_not_flat(vertices: np.ndarray, what: str = "the mesh") -> None:
         raise InputError(f"{what} is flat (its vertices lie in one plane or line): no solid to simulate")
 
 
+FAR_FROM_ORIGIN = 1.0  # the bounding box's centre this many sizes from the model origin
+
+
+def check_near_origin(vertices: np.ndarray, what: str = "the mesh") -> None:
+    """InputError when the mesh lies far from its model origin (its bounding box's centre
+    farther than its own largest extent): BOP models are centred on their origin, and such a
+    file is usually exported in scene coordinates, so poses of it would not mean what they
+    say."""
+    v = np.asarray(vertices, dtype=float)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    size = float(np.max(hi - lo))
+    centre = float(np.linalg.norm(0.5 * (lo + hi)))
+    if centre > FAR_FROM_ORIGIN * size:
+        raise InputError(f"{what} lies far from its origin (its centre is {centre:.4g} units "
+                         f"from it, {centre / max(size, 1e-12):.1f}x its size {size:.4g}): BOP "
+                         "models are centred on their origin")
+
+
 def is_convex(mesh: trimesh.Trimesh) -> bool:
     """True when the mesh volume is within 1% of its convex hull's volume (InputError for a
     flat mesh)."""
@@ -225,7 +243,14 @@ STABLE_POSE_DIRECTIONS = 3000  # drop directions sampled on the sphere (Fibonacc
 
 
 def stable_rest_rotation(vertices: np.ndarray, com: np.ndarray) -> np.ndarray:
-    """Rotation (sim-from-model) of the mesh's most stable resting pose.
+    """Rotation (sim-from-model) of the mesh's most stable resting pose
+    (the first of ``stable_rest_rotations``)."""
+    return stable_rest_rotations(vertices, com)[0][0]
+
+
+def stable_rest_rotations(vertices: np.ndarray, com: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """The mesh's stable resting poses, most probable first: (rotation sim-from-model, share
+    of drop directions that end in it).
 
     The pose it most probably comes to rest in when dropped, quasi-statically, the idea of
     trimesh's ``compute_stable_poses`` (which needs networkx, not a dependency here): the
@@ -233,9 +258,9 @@ def stable_rest_rotation(vertices: np.ndarray, com: np.ndarray) -> np.ndarray:
     support h(u) = max (v - c).u; from every one of a fixed set of drop directions the
     object topples downhill on h until a local minimum, a resting face. Minima at the same
     height (within 2% of the size: the facets of a cylinder's side, rolling between them)
-    form one pose; the pose whose basin holds the most directions wins, resting on the hull
-    facet nearest to its lowest direction. The rotation is the smallest one that turns that
-    facet down onto the table, so a model already standing on it keeps its orientation.
+    form one pose; the share of directions in its basin is its probability; it rests on the
+    hull facet nearest to its lowest direction. The rotation is the smallest one that turns
+    that facet down onto the table, so a model already standing on it keeps its orientation.
     """
     from scipy.spatial import ConvexHull, QhullError, cKDTree
 
@@ -266,11 +291,14 @@ def stable_rest_rotation(vertices: np.ndarray, com: np.ndarray) -> np.ndarray:
             groups[-1].append(i)
         else:
             groups.append([i])
-    best = max(groups, key=lambda g: (int(count[g].sum()), -h[minima[g[0]]]))
-    u_rest = u[minima[min(best, key=lambda i: h[minima[i]])]]
-    facet = hull.equations[np.argmax(hull.equations[:, :3] @ u_rest), :3]
-    R, _ = Rotation.align_vectors([[0.0, 0.0, -1.0]], [facet])
-    return R.as_matrix()
+    groups.sort(key=lambda g: (-int(count[g].sum()), h[minima[g[0]]]))
+    out = []
+    for g in groups:
+        u_rest = u[minima[min(g, key=lambda i: h[minima[i]])]]
+        facet = hull.equations[np.argmax(hull.equations[:, :3] @ u_rest), :3]
+        R, _ = Rotation.align_vectors([[0.0, 0.0, -1.0]], [facet])
+        out.append((R.as_matrix(), float(count[g].sum()) / STABLE_POSE_DIRECTIONS))
+    return out
 
 
 SETTLE_S = 2.0  # s on the table, hand absent, to settle a computed resting pose
@@ -317,6 +345,7 @@ def convex_parts_cached(mesh_mm: trimesh.Trimesh, params: config.ObjectParams,
                         cache: Path | str | None = None) -> bool:
     """True when build_object_model will not run CoACD for this mesh: it is convex, or its
     parts are in the cache."""
+    check_near_origin(mesh_mm.vertices)
     path = _parts_path(_decomposed_mesh(mesh_mm), dict(params.coacd), cache,
                        float(params.convex_hull_within_mm))
     return path is None or path.is_file()
@@ -324,9 +353,10 @@ def convex_parts_cached(mesh_mm: trimesh.Trimesh, params: config.ObjectParams,
 
 def build_object_model(mesh_mm: trimesh.Trimesh, obj_id: int,
                        params: config.ObjectParams | dict[str, Any] | None = None,
-                       cache: Path | str | None = None) -> ObjectModel:
+                       cache: Path | str | None = None, source: Path | str | None = None) -> ObjectModel:
     """ObjectModel from a BOP mesh in millimetres and the object's parameters (an
-    ObjectParams, or a mapping of keys over object_defaults.yaml)."""
+    ObjectParams, or a mapping of keys over object_defaults.yaml); ``source``, the mesh's
+    file, is named in warnings."""
     if not isinstance(params, config.ObjectParams):
         params = object_params(DEFAULT_PARAM_SET, obj_id, params or None, "object parameters")
     verts_m, faces = np.asarray(mesh_mm.vertices, dtype=float) / 1000.0, np.asarray(mesh_mm.faces)
@@ -339,9 +369,11 @@ def build_object_model(mesh_mm: trimesh.Trimesh, obj_id: int,
     if len(mesh.faces) == 0:
         raise InputError(f"object {obj_id}: the mesh has no faces")
     check_not_flat(mesh.vertices, f"object {obj_id}: the mesh")
+    check_near_origin(mesh.vertices, f"object {obj_id}: the mesh")
     solid = mesh if mesh.is_watertight else mesh.convex_hull
     if solid is not mesh:
-        warnings.warn(f"object {obj_id}: mesh is not watertight; mass properties from its "
+        where = f"{source}: " if source else ""
+        warnings.warn(f"{where}object {obj_id}: mesh is not watertight; mass properties from its "
                       "convex hull", stacklevel=2)
     volume = abs(float(solid.volume))
     if volume <= 0:

@@ -88,11 +88,20 @@ def check_can_simulate(dataset_name: str, obj_ids: Iterable[int], grippers: Sequ
             f"in {grasps_file}: using grasps synthesised from the mesh"
             + ("" if dataset is None else " (planned now if not cached)"))
         if dataset is not None:
+            from .grasp_synthesis import plan_objects
             from .trial import TrialRunner
 
             runner = TrialRunner(dataset, g, config={"dataset": params})
+            todo = [o for o in synth if not runner.synthesis_cache_path(o).is_file()]
+            if todo:  # planned in `jobs` processes, into the cache the runners read
+                say(f"planning {len(todo)} grasp(s) for the {g} gripper ({jobs} process"
+                    f"{'es' if jobs > 1 else ''})")
+                with plan_objects(dataset.root, [(o, (g,)) for o in todo], jobs) as done:
+                    for out in done:
+                        if out["error"] is not None:
+                            raise InputError(out["error"])
             for o in synth:
-                runner.reference_grasp(o)  # plans and caches; prints its own notice
+                runner.reference_grasp(o)  # from the cache; prints its own notice
     return params
 
 
@@ -130,14 +139,28 @@ def prepare_collision_parts(dataset: Any, params: str, objects: Sequence[int], *
     return missing
 
 
+def check_meshes(runner: Any, objects: Sequence[int], bad: dict[int, str]) -> list[int]:
+    """Read and check every object's mesh (empty, flat, far from its origin, no PLY): each
+    problem goes into ``bad`` as one line naming the object and its file. Returns the good
+    objects whose collision parts are not cached yet."""
+    uncached = []
+    for o in objects:
+        try:
+            if not _parts_cached(runner, o):
+                uncached.append(o)
+        except InputError as exc:
+            bad[o] = str(exc)
+    return uncached
+
+
 def _parts_cached(runner: Any, obj_id: int) -> bool:
     try:
         return runner.collision_parts_cached(obj_id)
     except InputError as exc:
-        if exc.source is not None:  # the mesh file's own error, named already
-            raise
-        raise InputError(f"object {obj_id}: {exc.problem}",
-                         source=runner.dataset.model_path(obj_id)) from None
+        problem = exc.problem if exc.problem.startswith(f"object {obj_id}") else \
+            f"object {obj_id}: {exc.problem}"
+        # the mesh file's own error names its file already
+        raise InputError(problem, source=exc.source or runner.dataset.model_path(obj_id)) from None
 
 
 def _decompose(dataset_dir: str, params: str, obj_id: int,
@@ -146,9 +169,11 @@ def _decompose(dataset_dir: str, params: str, obj_id: int,
     Returns (parts, seconds, error or None); an error travels as text naming the object
     (so that any exception crosses the process boundary)."""
     from grasp_eval_core.bop import BopDataset
+    from grasp_eval_core.errors import one_line_warnings
 
     from .trial import TrialRunner
 
+    one_line_warnings()
     t = time.monotonic()
     try:
         runner = TrialRunner(BopDataset(dataset_dir, models_only=True), "parallel",

@@ -291,7 +291,6 @@ class TrialRunner:
         # unless config["plan_missing_grasps"] is False.
         self.plan_missing = bool(self.config.get("plan_missing_grasps", True))
         self._synthesised: dict[int, ReferenceGrasp] = {}
-        self._trying: dict[int, ReferenceGrasp] = {}  # a candidate under test (planning)
         self.notices: dict[int, str] = {}
         self._scenes: dict[int, tuple[Scene, mujoco.MjData]] = {}
 
@@ -310,8 +309,6 @@ class TrialRunner:
 
     def reference_grasp(self, obj_id: int) -> ReferenceGrasp:
         obj_id = int(obj_id)
-        if obj_id in self._trying:
-            return self._trying[obj_id]
         ref = self._refs.get((obj_id, self.gripper))
         if ref is not None:
             return ref
@@ -324,12 +321,12 @@ class TrialRunner:
                          f"gripper in dataset {self.params_name!r} (objects with one: "
                          f"{', '.join(map(str, known)) or 'none'}; planning missing grasps is off)")
 
-    def set_reference_grasp(self, ref: ReferenceGrasp) -> None:
-        """Use ``ref`` for its object until clear_reference_grasp (grasp planning)."""
-        self._trying[int(ref.obj_id)] = ref
-
-    def clear_reference_grasp(self, obj_id: int) -> None:
-        self._trying.pop(int(obj_id), None)
+    def with_object_override(self, obj_id: int, override: dict[str, Any]) -> "TrialRunner":
+        """A runner like this one whose object ``obj_id`` has ``override`` over its
+        parameters (e.g. another resting pose); it builds its own scenes."""
+        objects = dict(self.config.get("objects") or {})
+        objects[int(obj_id)] = {**(objects.get(int(obj_id)) or {}), **override}
+        return TrialRunner(self.dataset, self.gripper, config={**self.config, "objects": objects})
 
     def synthesis_cache_path(self, obj_id: int) -> Any:
         """Where the synthesised grasp of this object and gripper is cached (keyed by the
@@ -402,8 +399,10 @@ class TrialRunner:
                              "TrialRunner config['objects']")
 
     def object_model(self, obj_id: int) -> ObjectModel:
+        in_dataset = self.dataset is not None and int(obj_id) not in (self.config.get("meshes") or {})
         return build_object_model(self.mesh(obj_id), int(obj_id), self.object_params(obj_id),
-                                  self.config.get("cache_dir"))
+                                  self.config.get("cache_dir"),
+                                  self.dataset.model_path(int(obj_id)) if in_dataset else None)
 
     def collision_parts_cached(self, obj_id: int) -> bool:
         """False when building the object's model would first run CoACD (tens of seconds)."""
@@ -424,7 +423,7 @@ class TrialRunner:
     def open_hand_boxes(self, obj_id: int) -> Any:
         """The open hand's collision boxes in the hand frame (as a trial starts), for the
         geometric grasp filter."""
-        from .grasp_synthesis import HandBoxes
+        from .grasp_geometry import HandBoxes
 
         scene, data = self.scene(obj_id)
         eye = np.eye(4)
@@ -454,17 +453,19 @@ class TrialRunner:
 
     # --- a trial --------------------------------------------------------------------
     def run(self, obj_id: int, T_gt: np.ndarray, T_est: np.ndarray, *,
-            record_motion_hz: float = 0.0,
+            grasp: ReferenceGrasp | None = None, record_motion_hz: float = 0.0,
             stage_hook: Callable[[str, mujoco.MjModel, mujoco.MjData], None] | None = None) -> TrialOutcome:
         """One trial for an estimate T_est of an object whose true pose is T_gt (camera frame, m).
 
-        ``stage_hook(stage, model, data)``, if given, is called at the end of every stage
-        (used for rendering); it must not change ``data``.
+        ``grasp``: the reference grasp to perturb (default: the object's own, hand-made or
+        synthesised; the planner passes its candidates). ``stage_hook(stage, model, data)``,
+        if given, is called at the end of every stage (used for rendering); it must not
+        change ``data``.
         """
         hook = stage_hook or (lambda *_: None)
         T_gt, T_est = check_pose(T_gt, "T_gt"), check_pose(T_est, "T_est")
         wall0 = time.perf_counter()
-        ref = self.reference_grasp(obj_id)
+        ref = self.reference_grasp(obj_id) if grasp is None else grasp
         if ref.infeasible:
             return TrialOutcome(
                 success=False, fail_stage="infeasible_grasp", final_dev_m=float("nan"),

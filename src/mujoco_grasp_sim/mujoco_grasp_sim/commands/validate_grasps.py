@@ -8,7 +8,9 @@ Each result is printed as soon as it is known, with how many are done and the ti
 Exit 1 if any reference grasp fails at zero error. A cell documented as infeasible (the
 gripper cannot grasp the object at all) is listed with its reason and does not count.
 ``--grasps FILE.yaml`` checks the grasps of that file (same format, e.g. plan-grasps'
-output) instead of the package's hand-made ones.
+output) instead of the package's hand-made ones. ``--probe`` also runs each grasp under the
+planner's 24-perturbation robustness probe (grasp_synthesis.PROBE) and prints the share
+that succeeds, so hand-made and synthesised grasps compare on one measure.
 """
 from __future__ import annotations
 
@@ -37,14 +39,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--iterations", type=int, default=5, help="bisection steps per margin")
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--json", type=Path, help="also write the results as JSON")
+    parser.add_argument("--probe", action="store_true",
+                        help="also run each grasp under the 24-perturbation robustness probe")
     parser.add_argument("--grasps", type=Path, metavar="FILE.yaml",
                         help="check the grasps of this file (e.g. written by plan-grasps) "
                              "instead of the package's reference_grasps/<dataset>.yaml")
 
 
-def _check(task: tuple[str, str, int, bool, float, float, int, str | None]) -> dict[str, Any]:
-    dataset_dir, gripper, obj_id, margins, max_off, max_ang, iters, grasps_file = task
+def _check(task: tuple[str, str, int, bool, float, float, int, str | None, bool]) -> dict[str, Any]:
+    dataset_dir, gripper, obj_id, margins, max_off, max_ang, iters, grasps_file, probe = task
     from grasp_eval_core.bop import BopDataset
+    from grasp_eval_core.errors import one_line_warnings
+
+    one_line_warnings()
 
     from ..config import gripper_params
     from ..margins import grasp_margins
@@ -66,6 +73,13 @@ def _check(task: tuple[str, str, int, bool, float, float, int, str | None]) -> d
                               "fail_stage": out.fail_stage, "final_dev_mm": 1000 * out.final_dev_m}
     if margins and out.success:
         result["margins"] = grasp_margins(runner, obj_id, max_off, max_ang, iters)
+    if probe and out.success:
+        from ..grasp_synthesis import PROBE
+        from ..margins import succeeds
+
+        failed = [name for name, off, rot in PROBE if not succeeds(runner, obj_id, off, rot)]
+        result["probe"] = 1.0 - len(failed) / len(PROBE)
+        result["probe_fails"] = failed
     return result
 
 
@@ -82,6 +96,8 @@ def _line(r: dict[str, Any]) -> str:
         turn = " ".join(f"{a}:-{np.degrees(m[f'turn_-{a}_rad']):.0f}/+{np.degrees(m[f'turn_+{a}_rad']):.0f}"
                         for a in "xyz")
         line += f"  offset mm [{off}]  turn deg [{turn}]"
+    if "probe" in r:
+        line += f"  probe {r['probe']:.0%}"
     return line
 
 
@@ -105,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     objs = set(dataset.models_info)
     tasks = [(str(args.dataset), g, o, not args.no_margins, args.max_offset_mm / 1000.0,
               np.radians(args.max_angle_deg), args.iterations,
-              None if args.grasps is None else str(args.grasps))
+              None if args.grasps is None else str(args.grasps), args.probe)
              for (o, g) in sorted(refs, key=lambda k: (k[1], k[0])) if o in objs]
     if not tasks:
         raise InputError(f"no reference grasps for the objects of {args.dataset}")
@@ -132,4 +148,8 @@ def run(args: argparse.Namespace) -> int:
     infeasible = sum(bool(r.get("infeasible")) for r in results)
     print(f"validate-grasps: all {len(results) - infeasible} reference grasps succeed at zero error"
           + (f" ({infeasible} documented infeasible)" if infeasible else ""), file=sys.stderr)
+    probed = [r["probe"] for r in results if "probe" in r]
+    if probed:
+        print(f"validate-grasps: probe: {sum(p >= 0.75 for p in probed)} of {len(probed)} grasps "
+              f"survive at least 75% of it (median {np.median(probed):.0%})", file=sys.stderr)
     return 0
