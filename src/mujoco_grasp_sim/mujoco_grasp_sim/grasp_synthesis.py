@@ -213,7 +213,8 @@ class _Filter:
 
     def contact(self, T: np.ndarray) -> dict[str, float] | None:
         """Parallel: the pads' contact pair (None: nothing or not antipodal); tendon hand:
-        {"enclosed": n} when enough of the object lies between the fingers, else None."""
+        {"enclosed": n, "wrap": m} when enough of the object lies between the fingers and
+        the fingertips reach far enough past its widest section, else None."""
         R, t = T[:3, :3], T[:3, 3]
         pts_h = (self.points[:self.n_surface] - t) @ R
         if self.gripper == "parallel":
