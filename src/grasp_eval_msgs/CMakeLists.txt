@@ -15,6 +15,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/WorkerStatus.msg"
   "msg/RunStatus.msg"
   "msg/TrialsRecorded.msg"
+  "msg/LeaderboardRow.msg"
+  "msg/Leaderboard.msg"
   DEPENDENCIES std_msgs geometry_msgs
 )
 

@@ -130,3 +130,45 @@ def test_run_that_cannot_simulate_says_so_before_starting(case, tmp_path):
                     "object 1 has no model in its models/ (models_info.json); leave those "
                     "objects out of the inputs")
     assert not (tmp_path / "nosim").exists()  # nothing was started
+
+
+def test_leaderboard_build_bad_arguments_one_line_each(case):
+    p = _ge("leaderboard", "--build")
+    assert p.returncode == 2
+    assert _one_error_line(p.stderr) == ("grasp-eval leaderboard: error: --build needs "
+                                         "--published DIR and/or --results NAME=FILE")
+    p = _ge("leaderboard", "--build", "--results", str(case["bad"]), "--dataset",
+            str(case["dataset"]), "--work", str(case["root"] / "lbwork"))
+    assert p.returncode == 2
+    assert _one_error_line(p.stderr).endswith(f"--results {str(case['bad'])!r}: expected NAME=FILE")
+    other = case["root"] / "mine_lmo-test.csv"
+    other.write_text(HEAD + "\n")
+    p = _ge("leaderboard", "--build", "--results", f"mine={other}", "--dataset",
+            str(case["dataset"]), "--work", str(case["root"] / "lbwork"))
+    assert p.returncode == 2
+    assert _one_error_line(p.stderr) == (f"grasp-eval leaderboard: error: {other}: names none of "
+                                         "the datasets given (ycbv) as METHOD_DATASET-SPLIT.csv")
+    broken = case["root"] / "reference.json"
+    broken.write_text("{}")
+    p = _ge("leaderboard", "--out", str(broken))
+    assert p.returncode == 2
+    assert _one_error_line(p.stderr).startswith(
+        f"grasp-eval leaderboard: error: {broken}: not a leaderboard reference file (KeyError")
+
+
+def test_report_with_a_bad_margins_file_names_it(case, tmp_path):
+    from grasp_eval_core.trials import TrialsWriter, TrialRow
+    import numpy as np
+
+    trials = tmp_path / "trials.csv"
+    with TrialsWriter(trials) as w:
+        w.write(TrialRow(estimator="e", dataset="ycbv", scene_id=48, im_id=1, obj_id=case["obj"],
+                         gt_id=0, gripper="parallel", score=1.0, visib_fract=1.0, gt_R=np.eye(3),
+                         gt_t=np.array([0, 0, 700.0]), est_R=np.eye(3),
+                         est_t=np.array([0, 0, 700.0]), success=True))
+    margins = tmp_path / "margins.json"
+    margins.write_text('{"ycbv 5": {}}')
+    p = _ge("report", str(trials), "--out", str(tmp_path / "rep"), "--margins", str(margins))
+    assert p.returncode == 2
+    assert _one_error_line(p.stderr) == (f"grasp-eval report: error: {margins}: not a margins file: "
+                                         "key 'ycbv 5' is not 'DATASET OBJ_ID GRIPPER'")

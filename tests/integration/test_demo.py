@@ -3,6 +3,7 @@ synthetic estimators, runs the whole graph and leaves a report and a bag; a seco
 re-uses the dataset."""
 from __future__ import annotations
 
+import csv
 import subprocess
 from pathlib import Path
 
@@ -33,6 +34,7 @@ def test_demo_end_to_end_and_dataset_reused(tmp_path: Path) -> None:
     # The report says which kind of reference grasp each cell used (the study's: hand-made).
     tables = (tmp_path / "out" / "report" / "tables.md").read_text()
     assert "## Reference grasps" in tables and "| ycbv | 5 | parallel | hand-made |" in tables
+    _check_leaderboard_and_tolerance(tmp_path / "out" / "report", tmp_path / "bags" / "d1", rows)
 
     second = subprocess.run(cmd + ["--bag", "d2"],
                             capture_output=True, text=True, timeout=400)
@@ -40,3 +42,39 @@ def test_demo_end_to_end_and_dataset_reused(tmp_path: Path) -> None:
     assert "making the demo dataset" not in second.stderr
     again = {r.id: r.success for r in read_trials(tmp_path / "bags" / "d2" / "trials.csv")}
     assert again == {r.id: r.success for r in rows}  # deterministic end to end
+
+
+def _check_leaderboard_and_tolerance(report: Path, run_dir: Path, rows: list) -> None:
+    """The run placed among the shipped estimators (ranks that follow the values, AR beside
+    the success rate), the same table on its topic in the bag, and the tolerance table with
+    the reference grasps' margins."""
+    from grasp_eval.bag import read_messages
+
+    board = list(csv.DictReader((report / "leaderboard.csv").open()))
+    mine = {r["estimator"] for r in board if r["source"] == "run"}
+    assert mine == {"refinedpose", "densepose", "keypointpose"}
+    assert {"zebrapose", "gdrnpp"} <= {r["estimator"] for r in board if r["source"] == "reference"}
+    assert {r["dataset"] for r in board} == {"ycbv"} and {r["gripper"] for r in board} == {"parallel"}
+    for key, rank in (("success_rate", "rank_success"), ("ar", "rank_ar")):
+        by_rank = sorted(board, key=lambda r: int(r[rank]))
+        values = [float(r[key]) for r in by_rank]
+        assert values == sorted(values, reverse=True), (key, by_rank)
+        assert all(0.0 <= v <= 1.0 for v in values)
+    own = [r for r in board if r["source"] == "run"]
+    expected = sum(bool(r.success) for r in rows if r.estimator == "refinedpose") / sum(
+        r.estimator == "refinedpose" for r in rows)
+    assert float(next(r for r in own if r["estimator"] == "refinedpose")["success_rate"]) == \
+        pytest.approx(expected, abs=1e-4)
+    assert (report / "leaderboard.png").exists() and (report / "tolerance_parallel.png").exists()
+    tables = (report / "tables.md").read_text()
+    assert "## Leaderboard: grasp success and BOP recall" in tables and "## Tolerance" in tables
+
+    tolerance = list(csv.DictReader((report / "tolerance.csv").open()))
+    assert {int(t["obj_id"]) for t in tolerance} == {r.obj_id for r in rows}
+    assert all(float(t["margin_x_mm"]) > 0 and float(t["margin_rz_deg"]) > 0 for t in tolerance)
+    assert all(bool(t["e90_ray_mm"]) == (int(t["n_trials"]) >= 20) for t in tolerance)
+
+    [(_, msgtype, _, msg)] = list(read_messages(run_dir, ["/grasp_eval/leaderboard"]))
+    assert msgtype == "grasp_eval_msgs/msg/Leaderboard"
+    assert sorted(r.estimator for r in msg.rows) == sorted(r["estimator"] for r in board)
+    assert [r.rank_success for r in msg.rows] == [int(r["rank_success"]) for r in board]

@@ -192,7 +192,8 @@ def test_layout_panels_and_topics_match_the_graph() -> None:
     topic_types = {ros_common.TOPIC_TRIAL_RESULTS: "grasp_eval_msgs/msg/GraspTrialResult",
                    ros_common.TOPIC_SUMMARY: "grasp_eval_msgs/msg/EvalSummary",
                    ros_common.TOPIC_TRIAL_METRICS: "grasp_eval_msgs/msg/TrialMetrics",
-                   ros_common.TOPIC_RUN_STATUS: "grasp_eval_msgs/msg/RunStatus"}
+                   ros_common.TOPIC_RUN_STATUS: "grasp_eval_msgs/msg/RunStatus",
+                   ros_common.TOPIC_LEADERBOARD: "grasp_eval_msgs/msg/Leaderboard"}
     ts = open_typestore()
 
     def check_path(path: str) -> None:

@@ -12,6 +12,7 @@ cached), hence a timeout above the suite's default, with room for a machine twic
 """
 from __future__ import annotations
 
+import csv
 import subprocess
 from pathlib import Path
 
@@ -57,6 +58,22 @@ def test_run_on_the_real_lmo_folder_with_the_megapose_submission(shared_data, tm
     rows = _check_run(proc, run_dir)
     # MegaPose is good on LM-O: some of its estimates are grasped, and not all of them
     assert 0 < sum(r.success for r in rows) < len(rows)
+    # The run placed among the published estimators, per hand, on the objects it covers.
+    board = list(csv.DictReader((run_dir / "report" / "leaderboard.csv").open()))
+    for gripper in ("parallel", "underactuated"):
+        group = [b for b in board if b["gripper"] == gripper]
+        assert {(b["estimator"], b["source"]) for b in group} >= {
+            ("cnos-fastsammegapose", "run"), ("zebrapose", "reference"), ("gdrnpp", "reference")}
+        assert {b["dataset"] for b in group} == {"lmo"}
+        covered = {r.obj_id for r in rows if r.gripper == gripper}
+        assert all(int(b["n_objects"]) <= len(covered) for b in group)
+        for key, rank in (("success_rate", "rank_success"), ("ar", "rank_ar")):
+            ordered = [float(b[key]) for b in sorted(group, key=lambda b: int(b[rank]))]
+            assert ordered == sorted(ordered, reverse=True)
+        assert all(b["ar_mssd"] and b["ar_mspd"] for b in group)
+    tolerance = list(csv.DictReader((run_dir / "report" / "tolerance.csv").open()))
+    assert {(int(t["obj_id"]), t["gripper"]) for t in tolerance} == {(r.obj_id, r.gripper) for r in rows}
+    assert "## Tolerance" in (run_dir / "report" / "tables.md").read_text()
 
 
 @pytest.mark.shared_data

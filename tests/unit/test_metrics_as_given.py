@@ -102,7 +102,7 @@ def test_metrics_command_uses_the_gt_as_written(tmp_path: Path) -> None:
 
 
 def test_the_message_round_trip_keeps_the_gt_as_written(tmp_path: Path) -> None:
-    from metrics_node.node import MetricsEngine
+    from metrics_node.pose_error import MetricsEngine
     from pose_estimate_bridge.messages import pose_estimate_msg, pose_pair_from_msg
     from grasp_eval_core.trials import PosePair
 

@@ -39,8 +39,10 @@ def make_rows(seed: int = 0, n: int = 30) -> list[TrialRow]:
 def test_write_report_writes_every_artefact(tmp_path):
     rows = make_rows()
     paths = write_report(rows, tmp_path / "rep")
-    assert set(paths) == {"summary", "tables_md", "tables_tex", "failure_curves_by_gripper",
-                          "failure_curves_by_estimator", "success_vs_error", "view_share"}
+    assert set(paths) == {"summary", "leaderboard", "tolerance", "tables_md", "tables_tex",
+                          "failure_curves_by_gripper", "failure_curves_by_estimator",
+                          "success_vs_error", "view_share", "leaderboard_plot",
+                          "tolerance_parallel", "tolerance_underactuated"}
     for name, path in paths.items():
         assert path.is_file() and path.parent == tmp_path / "rep", name
         if path.suffix == ".png":

@@ -20,6 +20,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "worker": ("grasp_eval.worker", "run a simulator worker that joins a graph on another machine"),
     "metrics": ("metrics_node.commands.metrics", "pose errors of a BOP results CSV against a BOP dataset"),
     "report": ("grasp_eval.report", "tables, AUCs and plots from a trials CSV or a bag"),
+    "leaderboard": ("grasp_eval.leaderboard",
+                    "the published estimators re-simulated (shipped); --build re-makes the file"),
     "import-published": ("pose_estimate_bridge.commands.import_published",
                          "read the paper authors' published data into a trials CSV"),
     "make-demo-dataset": ("pose_estimate_bridge.commands.make_demo_dataset",

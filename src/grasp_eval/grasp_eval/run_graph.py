@@ -17,6 +17,7 @@ import sys
 import time
 from datetime import datetime, timezone
 from pathlib import Path
+from collections.abc import Iterable
 from typing import Any
 
 from pose_estimate_bridge.commands import add_results_options
@@ -160,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
               "ortho_tol": float(args.ortho_tol), "limit": args.limit}
     run_id, run_dir = run_dir_for(args, bridge, grippers)
     return run_graph(args, run_id, run_dir, grippers, bridge_params=bridge,
-                     dataset=args.dataset.resolve())
+                     dataset=args.dataset.resolve(), obj_ids=obj_ids)
 
 
 def run_live(args: argparse.Namespace, grippers: list[str], extra_procs: list[Proc] | None = None,
@@ -186,7 +187,8 @@ def run_live(args: argparse.Namespace, grippers: list[str], extra_procs: list[Pr
     bridge["stats_file"] = str(run_dir / "live_stats.json")
     topics = [spec.rpartition("=")[0] for spec in args.estimate_topic]
     return run_graph(args, run_id, run_dir, grippers, bridge_params=bridge,
-                     dataset=args.dataset.resolve(), bridge_module="pose_estimate_bridge.live_node",
+                     dataset=args.dataset.resolve(), obj_ids=[obj for _, obj in wanted],
+                     bridge_module="pose_estimate_bridge.live_node",
                      record_topics=topics, extra_procs=extra_procs, extra_info=extra_info), run_dir
 
 
@@ -194,8 +196,10 @@ def run_live(args: argparse.Namespace, grippers: list[str], extra_procs: list[Pr
 def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: list[str], *,
               bridge_params: dict[str, Any], dataset: Path, bridge_module: str = "pose_estimate_bridge.node",
               extra_info: dict[str, Any] | None = None, record_topics: list[str] | None = None,
-              extra_procs: list[Proc] | None = None) -> int:
-    """Start the graph for one run, wait for its end, report. Shared by run, demo, replay."""
+              extra_procs: list[Proc] | None = None, obj_ids: Iterable[int] | None = None) -> int:
+    """Start the graph for one run, wait for its end, report. Shared by run, demo, replay.
+    ``obj_ids``: the objects the run can have trials of (default: every object of the
+    dataset), whose reference grasps' margins are measured for the report's tolerance table."""
     resumed = (run_dir / "run.json").exists()
     run_dir.mkdir(parents=True, exist_ok=True)
     lock = _lock_run(run_dir)  # held until this process ends (also by SIGKILL)
@@ -218,6 +222,7 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
         info["resumed_at"] = info.pop("created")
         info = {**previous, **{k: info[k] for k in ("resumed_at", "command", "workers")}}
     (run_dir / "run.json").write_text(json.dumps(info, indent=2))
+    margins_file = _write_margins(run_dir, dataset, obj_ids, grippers)
 
     window = args.window or 2 * (args.workers + remote)
     graph = Graph(run_dir)
@@ -235,7 +240,8 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
                    {"run_id": run_id, "dataset": str(dataset), "trials_csv": str(trials_csv),
                     "report_dir": str(report_dir), "min_output_subscribers": 1,
                     "min_summary_subscribers": 2,  # the recorder and this script's Monitor
-                    "reference_grasps": json.dumps(grasps)}, restart=True))
+                    "reference_grasps": json.dumps(grasps), "margins_file": str(margins_file)},
+                   restart=True))
     workers = [f"grasp_eval_sim_worker_{i}" for i in range(args.workers)]
     for w in workers:
         graph.add(Proc(w, "mujoco_grasp_sim.node",
@@ -276,7 +282,7 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
             print(f"Foxglove: open ws://{args.foxglove_host}:{args.foxglove_port} "
                   "(Open connection > Foxglove WebSocket)", file=sys.stderr)
         graph.start("grasp_eval_bridge")
-        code = _wait(graph, monitor, workers, stop_requested, trials_csv, report_dir, grasps)
+        code = _wait(graph, monitor, workers, stop_requested, trials_csv, report_dir, grasps, dataset)
     finally:
         graph.stop(["grasp_eval_bridge"])
         graph.stop(workers + extras + ["grasp_eval_foxglove"])
@@ -303,8 +309,28 @@ def _reference_grasp_kinds(dataset: Path, grippers: list[str]) -> dict[str, str]
     return {f"{o} {g}": k for (o, g), k in grasp_kinds(ds.name, ds.models_info, grippers).items()}
 
 
+def _write_margins(run_dir: Path, dataset: Path, obj_ids: Iterable[int] | None,
+                   grippers: list[str]) -> Path:
+    """The margins of the run's reference grasps (for the tolerance table) in
+    run_dir/margins.json, measured before the graph starts (every CPU; cached, so once per
+    grasp and simulator version)."""
+    from grasp_eval_core.bop import BopDataset
+    from metrics_node.tolerance import write_margins
+    from mujoco_grasp_sim.margins import run_margins
+
+    objects = sorted(set(obj_ids) if obj_ids is not None else BopDataset(dataset, models_only=True).models_info)
+    t0 = time.monotonic()
+    margins = run_margins(dataset, objects, grippers, jobs=os.cpu_count() or 1,
+                          on_measure=lambda n: print(f"grasp-eval: measuring the margins of {n} "
+                                                     "reference grasps (cached for later runs)",
+                                                     file=sys.stderr, flush=True))
+    if time.monotonic() - t0 > 1.0:
+        print(f"grasp-eval: margins measured in {time.monotonic() - t0:.0f} s", file=sys.stderr)
+    return write_margins(run_dir / "margins.json", margins)
+
+
 def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: list[int],
-          trials_csv: Path, report_dir: Path, reference_grasps: dict[str, str]) -> int:
+          trials_csv: Path, report_dir: Path, reference_grasps: dict[str, str], dataset: Path) -> int:
     bridge, metrics = graph.procs["grasp_eval_bridge"], graph.procs["grasp_eval_metrics"]
     recorder = graph.procs["grasp_eval_recorder"]
     bridge_done_at: float | None = None
@@ -345,7 +371,8 @@ def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: 
                 from metrics_node.commands.report import write_report
                 from grasp_eval_core.trials import read_trials
 
-                write_report(read_trials(trials_csv), report_dir, reference_grasps=reference_grasps)
+                write_report(read_trials(trials_csv), report_dir, reference_grasps=reference_grasps,
+                             datasets=[dataset], margins=report_dir.parent / "margins.json")
                 print("\ngrasp-eval: the metrics node was restarted after the end of the run; "
                       f"report written from {trials_csv}", file=sys.stderr)
                 return 0

@@ -150,19 +150,29 @@ def summarize(rows: Sequence[Any]) -> list[SummaryRow]:
     return [summarize_cell(cells[k]) for k in keys]
 
 
-def _fmt(v: Any) -> str:
+def _fmt(v: Any, digits: int | None) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "1" if v else "0"
     if isinstance(v, float):
-        return "" if math.isnan(v) else repr(v)
+        return "" if math.isnan(v) else repr(v) if digits is None else f"{v:.{digits}f}"
     return str(v)
 
 
-def write_summary_csv(path: Path | str, summary: Iterable[SummaryRow]) -> Path:
-    """Write the summary table (full float precision, NaN as an empty cell)."""
+def write_table_csv(path: Path | str, columns: Sequence[str], rows: Iterable[Any],
+                    digits: int | None = None) -> Path:
+    """Write dataclass rows as CSV: floats in full precision (or ``digits`` decimals),
+    NaN and None as empty cells, booleans as 1/0. The report's tables all go through here."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(SUMMARY_COLUMNS)
-        for row in summary:
-            w.writerow([_fmt(v) for v in astuple(row)])
+        w.writerow(columns)
+        w.writerows([_fmt(v, digits) for v in astuple(row)] for row in rows)
     return path
+
+
+def write_summary_csv(path: Path | str, summary: Iterable[SummaryRow]) -> Path:
+    """Write the summary table (full float precision, NaN as an empty cell)."""
+    return write_table_csv(path, SUMMARY_COLUMNS, summary)

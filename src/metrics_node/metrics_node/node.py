@@ -20,45 +20,26 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import rclpy
 from rclpy.node import Node
 
-from grasp_eval_msgs.msg import (EvalSummary, EvalSummaryRow, GraspTrialResult, PoseEstimate,
-                                 RunStatus, TrialMetrics, TrialsRecorded)
+from grasp_eval_msgs.msg import (EvalSummary, EvalSummaryRow, GraspTrialResult, Leaderboard,
+                                 LeaderboardRow, PoseEstimate, RunStatus, TrialMetrics,
+                                 TrialsRecorded)
 from grasp_eval_core.bop import BopDataset
 from grasp_eval_core.errors import InputError
 from pose_estimate_bridge.messages import camera_k_from_msg, pose_pair_from_msg
 from pose_estimate_bridge.ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES,
-                                             TOPIC_RUN_STATUS, TOPIC_SUMMARY, TOPIC_TRIAL_METRICS,
+                                             TOPIC_LEADERBOARD, TOPIC_RUN_STATUS, TOPIC_SUMMARY, TOPIC_TRIAL_METRICS,
                                              TOPIC_TRIAL_RESULTS, TOPIC_TRIALS_RECORDED, run_node)
 from grasp_eval_core.ids import TrialId
 from grasp_eval_core.trials import (ErroredTrials, PosePair, TrialRow, TrialsWriter,
                                    final_dev_mm_from_m, read_trials)
 
 from .aggregate import SummaryRow, summarize
-from .pose_error import METRIC_KEYS, pose_errors
-from .symmetry import symmetry_transformations
+from .pose_error import METRIC_KEYS, MetricsEngine
 
 MM, DEG = 1e-3, math.pi / 180.0
-
-
-class MetricsEngine:
-    """Pose errors of pose pairs, with the per-object model data loaded once (pure core)."""
-
-    def __init__(self, dataset: BopDataset | None) -> None:
-        self.dataset = dataset
-        self._models: dict[int, tuple[Any, np.ndarray, Any]] = {}
-
-    def errors(self, pair: PosePair, K: np.ndarray) -> dict[str, float]:
-        if self.dataset is None:
-            return {}
-        if pair.obj_id not in self._models:
-            info = self.dataset.models_info[pair.obj_id]
-            self._models[pair.obj_id] = (info, self.dataset.model_points(pair.obj_id),
-                                         symmetry_transformations(info))
-        info, pts, syms = self._models[pair.obj_id]
-        return pose_errors(pair.est_R, pair.est_t, pair.gt_R, pair.gt_t, info, pts, K, syms)
 
 
 class MetricsNode(Node):
@@ -73,6 +54,9 @@ class MetricsNode(Node):
         # {"OBJ GRIPPER": "hand-made" | "synthesised"} (JSON, as run.json has it): the report
         # says which kind of reference grasp each cell used.
         self.reference_grasps = json.loads(p("reference_grasps", "{}").value or "{}")
+        # The reference grasps' margins (the run script measures them), for the tolerance table.
+        self.margins_file = p("margins_file", "").value or None
+        self.dataset_dir = dataset_dir
         self.engine = MetricsEngine(BopDataset(dataset_dir) if dataset_dir else None)
 
         # Everything already in the table (a resumed run) counts; nothing is written twice.
@@ -94,6 +78,7 @@ class MetricsNode(Node):
 
         self.pub_metrics = self.create_publisher(TrialMetrics, TOPIC_TRIAL_METRICS, QOS_RELIABLE)
         self.pub_summary = self.create_publisher(EvalSummary, TOPIC_SUMMARY, QOS_LATCHED)
+        self.pub_leaderboard = self.create_publisher(Leaderboard, TOPIC_LEADERBOARD, QOS_LATCHED)
         # Rows already in the table when this node starts are not acknowledged again: the
         # bridge reads the table itself when it starts, and a trial it holds as answered but
         # never acknowledged (this node died between the write and the acknowledgement) is
@@ -206,9 +191,12 @@ class MetricsNode(Node):
         elif self.report_dir:
             from .commands.report import write_report
 
+            datasets = [self.dataset_dir] if self.dataset_dir else []
             paths = write_report(list(self.rows.values()), Path(self.report_dir),
-                                 reference_grasps=self.reference_grasps)
+                                 reference_grasps=self.reference_grasps, datasets=datasets,
+                                 margins=self.margins_file)
             self.get_logger().info(f"report written to {self.report_dir} ({len(paths)} files)")
+            self.pub_leaderboard.publish(self._leaderboard_msg(datasets))
         self._dirty = True
         self._publish_summary()
 
@@ -224,6 +212,17 @@ class MetricsNode(Node):
         msg.trials_errored, msg.finished = len(self.errored), self.finished
         msg.rows = [summary_row_msg(s) for s in summarize(list(self.rows.values()))]
         self.pub_summary.publish(msg)
+
+    def _leaderboard_msg(self, datasets: list[str]) -> Leaderboard:
+        from . import leaderboard as lb
+
+        board = lb.run_leaderboard(list(self.rows.values()), datasets)
+        msg = Leaderboard()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.run_id = self.run_id
+        msg.rows = [leaderboard_row_msg(r) for r in board]
+        msg.disagreements = lb.disagreements(board)
+        return msg
 
     def _metrics_msg(self, est: PoseEstimate, e: dict[str, float]) -> TrialMetrics:
         msg = TrialMetrics()
@@ -247,6 +246,16 @@ def summary_row_msg(s: SummaryRow) -> EvalSummaryRow:
     m.success_rate = s.success_rate
     m.auc_rotation_error, m.auc_translation_error = s.auc_re, s.auc_te
     m.auc_add_s, m.auc_mssd = s.auc_add_s, s.auc_mssd
+    return m
+
+
+def leaderboard_row_msg(r: Any) -> LeaderboardRow:
+    """A metrics_node.leaderboard.LeaderboardRow as a message (no rank: 0)."""
+    m = LeaderboardRow()
+    m.dataset, m.gripper, m.estimator, m.source = r.dataset, r.gripper, r.estimator, r.source
+    m.n_objects, m.n_trials = r.n_objects, r.n_trials
+    m.success_rate, m.rank_success = r.success_rate, r.rank_success or 0
+    m.ar_mssd, m.ar_mspd, m.ar, m.rank_ar = r.ar_mssd, r.ar_mspd, r.ar, r.rank_ar or 0
     return m
 
 

@@ -39,6 +39,13 @@ def _pyplot():
     return plt
 
 
+def _save(fig, path: Path | str) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    _pyplot().close(fig)
+    return Path(path)
+
+
 def _column(rows: Sequence[Any], name: str) -> np.ndarray:
     return np.asarray([np.nan if getattr(r, name) is None else float(getattr(r, name))
                        for r in rows], dtype=float)
@@ -80,10 +87,7 @@ def _failure_figure(groups: dict[str, Sequence[Any]], styles: dict[str, dict], t
             ax.text(0.5, 0.5, "no trials with this metric and an outcome", ha="center",
                     transform=ax.transAxes)
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_failure_curves_by_gripper(rows: Sequence[Any], path: Path | str) -> Path:
@@ -143,10 +147,7 @@ def plot_success_vs_error(rows: Sequence[Any], path: Path | str) -> Path:
         ax.legend(fontsize=8)
         ax.set_title(f"success rate by {label}")
     fig.suptitle("Grasp success against binned pose error (all estimators and objects)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path)
 
 
 def _unique_pose_pairs(rows: Sequence[Any]) -> list[Any]:
@@ -176,10 +177,7 @@ def plot_view_share(rows: Sequence[Any], path: Path | str) -> Path:
     ax.set_ylabel("pose estimates")
     ax.set_title(f"Share of translation error along the viewing ray (n={int(share.size)})")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path)
 
 
 PLOTS = {
@@ -195,3 +193,54 @@ def write_plots(rows: Sequence[Any], out_dir: Path | str) -> dict[str, Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     return {name: plot(rows, out / f"{name}.png") for name, plot in PLOTS.items()}
+
+
+def plot_leaderboard(rows: Sequence[Any], path: Path | str) -> Path:
+    """Success rate against AR, one point per estimator, one panel per (dataset, gripper)
+    (``rows``: metrics_node.leaderboard.LeaderboardRow); the run's own estimators in red."""
+    plt = _pyplot()
+    groups = list(dict.fromkeys((r.dataset, r.gripper) for r in rows))
+    fig, axes = plt.subplots(1, max(len(groups), 1), figsize=(4.5 * max(len(groups), 1), 4.2),
+                             squeeze=False)
+    for ax, (dataset, gripper) in zip(axes[0], groups):
+        for r in rows:
+            if (r.dataset, r.gripper) != (dataset, gripper) or np.isnan(r.ar) or np.isnan(r.success_rate):
+                continue
+            colour = "C3" if r.source == "run" else "C0"
+            ax.scatter(r.ar, r.success_rate, color=colour, s=40, zorder=3)
+            ax.annotate(estimator_title(r.estimator), (r.ar, r.success_rate), fontsize=8,
+                        xytext=(4, 4), textcoords="offset points")
+        ax.set_xlim(0, 1.05)
+        ax.set_ylim(0, 1.05)
+        ax.set_xlabel("BOP recall AR (mean of AR_MSSD, AR_MSPD)")
+        ax.set_ylabel("grasp success rate")
+        ax.set_title(f"{dataset}, {gripper}")
+        ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_tolerance(rows: Sequence[Any], gripper: str, path: Path | str) -> Path:
+    """Per object, e90 (the error below which 90% of the run's trials succeed) with its 95%
+    interval, along the ray, across it and in rotation, for one gripper (``rows``:
+    metrics_node.tolerance.ToleranceRow); hollow markers are lower bounds."""
+    plt = _pyplot()
+    mine = [r for r in rows if r.gripper == gripper]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
+    labels = [f"{r.dataset} {r.obj_id}" for r in mine]
+    for ax, (name, key, unit) in zip(axes, (("ray", "ray_mm", "mm"), ("across", "across_mm", "mm"),
+                                            ("rot", "rot_deg", "deg"))):
+        x = np.arange(len(mine))
+        v = np.asarray([getattr(r, f"e90_{key}") for r in mine], dtype=float)
+        lo = np.asarray([getattr(r, f"e90_{name}_lo") for r in mine], dtype=float)
+        hi = np.asarray([getattr(r, f"e90_{name}_hi") for r in mine], dtype=float)
+        bound = np.asarray([getattr(r, f"e90_{name}_bound") for r in mine], dtype=bool)
+        ok = np.isfinite(v)
+        ax.errorbar(x[ok], v[ok], yerr=[v[ok] - lo[ok], hi[ok] - v[ok]], fmt="none", ecolor="C0")
+        ax.scatter(x[ok & ~bound], v[ok & ~bound], color="C0", zorder=3)
+        ax.scatter(x[ok & bound], v[ok & bound], facecolors="none", edgecolors="C0", zorder=3)
+        ax.set_xticks(x, labels, rotation=60, fontsize=8)
+        title = {"ray": "along the camera ray", "across": "across the ray", "rot": "rotation"}[name]
+        ax.set_title(f"e90 {title} ({unit})")
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{gripper}: error below which 90% of the trials succeed")
+    return _save(fig, path)

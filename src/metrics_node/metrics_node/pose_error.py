@@ -788,3 +788,23 @@ def pose_errors(R_est: ArrayLike, t_est: ArrayLike, R_gt: ArrayLike, t_gt: Array
         "mssd_mm": mssd(R_est, t_est, R_gt, t_gt, pts, syms),
         "mspd_px": mspd(R_est, t_est, R_gt, t_gt, pts, syms, K),
     }
+
+
+class MetricsEngine:
+    """Pose errors of a dataset's pose pairs, each object's model data loaded once
+    (``dataset``: a grasp_eval_core.bop.BopDataset; None gives no errors)."""
+
+    def __init__(self, dataset: Any | None) -> None:
+        self.dataset = dataset
+        self._models: dict[int, tuple[Any, np.ndarray, Any]] = {}
+
+    def errors(self, pair: Any, K: np.ndarray) -> dict[str, float]:
+        """Every metric of one pose pair (a trials.PosePair) with the image's intrinsics."""
+        if self.dataset is None:
+            return {}
+        if pair.obj_id not in self._models:
+            info = self.dataset.models_info[pair.obj_id]
+            self._models[pair.obj_id] = (info, self.dataset.model_points(pair.obj_id),
+                                         symmetry_transformations(info))
+        info, pts, syms = self._models[pair.obj_id]
+        return pose_errors(pair.est_R, pair.est_t, pair.gt_R, pair.gt_t, info, pts, K, syms)

@@ -64,3 +64,91 @@ def grasp_margins(runner: Any, obj_id: int, max_offset: float = 0.06,
             out[f"turn_{tag}{axis}_rad"] = bisect_margin(
                 lambda a: succeeds(runner, obj_id, rotvec=e * a), max_angle, iterations)
     return out
+
+
+# -- margins of a run's reference grasps, cached ---------------------------------------------
+MAX_OFFSET_M = 0.06
+MAX_ANGLE_RAD = float(np.radians(45.0))
+ITERATIONS = 5
+
+
+def _cache_key(dataset: Any, runner: Any, obj_id: int, gripper: str) -> str:
+    """What a grasp's margins depend on: the simulator (fingerprint), the mesh, the grasp
+    and the bisection's bounds."""
+    import hashlib
+    import json
+
+    from .fingerprint import simulation_fingerprint
+
+    g = runner.reference_grasp(obj_id)
+    mesh = hashlib.sha256(dataset.model_path(obj_id).read_bytes()).hexdigest()
+    text = json.dumps([simulation_fingerprint(), mesh, obj_id, gripper,
+                       np.round(g.T_obj_hand, 9).tolist(), g.standoff, g.close_ctrl, g.lift,
+                       g.infeasible, MAX_OFFSET_M, MAX_ANGLE_RAD, ITERATIONS])
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _measure(task: tuple[str, int, str, str]) -> tuple[int, str, dict[str, float] | None]:
+    """One (object, gripper): its margins, or None when the grasp has none (infeasible, or
+    failing at zero error); written to the cache file ``task[3]``."""
+    import json
+    from pathlib import Path
+
+    from grasp_eval_core.bop import BopDataset
+    from grasp_eval_core.errors import one_line_warnings
+
+    from .trial import TrialRunner
+
+    one_line_warnings()
+    dataset_dir, obj_id, gripper, cache_file = task
+    runner = TrialRunner(BopDataset(Path(dataset_dir), models_only=True), gripper)
+    margins = None
+    if not runner.reference_grasp(obj_id).infeasible and succeeds(runner, obj_id):
+        margins = grasp_margins(runner, obj_id, MAX_OFFSET_M, MAX_ANGLE_RAD, ITERATIONS)
+    path = Path(cache_file)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"margins": margins}))
+    tmp.replace(path)  # whole or absent, also when interrupted
+    return obj_id, gripper, margins
+
+
+def run_margins(dataset_dir: Any, obj_ids: Any, grippers: Any, jobs: int = 1,
+                cache: Any = None, on_measure: Any = None) -> dict[tuple[str, int, str], dict[str, float]]:
+    """Margins of the reference grasps of a run's (object, gripper) cells, keyed
+    (dataset, obj_id, gripper); cells without margins (infeasible grasp, failing at zero
+    error) are left out. Measured ones are cached (``cache``/margins/), so a run measures
+    each grasp once for as long as the simulator, the mesh and the grasp stay the same.
+    ``on_measure(n)`` is called before ``n`` uncached grasps are measured."""
+    import json
+    import multiprocessing as mp
+    from pathlib import Path
+
+    from grasp_eval_core.bop import BopDataset
+
+    from .config import cache_dir
+    from .trial import TrialRunner
+
+    dataset = BopDataset(Path(dataset_dir), models_only=True)
+    folder = cache_dir(cache) / "margins"
+    out: dict[tuple[str, int, str], dict[str, float]] = {}
+    todo = []
+    for gripper in grippers:
+        runner = TrialRunner(dataset, gripper)
+        for obj_id in sorted({int(o) for o in obj_ids}):
+            path = folder / f"{_cache_key(dataset, runner, obj_id, gripper)}.json"
+            if path.is_file():
+                margins = json.loads(path.read_text())["margins"]
+                if margins:
+                    out[(dataset.name, obj_id, gripper)] = margins
+            else:
+                todo.append((str(dataset_dir), obj_id, gripper, str(path)))
+    if todo and on_measure:
+        on_measure(len(todo))
+    if jobs > 1 and len(todo) > 1:
+        with mp.get_context("spawn").Pool(min(jobs, len(todo))) as pool:
+            done = pool.map(_measure, todo, chunksize=1)
+    else:
+        done = [_measure(t) for t in todo]
+    out.update({(dataset.name, o, g): m for o, g, m in done if m})
+    return dict(sorted(out.items()))

@@ -25,6 +25,7 @@ TOPIC_ESTIMATES = "/grasp_eval/estimates"
 TOPIC_TRIAL_RESULTS = "/grasp_eval/trial_results"
 TOPIC_TRIAL_METRICS = "/grasp_eval/trial_metrics"
 TOPIC_SUMMARY = "/grasp_eval/summary"
+TOPIC_LEADERBOARD = "/grasp_eval/leaderboard"
 # The metrics node acknowledges each trial it has recorded (row flushed) or counted as errored.
 TOPIC_TRIALS_RECORDED = "/grasp_eval/trials_recorded"
 TOPIC_WORKERS = "/grasp_eval/workers"
