@@ -172,3 +172,19 @@ def test_report_with_a_bad_margins_file_names_it(case, tmp_path):
     assert p.returncode == 2
     assert _one_error_line(p.stderr) == (f"grasp-eval report: error: {margins}: not a margins file: "
                                          "key 'ycbv 5' is not 'DATASET OBJ_ID GRIPPER'")
+
+
+@pytest.mark.parametrize("name", ["lab,v2_ycbv-test.csv", 'say"hi"_ycbv-test.csv'])
+def test_run_refuses_an_estimator_name_the_table_cannot_hold_before_any_node(case, name):
+    """One rule for names: a results file whose estimator name (from its file name) has a
+    ',' or a quote is refused up front, exit 2 and one line; no graph is started."""
+    results = case["root"] / name
+    results.write_text(HEAD + "\n")
+    bags = case["root"] / "bags_names"
+    p = _ge("run", "--dataset", str(case["dataset"]), "--results", str(results),
+            "--bags-dir", str(bags), "--quiet")
+    assert p.returncode == 2, p.stderr
+    line = _one_error_line(p.stderr)
+    assert line.startswith(f"grasp-eval run: error: {results}: estimator ")
+    assert "must not contain" in line and "rename the file" in line
+    assert not bags.exists()  # nothing started, nothing written

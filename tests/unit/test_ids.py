@@ -19,18 +19,18 @@ def test_string_forms():
 
 
 @pytest.mark.parametrize("pair", [PAIR, PosePairId("e", "lmo", 2, 3, 1, -1),
-                                  PosePairId("lab/megapose", "tless", 0, 0, 30, 12)])
+                                  PosePairId("lab-megapose.v2", "tless", 0, 0, 30, 12)])
 def test_parse_reads_back_what_str_writes(pair):
     assert PosePairId.parse(str(pair)) == pair
     trial = TrialId(pair, "underactuated")
     assert TrialId.parse(str(trial)) == trial
 
 
-_NAME = st.text(st.characters(blacklist_characters="\n\r/", blacklist_categories=("Cs",)), min_size=1)
+_NAME = st.text(st.characters(blacklist_characters='\n\r/,"', blacklist_categories=("Cs",)), min_size=1)
 _INT = st.integers(-1, 10**12)
 
 
-@given(estimator=st.lists(_NAME, min_size=1, max_size=3).map("/".join), dataset=_NAME,
+@given(estimator=_NAME, dataset=_NAME,
        numbers=st.tuples(_INT, _INT, _INT, _INT), gripper=_NAME)
 def test_any_valid_id_reads_back_as_itself(estimator, dataset, numbers, gripper):
     pair = PosePairId(estimator, dataset, *numbers)
@@ -38,10 +38,22 @@ def test_any_valid_id_reads_back_as_itself(estimator, dataset, numbers, gripper)
     assert TrialId.parse(str(pair.trial(gripper))) == pair.trial(gripper)
 
 
-def test_an_estimator_with_a_slash_parses_from_the_right():
-    trial = TrialId.parse("lab/megapose/v2/ycbv/48/1/5/0/parallel")
-    assert trial.pose_pair.estimator == "lab/megapose/v2"
-    assert (trial.pose_pair.dataset, trial.gripper) == ("ycbv", "parallel")
+@pytest.mark.parametrize("estimator,problem", [
+    ("lab/megapose", "must not contain '/'"), ("lab,v2", "must not contain ','"),
+    ('say "hi"', "must not contain '\"'"), ("a\nb", "must not contain a line break")])
+def test_one_rule_for_names_in_ids_and_the_table(estimator, problem):
+    """The ids and the trials table refuse the same names, with the same words."""
+    from grasp_eval_core.trials import TrialRow, format_row
+
+    with pytest.raises(ValueError, match=problem):
+        PosePairId(estimator, "ycbv", 48, 1, 5, 0)
+    with pytest.raises(InputError, match=problem):
+        TrialId.parse(f"{estimator}/ycbv/48/1/5/0/parallel")
+    row = TrialRow(estimator=estimator, dataset="ycbv", scene_id=48, im_id=1, obj_id=5, gt_id=0,
+                   gripper="parallel", score=1.0, visib_fract=1.0, gt_R=np.eye(3),
+                   gt_t=np.zeros(3), est_R=np.eye(3), est_t=np.zeros(3))
+    with pytest.raises(ValueError, match=problem):
+        format_row(row)
 
 
 def test_ids_are_hashable_values_ordered_by_field():

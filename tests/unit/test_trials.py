@@ -98,7 +98,7 @@ def test_extra_columns_are_ignored(tmp_path):
     ("est_t", "1 nan 3", "column est_t: contains NaN"),
     ("re_deg", "abc", "column re_deg: expected a number"),
     ("estimator", "", "column estimator: must not be empty"),
-    ("dataset", "ycbv/test", "column dataset: 'ycbv/test' must not contain /"),  # an id field
+    ("dataset", "ycbv/test", "column dataset: 'ycbv/test' must not contain '/'"),  # an id field
 ])
 def test_bad_cells_name_line_and_column(tmp_path, column, value, match):
     p = tmp_path / "t.csv"

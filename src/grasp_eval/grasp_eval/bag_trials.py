@@ -14,7 +14,6 @@ with the current definitions, and CDR stores fields by position, not by name
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -23,8 +22,8 @@ from pose_estimate_bridge.ros_common import TOPIC_ESTIMATES, TOPIC_TRIAL_METRICS
 from grasp_eval_core.trials import PosePair, TrialRow, final_dev_mm_from_m
 
 from .bag import read_ros_messages
+from grasp_eval_core.se3 import MM, DEG
 
-MM, DEG = 1e-3, math.pi / 180.0
 
 
 def bag_segments(run_dir: Path) -> list[Path]:

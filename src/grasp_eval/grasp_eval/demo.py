@@ -24,6 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=REPO_ROOT / "out" / "demo",
                         help="where the demo dataset, results files and report go (default out/demo)")
     parser.add_argument("--scenes", type=int, default=3, help="demo dataset scenes (default 3)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the demo dataset and of the synthetic estimators (default 0)")
     parser.add_argument("--min-visib", type=float, default=0.5,
                         help="skip GT instances less visible than this (default 0.5, as the paper)")
     parser.add_argument("--live", action="store_true",

@@ -57,7 +57,6 @@ def add_graph_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default 0: off)")
     parser.add_argument("--window", type=int, default=0,
                         help="pose pairs in flight at most (default: 2 per worker)")
-    parser.add_argument("--seed", type=int, default=0, help="seed stored with the run (default 0)")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
 
 
@@ -142,9 +141,23 @@ def run(args: argparse.Namespace) -> int:
     grippers = parse_grippers(args.gripper)
     if not args.dataset.is_dir():
         raise InputError("dataset directory not found", source=args.dataset)
+    from grasp_eval_core.ids import name_problem
+    from grasp_eval_core.results import estimator_name_from_path
+
     for r in args.results or []:
         if not r.is_file():
             raise InputError("results file not found", source=r)
+        problem = name_problem("estimator", estimator_name_from_path(r))
+        if problem:  # names travel in ids and in the trials table: refused before any node
+            raise InputError(f"{problem} (the name comes from the file name; rename the file)",
+                             source=r)
+    problem = name_problem("dataset", args.dataset.resolve().name)
+    if problem:
+        raise InputError(f"{problem} (the name is the folder's)", source=args.dataset)
+    if getattr(args, "estimator", None):
+        problem = name_problem("estimator", args.estimator)
+        if problem:
+            raise InputError(problem, source="--estimator")
     if args.live:
         return run_live(args, grippers)[0]
     from mujoco_grasp_sim.readiness import check_can_simulate
@@ -211,7 +224,7 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
     trials_csv, report_dir = run_dir / "trials.csv", run_dir / "report"
     grasps = _reference_grasp_kinds(dataset, grippers)
     info = {"run_id": run_id, "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "command": sys.argv, "seed": args.seed, "grippers": grippers, "workers": args.workers,
+            "command": sys.argv, "seed": getattr(args, "seed", None), "grippers": grippers, "workers": args.workers,
             "dataset": str(dataset), "bridge": bridge_params, "reference_grasps": grasps,
             **(extra_info or {})}
     if resumed:
@@ -261,7 +274,7 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
                     **bridge_params}, restart="signal"))
     graph.write_params()
 
-    monitor = Monitor(run_id, quiet=args.quiet)
+    monitor = Monitor(run_id, quiet=args.quiet, live=bridge_module.endswith("live_node"))
     stop_requested: list[int] = []
 
     def on_signal(signum: int, _frame: Any) -> None:
@@ -469,13 +482,13 @@ def _finish(code: int, run_dir: Path, report_dir: Path, trials_csv: Path, errors
 class Monitor:
     """A small node of the run script: follows RunStatus and EvalSummary for progress."""
 
-    def __init__(self, run_id: str, quiet: bool = False) -> None:
+    def __init__(self, run_id: str, quiet: bool = False, live: bool = False) -> None:
         import rclpy
         import rclpy.executors
         from grasp_eval_msgs.msg import EvalSummary, RunStatus
         from pose_estimate_bridge.ros_common import QOS_LATCHED, TOPIC_RUN_STATUS, TOPIC_SUMMARY
 
-        self.run_id, self.quiet = run_id, quiet
+        self.run_id, self.quiet, self.live = run_id, quiet, live
         rclpy.init(args=[])
         self.node = rclpy.create_node("grasp_eval_run")
         self.executor = rclpy.executors.SingleThreadedExecutor()
@@ -522,9 +535,11 @@ class Monitor:
         if self.first_done and done > self.first_done[1]:
             rate = (done - self.first_done[1]) / (now - self.first_done[0])
             eta = (total - done) / rate if rate > 0 else math.nan
-        if self.status.message.startswith("starting:"):
-            line = f"{self.status.message}  elapsed {now - self.t0:5.0f} s "
-        elif self.status.message.startswith("live:"):  # live mode: the total grows as frames play
+        from grasp_eval_msgs.msg import RunStatus
+
+        if self.status.state == RunStatus.STATE_STARTING:  # the message says what it waits for
+            line = f"{self.status.message or 'starting'}  elapsed {now - self.t0:5.0f} s "
+        elif self.live:  # the total grows as frames play: the bridge's message has the progress
             line = f"{self.status.message}  trials {trials}  elapsed {now - self.t0:5.0f} s "
         else:
             line = (f"pose pairs {done}/{total}  trials {trials}  "

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
-from .se3 import make_T
+from .se3 import make_T, rotation_problem
 
 _SCENE_DIR = re.compile(r"^\d{6}$")
 _IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".tif")
@@ -158,8 +158,7 @@ def _parse_model_info(key: str, entry: Any, path: Path) -> ModelInfo:
     sym_d = []
     for i, flat in enumerate(entry.get("symmetries_discrete", []) or []):
         S = _numbers(flat, 16, f"{where} symmetries_discrete[{i}]", path).reshape(4, 4)
-        R = S[:3, :3]
-        if np.abs(R @ R.T - np.eye(3)).max() > _GT_ORTHO_TOL or np.linalg.det(R) <= 0:
+        if rotation_problem(S[:3, :3], _GT_ORTHO_TOL):
             raise InputError(f"{where} symmetries_discrete[{i}]: not a rotation", source=path)
         sym_d.append(S)
     sym_c = []
@@ -360,11 +359,10 @@ class BopDataset:
                     if k not in inst:
                         raise InputError(f"{where}: missing key {k!r}", source=gt_path)
                 R = _numbers(inst["cam_R_m2c"], 9, f"{where} cam_R_m2c", gt_path).reshape(3, 3)
-                dev = float(np.abs(R @ R.T - np.eye(3)).max())
-                if dev > _GT_ORTHO_TOL or np.linalg.det(R) <= 0:
-                    raise InputError(f"{where}: cam_R_m2c is not a rotation matrix "
-                                     f"(max |R R^T - I| = {dev:.3g}, det = "
-                                     f"{np.linalg.det(R):.3f})", source=gt_path)
+                problem = rotation_problem(R, _GT_ORTHO_TOL)
+                if problem:
+                    raise InputError(f"{where}: cam_R_m2c is not a rotation matrix ({problem})",
+                                     source=gt_path)
                 t = _numbers(inst["cam_t_m2c"], 3, f"{where} cam_t_m2c", gt_path)
                 visib = None
                 if infos is not None:

@@ -8,10 +8,13 @@
   (``GraspTrialResult.trial_id``); the key of a row of trials.csv.
 
 ``str()`` is the only way to write an id and ``parse`` the only way to read one, so two ids
-of the same thing are always the same text. Parsing is from the right: the gt, obj, im and
-scene ids are integers, the dataset and the gripper never contain "/" (refused here), so an
-estimator name may contain "/" and still parses back whole (the trials table refuses "/" in
-names, but ids travel on topics too, where an estimator may be named after one).
+of the same thing are always the same text.
+
+Names (estimator, dataset, gripper) follow one rule everywhere (:func:`name_problem`): not
+empty, and none of ``/`` (it separates an id's fields), ``,`` and ``"`` (the trials table is
+CSV) or a line break. The ids refuse such names, the trials table refuses them, and the run
+script checks every name it is given (a results file's name, ``--estimator``) before any
+node starts, so a bad name is one line up front, never an error inside a running node.
 
 Ids order as their fields do (estimator, dataset, scene, image, object, GT instance, then
 gripper), i.e. by position in the dataset, not by text (image 10 after image 9).
@@ -30,14 +33,17 @@ _INT_FIELDS = ("scene_id", "im_id", "obj_id", "gt_id")
 _INT_RE = re.compile(r"0|-?[1-9][0-9]*")  # exactly what str(int) writes (no "-0", "05", "+5")
 
 
-def _text_problem(name: str, value: Any, *, slash_ok: bool) -> str | None:
-    """Why `value` cannot be the id field `name` (None when it can)."""
+NAME_FORBIDDEN = (_SEP, ",", '"', "\n", "\r")
+
+
+def name_problem(name: str, value: Any) -> str | None:
+    """Why `value` cannot be an estimator, dataset or gripper name (None when it can)."""
     if not isinstance(value, str) or not value:
         return f"{name} must be a non-empty string, got {value!r}"
-    if not slash_ok and _SEP in value:
-        return f"{name} {value!r} must not contain '/'"
-    if any(c in value for c in "\n\r"):
-        return f"{name} {value!r} must not contain a newline"
+    bad = [c for c in NAME_FORBIDDEN if c in value]
+    if bad:
+        shown = ", ".join({"\n": "a line break", "\r": "a line break"}.get(c, repr(c)) for c in bad)
+        return f"{name} {value!r} must not contain {shown}"
     return None
 
 
@@ -53,8 +59,8 @@ class PosePairId:
     gt_id: int  # index of the instance in scene_gt.json (-1 where unknown)
 
     def __post_init__(self) -> None:
-        for name, slash_ok in (("estimator", True), ("dataset", False)):
-            problem = _text_problem(name, getattr(self, name), slash_ok=slash_ok)
+        for name in ("estimator", "dataset"):
+            problem = name_problem(name, getattr(self, name))
             if problem:
                 raise ValueError(f"pose pair id: {problem}")
         for name in _INT_FIELDS:
@@ -89,7 +95,7 @@ class TrialId:
     def __post_init__(self) -> None:
         if not isinstance(self.pose_pair, PosePairId):
             raise ValueError(f"trial id: pose_pair must be a PosePairId, got {self.pose_pair!r}")
-        problem = _text_problem("gripper", self.gripper, slash_ok=False)
+        problem = name_problem("gripper", self.gripper)
         if problem:
             raise ValueError(f"trial id: {problem}")
 
@@ -116,7 +122,7 @@ def _parse_pair(text: str, whole: str, what: str) -> PosePairId:
     """The pose pair id in `text` (`whole`, the text given, for the message)."""
     if not isinstance(text, str):
         raise InputError(f"{what} {whole!r}: not a string")
-    # From the right: five fields that never contain "/", the estimator is what is left.
+    # From the right: the five fields after the estimator; a "/" left in it is refused.
     parts = text.rsplit(_SEP, 5)
     if len(parts) != 6:
         raise InputError(f"{what} {whole!r}: expected estimator/dataset/scene/im/obj/gt"

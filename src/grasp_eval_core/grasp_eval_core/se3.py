@@ -10,6 +10,9 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 Mat4 = NDArray[np.float64]
+# Units: topics and the simulator are SI, tables and CSVs mm and deg. One definition each.
+MM = 1e-3                   # metres per millimetre
+DEG = float(np.pi / 180.0)  # radians per degree
 
 
 def make_T(R: ArrayLike, t: ArrayLike) -> Mat4:
@@ -54,6 +57,22 @@ def orthonormalize(R: ArrayLike) -> NDArray[np.float64]:
     return U @ D @ Vt
 
 
+def rotation_deviation(R: ArrayLike) -> float:
+    """max |R R^T - I|: how far a 3x3 matrix is from orthonormal."""
+    R = np.asarray(R, dtype=float).reshape(3, 3)
+    return float(np.abs(R @ R.T - np.eye(3)).max())
+
+
+def rotation_problem(R: ArrayLike, tol: float) -> str | None:
+    """Why ``R`` is not a rotation within ``tol`` (None when it is): off orthonormal by more
+    than ``tol``, or a reflection. The one near-rotation check of every reader of poses
+    (results files have a faster one of their own, ``results._rotation``)."""
+    dev, det = rotation_deviation(R), float(np.linalg.det(np.asarray(R, dtype=float).reshape(3, 3)))
+    if dev > tol or det <= 0:
+        return f"max |R R^T - I| = {dev:.3g}, det = {det:.3f}"
+    return None
+
+
 def rigid(T: ArrayLike, tol: float = 1e-9) -> Mat4:
     """``T`` with its rotation block projected onto SO(3) when it is off by more than ``tol``.
 
@@ -63,6 +82,6 @@ def rigid(T: ArrayLike, tol: float = 1e-9) -> Mat4:
     """
     T = np.asarray(T, dtype=float)
     R = T[:3, :3]
-    if np.abs(R @ R.T - np.eye(3)).max() <= tol:
+    if rotation_deviation(R) <= tol:
         return T
     return make_T(orthonormalize(R), T[:3, 3])

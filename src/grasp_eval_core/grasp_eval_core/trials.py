@@ -32,8 +32,8 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
-from .ids import PosePairId, TrialId
-from .se3 import make_T
+from .ids import PosePairId, TrialId, name_problem
+from .se3 import make_T, rotation_problem
 
 TRIAL_COLUMNS: tuple[str, ...] = (
     "estimator", "dataset", "scene_id", "im_id", "obj_id", "gt_id", "gripper", "score",
@@ -187,10 +187,9 @@ def _fmt_array(a: np.ndarray) -> str:
 
 
 def _check_text(name: str, value: str) -> None:
-    if not isinstance(value, str) or not value:
-        raise ValueError(f"{name} must be a non-empty string, got {value!r}")
-    if any(c in value for c in ',\n\r"/'):
-        raise ValueError(f"{name} {value!r} must not contain , / quotes or newlines")
+    problem = name_problem(name, value)
+    if problem:
+        raise ValueError(problem)
 
 
 def format_row(row: TrialRow, columns: tuple[str, ...] = TRIAL_COLUMNS) -> list[str]:
@@ -242,8 +241,9 @@ def _parse_cell(name: str, text: str) -> Any:
     if name in _STR_COLS:
         if not text:
             raise _BadCell(name, "must not be empty")
-        if any(c in text for c in '"/'):  # as format_row refuses: "/" separates id fields
-            raise _BadCell(name, f"{text!r} must not contain / or quotes")
+        problem = name_problem(name, text)  # the rule format_row writes by
+        if problem:
+            raise _BadCell(name, problem.split(" ", 1)[1])
         return text
     if name == "success":
         if text in ("", "1", "0"):
@@ -264,9 +264,9 @@ def _parse_cell(name: str, text: str) -> Any:
             raise _BadCell(name, "contains NaN or infinity")
         if n == 9:
             R = arr.reshape(3, 3)
-            dev = float(np.abs(R @ R.T - np.eye(3)).max())
-            if dev > _ORTHO_TOL or np.linalg.det(R) <= 0:
-                raise _BadCell(name, f"not a rotation matrix (max |R R^T - I| = {dev:.3g})")
+            problem = rotation_problem(R, _ORTHO_TOL)
+            if problem:
+                raise _BadCell(name, f"not a rotation matrix ({problem})")
             return R
         return arr
     # optional float

@@ -24,6 +24,7 @@ uint8 status                    # STATUS_OK or STATUS_ERROR
 string error                    # why the trial could not run ("" when status == STATUS_OK)
 bool success                    # picked up and held for the whole hold (paper IV-B)
 string fail_stage               # "" on success, else approach_collision | nothing_grasped | slipped_on_lift | dropped_during_hold
+                                #   | infeasible_grasp (no grasp exists for this object and gripper: not simulated)
 float64 final_deviation         # m, | distance_final - distance_reference |
 float64 distance_reference      # m, hand base to object centroid in the reference grasp
 float64 distance_final          # m, hand base to object centroid after the hold

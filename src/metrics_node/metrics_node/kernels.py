@@ -616,21 +616,28 @@ def _adi_frame(R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray, t_g: np.ndarra
 _OUT_MAT = types.Array(types.float64, 2, "C")
 _OUT_VEC = types.Array(types.float64, 1, "C")
 
-_ONE_POSE = {  # name: (signature, function), compiled by __getattr__ on first use
-    "adi_frame": (types.float64(_MAT, _VEC, _MAT, _VEC, _OUT_MAT, _OUT_VEC), _adi_frame),
-    "add_one": (types.float64(_POINTS, _MAT, _VEC, _MAT, _VEC), _add_one),
-    "mssd_one": (types.float64(_POINTS, _MAT, _VEC, _MAT, _VEC, _MATS, _MAT), _mssd_one),
-    "mspd_one": (types.float64(_POINTS, _MAT, _VEC, _MAT, _VEC, _MATS, _MAT, _POINTS, _POINTS,
-                               _INDICES, _MAT), _mspd_one),
-}
+class _CompiledOnFirstCall:
+    """A one-pose kernel compiled (or loaded from numba's cache) on its first call, like the
+    other kernels. With its signature given, numba compiles a kernel at once, which at import
+    would cost every importer of this module."""
+
+    def __init__(self, signature: Any, fn: Any) -> None:
+        self.signature, self.fn, self.kernel = signature, fn, None
+        self.__doc__, self.__name__ = fn.__doc__, fn.__name__.lstrip("_")
+
+    @property
+    def signatures(self) -> list[Any]:
+        """The signatures compiled so far (numba's dispatcher attribute): one once called."""
+        return [] if self.kernel is None else self.kernel.signatures
+
+    def __call__(self, *args: Any) -> float:
+        if self.kernel is None:
+            self.kernel = njit(self.signature, cache=True, nogil=True)(self.fn)
+        return self.kernel(*args)
 
 
-def __getattr__(name: str) -> Any:
-    """``adi_frame``, ``add_one``, ``mssd_one``, ``mspd_one``: compiled (or loaded from the
-    cache) on first use, like the other kernels. (With its signature given, numba compiles a kernel at once,
-    which at import would cost every importer of this module.)"""
-    if name not in _ONE_POSE:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    signature, fn = _ONE_POSE[name]
-    kernel = globals()[name] = njit(signature, cache=True, nogil=True)(fn)
-    return kernel
+adi_frame = _CompiledOnFirstCall(types.float64(_MAT, _VEC, _MAT, _VEC, _OUT_MAT, _OUT_VEC), _adi_frame)
+add_one = _CompiledOnFirstCall(types.float64(_POINTS, _MAT, _VEC, _MAT, _VEC), _add_one)
+mssd_one = _CompiledOnFirstCall(types.float64(_POINTS, _MAT, _VEC, _MAT, _VEC, _MATS, _MAT), _mssd_one)
+mspd_one = _CompiledOnFirstCall(types.float64(_POINTS, _MAT, _VEC, _MAT, _VEC, _MATS, _MAT, _POINTS,
+                                              _POINTS, _INDICES, _MAT), _mspd_one)

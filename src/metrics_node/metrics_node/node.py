@@ -14,7 +14,6 @@ Run: python -m metrics_node.node --ros-args -p dataset:=DIR -p trials_csv:=FILE 
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -38,8 +37,8 @@ from grasp_eval_core.trials import (ErroredTrials, PosePair, TrialRow, TrialsWri
 
 from .aggregate import SummaryRow, summarize
 from .pose_error import METRIC_KEYS, MetricsEngine
+from grasp_eval_core.se3 import MM, DEG
 
-MM, DEG = 1e-3, math.pi / 180.0
 
 
 class MetricsNode(Node):

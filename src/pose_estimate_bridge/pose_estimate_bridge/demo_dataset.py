@@ -154,14 +154,6 @@ def _proxy_geometry(facts: ObjectFacts) -> tuple[np.ndarray, np.ndarray]:
     return v + center, f
 
 
-def proxy_mesh(obj_id: int):
-    """The proxy solid of a study object as a trimesh.Trimesh (mm, object frame)."""
-    import trimesh
-
-    v, f = _proxy_geometry(STUDY_OBJECTS[obj_id])
-    return trimesh.Trimesh(vertices=v, faces=f, process=True)
-
-
 def _diameter(vertices: np.ndarray) -> float:
     """Largest distance between two vertices (exact, over the convex hull's vertices)."""
     from scipy.spatial import ConvexHull

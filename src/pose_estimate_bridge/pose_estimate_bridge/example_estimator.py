@@ -47,9 +47,8 @@ from grasp_eval_core.bop import BopDataset
 from grasp_eval_core.errors import InputError
 from .live import NS, FramePlayer, ScheduleFollower, frame_list, parse_estimate_topics, stamp_ns, stamp_parts
 from .ros_common import TOPIC_CAMERA_INFO, T_to_pose, run_node
-from grasp_eval_core.se3 import make_T
+from grasp_eval_core.se3 import MM, make_T
 
-MM = 1e-3
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:

@@ -10,10 +10,8 @@ from geometry_msgs.msg import PoseStamped
 from grasp_eval_msgs.msg import PoseEstimate
 
 from .ros_common import T_to_pose, pose_to_T
-from grasp_eval_core.se3 import make_T
+from grasp_eval_core.se3 import MM, make_T
 from grasp_eval_core.trials import PosePair
-
-MM = 1e-3
 
 
 def pose_estimate_msg(row: PosePair, K: np.ndarray, *, run_id: str, seq: int,

@@ -227,7 +227,7 @@ class BridgeNode(Node):
         if self.input_done and self.dispatcher.finished and self._all_recorded(now):
             hold_for_test(HOLD_DONE)
             self.state = RunStatus.STATE_DONE
-            self._publish_status("every pose pair has its results")
+            self._publish_status("every trial is recorded")
 
     def _all_recorded(self, now: float) -> bool:
         """Every answered trial is accounted for by the metrics node: in the table at start,

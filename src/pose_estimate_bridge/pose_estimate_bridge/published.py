@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from grasp_eval_core.errors import InputError
+from grasp_eval_core.se3 import rotation_problem
 from grasp_eval_core.trials import TrialRow
 
 GRIPPERS = (("Parallel-Gripper", "parallel"), ("Underactuated-Gripper", "underactuated"))
@@ -152,8 +153,9 @@ def _rigid(T: np.ndarray, what: str, path: Path) -> tuple[np.ndarray, np.ndarray
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise InputError(f"{what}: not a finite 4x4 transform", source=path)
     R = T[:3, :3]
-    if np.abs(R @ R.T - np.eye(3)).max() > _ROT_TOL or np.linalg.det(R) <= 0:
-        raise InputError(f"{what}: not a rotation", source=path)
+    problem = rotation_problem(R, _ROT_TOL)
+    if problem:
+        raise InputError(f"{what}: not a rotation ({problem})", source=path)
     return R.copy(), 1000.0 * T[:3, 3]
 
 
