@@ -188,3 +188,19 @@ def test_run_refuses_an_estimator_name_the_table_cannot_hold_before_any_node(cas
     assert line.startswith(f"grasp-eval run: error: {results}: estimator ")
     assert "must not contain" in line and "rename the file" in line
     assert not bags.exists()  # nothing started, nothing written
+
+
+def test_run_refuses_a_bad_estimator_or_dataset_name_up_front(case):
+    p = _ge("run", "--dataset", str(case["dataset"]), "--live", "--estimator", "a/b")
+    assert p.returncode == 2
+    assert _one_error_line(p.stderr) == ("grasp-eval run: error: --estimator: estimator 'a/b' "
+                                         "must not contain '/'")
+    import shutil
+
+    folder = case["root"] / "my,data"  # the dataset's name is its folder's
+    if not folder.exists():
+        shutil.copytree(case["dataset"], folder)
+    p = _ge("run", "--dataset", str(folder), "--live", "--estimate-topic", "/x=1")
+    assert p.returncode == 2
+    assert _one_error_line(p.stderr) == (f"grasp-eval run: error: {folder}: dataset 'my,data' "
+                                         "must not contain ',' (the name is the folder's)")
