@@ -197,19 +197,24 @@ def write_plots(rows: Sequence[Any], out_dir: Path | str) -> dict[str, Path]:
 
 def plot_leaderboard(rows: Sequence[Any], path: Path | str) -> Path:
     """Success rate against AR, one point per estimator, one panel per (dataset, gripper)
-    (``rows``: metrics_node.leaderboard.LeaderboardRow); the run's own estimators in red."""
+    (``rows``: metrics_node.leaderboard.LeaderboardRow); the run's own estimators filled,
+    the published ones hollow, each named in the legend."""
     plt = _pyplot()
     groups = list(dict.fromkeys((r.dataset, r.gripper) for r in rows))
     fig, axes = plt.subplots(1, max(len(groups), 1), figsize=(4.5 * max(len(groups), 1), 4.2),
                              squeeze=False)
     for ax, (dataset, gripper) in zip(axes[0], groups):
-        for r in rows:
-            if (r.dataset, r.gripper) != (dataset, gripper) or np.isnan(r.ar) or np.isnan(r.success_rate):
-                continue
-            colour = "C3" if r.source == "run" else "C0"
-            ax.scatter(r.ar, r.success_rate, color=colour, s=40, zorder=3)
-            ax.annotate(estimator_title(r.estimator), (r.ar, r.success_rate), fontsize=8,
-                        xytext=(4, 4), textcoords="offset points")
+        shown = [r for r in rows if (r.dataset, r.gripper) == (dataset, gripper)
+                 and not np.isnan(r.ar) and not np.isnan(r.success_rate)]
+        # One marker per estimator in the legend (close points would hide text labels):
+        # filled = this run, hollow = the shipped reference estimators.
+        for i, r in enumerate(shown):
+            mine = r.source == "run"
+            ax.scatter(r.ar, r.success_rate, s=55, zorder=3, marker="osD^vP*X"[i % 8],
+                       color=f"C{i % 10}", facecolors=f"C{i % 10}" if mine else "none",
+                       label=f"{estimator_title(r.estimator)} ({'this run' if mine else 'published'})")
+        if shown:
+            ax.legend(fontsize=7, loc="lower right")
         ax.set_xlim(0, 1.05)
         ax.set_ylim(0, 1.05)
         ax.set_xlabel("BOP recall AR (mean of AR_MSSD, AR_MSPD)")
