@@ -127,10 +127,11 @@ def _build(args: argparse.Namespace) -> int:
     for d in args.dataset:
         if not d.is_dir():
             raise InputError("dataset folder not found", source=d)
-    datasets = {BopDataset(d).name if (d / "test").is_dir() else BopDataset(d, models_only=True).name:
-                d for d in args.dataset}
-    loaded = {name: BopDataset(d) if (d / "test").is_dir() else BopDataset(d, models_only=True)
-              for name, d in datasets.items()}
+    # A folder with test scenes (LM-O) also matches a results file; one with models/ only
+    # (the YCB-V meshes) serves the published pairs.
+    opened = [BopDataset(d, models_only=not (d / "test").is_dir()) for d in args.dataset]
+    loaded = {ds.name: ds for ds in opened}
+    datasets = {ds.name: d for ds, d in zip(opened, args.dataset)}
     objects = {int(o) for o in args.objects.split(",") if o.strip()}
     rows = _published_rows(args.published, loaded, objects) if args.published else []
     for spec in args.results:

@@ -30,11 +30,13 @@ def run(args: argparse.Namespace) -> int:
         import json
         from pathlib import Path
 
+        from metrics_node.tolerance import MARGINS_FILE
+
         info = json.loads(run_json.read_text())
         if not datasets and info.get("dataset") and Path(info["dataset"]).is_dir():
             datasets = [Path(info["dataset"])]
-        if margins is None and (args.trials / "margins.json").is_file():
-            margins = args.trials / "margins.json"
+        if margins is None and (args.trials / MARGINS_FILE).is_file():
+            margins = args.trials / MARGINS_FILE
     paths = trials_report.write_report(rows, args.out, plots=not args.no_plots,
                                        datasets=datasets, margins=margins)
     sys.stdout.write(paths["tables_md"].read_text())

@@ -328,7 +328,7 @@ def _write_margins(run_dir: Path, dataset: Path, obj_ids: Iterable[int] | None,
     run_dir/margins.json, measured before the graph starts (every CPU; cached, so once per
     grasp and simulator version)."""
     from grasp_eval_core.bop import BopDataset
-    from metrics_node.tolerance import write_margins
+    from metrics_node.tolerance import MARGINS_FILE, write_margins
     from mujoco_grasp_sim.margins import run_margins
 
     objects = sorted(set(obj_ids) if obj_ids is not None else BopDataset(dataset, models_only=True).models_info)
@@ -339,7 +339,7 @@ def _write_margins(run_dir: Path, dataset: Path, obj_ids: Iterable[int] | None,
                                                      file=sys.stderr, flush=True))
     if time.monotonic() - t0 > 1.0:
         print(f"grasp-eval: margins measured in {time.monotonic() - t0:.0f} s", file=sys.stderr)
-    return write_margins(run_dir / "margins.json", margins)
+    return write_margins(run_dir / MARGINS_FILE, margins)
 
 
 def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: list[int],
@@ -382,10 +382,11 @@ def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: 
             if time.monotonic() - bridge_done_at > METRICS_GRACE_S:
                 graph.stop(["grasp_eval_metrics"])
                 from metrics_node.commands.report import write_report
+                from metrics_node.tolerance import MARGINS_FILE
                 from grasp_eval_core.trials import read_trials
 
                 write_report(read_trials(trials_csv), report_dir, reference_grasps=reference_grasps,
-                             datasets=[dataset], margins=report_dir.parent / "margins.json")
+                             datasets=[dataset], margins=report_dir.parent / MARGINS_FILE)
                 print("\ngrasp-eval: the metrics node was restarted after the end of the run; "
                       f"report written from {trials_csv}", file=sys.stderr)
                 return 0

@@ -190,12 +190,15 @@ class MetricsNode(Node):
         elif self.report_dir:
             from .commands.report import write_report
 
+            from .leaderboard import run_leaderboard
+
+            rows = list(self.rows.values())
             datasets = [self.dataset_dir] if self.dataset_dir else []
-            paths = write_report(list(self.rows.values()), Path(self.report_dir),
-                                 reference_grasps=self.reference_grasps, datasets=datasets,
-                                 margins=self.margins_file)
+            board = run_leaderboard(rows, datasets)  # once: for the report and the topic
+            paths = write_report(rows, Path(self.report_dir), reference_grasps=self.reference_grasps,
+                                 datasets=datasets, margins=self.margins_file, board=board)
             self.get_logger().info(f"report written to {self.report_dir} ({len(paths)} files)")
-            self.pub_leaderboard.publish(self._leaderboard_msg(datasets))
+            self.pub_leaderboard.publish(self._leaderboard_msg(board))
         self._dirty = True
         self._publish_summary()
 
@@ -212,15 +215,14 @@ class MetricsNode(Node):
         msg.rows = [summary_row_msg(s) for s in summarize(list(self.rows.values()))]
         self.pub_summary.publish(msg)
 
-    def _leaderboard_msg(self, datasets: list[str]) -> Leaderboard:
-        from . import leaderboard as lb
+    def _leaderboard_msg(self, board: list[Any]) -> Leaderboard:
+        from .leaderboard import disagreements
 
-        board = lb.run_leaderboard(list(self.rows.values()), datasets)
         msg = Leaderboard()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.run_id = self.run_id
         msg.rows = [leaderboard_row_msg(r) for r in board]
-        msg.disagreements = lb.disagreements(board)
+        msg.disagreements = disagreements(board)
         return msg
 
     def _metrics_msg(self, est: PoseEstimate, e: dict[str, float]) -> TrialMetrics:

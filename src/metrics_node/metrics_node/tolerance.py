@@ -33,6 +33,7 @@ MIN_TRIALS = 20
 BOOTSTRAP = 200
 AXES = ("x", "y", "z")
 COMPONENTS = ("ray_mm", "across_mm", "rot_deg")
+MARGINS_FILE = "margins.json"  # in a run directory, beside run.json (written by the run script)
 MARGIN_KEYS = tuple(f"{kind}_{sign}{a}_{unit}" for kind, unit in (("offset", "m"), ("turn", "rad"))
                     for a in AXES for sign in "+-")
 

@@ -15,6 +15,10 @@ from scipy.spatial.transform import Rotation
 from grasp_eval_core.se3 import inv_T, make_T
 
 AXES = ("x", "y", "z")
+# The bisection's bounds and steps: grasp_margins' defaults, validate-grasps' and a run's.
+MAX_OFFSET_M = 0.06
+MAX_ANGLE_RAD = float(np.radians(45.0))
+ITERATIONS = 5
 
 
 def estimate_for_hand_error(runner: Any, obj_id: int, offset_hand: Any = (0, 0, 0),
@@ -50,8 +54,8 @@ def bisect_margin(ok: Any, bound: float, iterations: int) -> float:
     return lo
 
 
-def grasp_margins(runner: Any, obj_id: int, max_offset: float = 0.06,
-                  max_angle: float = np.radians(45.0), iterations: int = 5) -> dict[str, float]:
+def grasp_margins(runner: Any, obj_id: int, max_offset: float = MAX_OFFSET_M,
+                  max_angle: float = MAX_ANGLE_RAD, iterations: int = ITERATIONS) -> dict[str, float]:
     """Margins per hand axis and sign: offsets in m, rotations in rad."""
     out: dict[str, float] = {}
     for i, axis in enumerate(AXES):
@@ -67,22 +71,14 @@ def grasp_margins(runner: Any, obj_id: int, max_offset: float = 0.06,
 
 
 # -- margins of a run's reference grasps, cached ---------------------------------------------
-MAX_OFFSET_M = 0.06
-MAX_ANGLE_RAD = float(np.radians(45.0))
-ITERATIONS = 5
-
-
-def _cache_key(dataset: Any, runner: Any, obj_id: int, gripper: str) -> str:
-    """What a grasp's margins depend on: the simulator (fingerprint), the mesh, the grasp
-    and the bisection's bounds."""
+def _cache_key(simulator: str, mesh: str, grasp: Any, obj_id: int, gripper: str) -> str:
+    """What a grasp's margins depend on: the simulator (fingerprint), the mesh (sha256), the
+    grasp and the bisection's bounds."""
     import hashlib
     import json
 
-    from .fingerprint import simulation_fingerprint
-
-    g = runner.reference_grasp(obj_id)
-    mesh = hashlib.sha256(dataset.model_path(obj_id).read_bytes()).hexdigest()
-    text = json.dumps([simulation_fingerprint(), mesh, obj_id, gripper,
+    g = grasp
+    text = json.dumps([simulator, mesh, obj_id, gripper,
                        np.round(g.T_obj_hand, 9).tolist(), g.standoff, g.close_ctrl, g.lift,
                        g.infeasible, MAX_OFFSET_M, MAX_ANGLE_RAD, ITERATIONS])
     return hashlib.sha256(text.encode()).hexdigest()
@@ -126,17 +122,24 @@ def run_margins(dataset_dir: Any, obj_ids: Any, grippers: Any, jobs: int = 1,
 
     from grasp_eval_core.bop import BopDataset
 
+    import hashlib
+
     from .config import cache_dir
+    from .fingerprint import simulation_fingerprint
     from .trial import TrialRunner
 
     dataset = BopDataset(Path(dataset_dir), models_only=True)
     folder = cache_dir(cache) / "margins"
     out: dict[tuple[str, int, str], dict[str, float]] = {}
     todo = []
+    simulator = simulation_fingerprint()  # once a run: it parses the trial code
+    objects = sorted({int(o) for o in obj_ids})
+    meshes = {o: hashlib.sha256(dataset.model_path(o).read_bytes()).hexdigest() for o in objects}
     for gripper in grippers:
         runner = TrialRunner(dataset, gripper)
-        for obj_id in sorted({int(o) for o in obj_ids}):
-            path = folder / f"{_cache_key(dataset, runner, obj_id, gripper)}.json"
+        for obj_id in objects:
+            key = _cache_key(simulator, meshes[obj_id], runner.reference_grasp(obj_id), obj_id, gripper)
+            path = folder / f"{key}.json"
             if path.is_file():
                 margins = json.loads(path.read_text())["margins"]
                 if margins:

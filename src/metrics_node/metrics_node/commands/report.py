@@ -30,7 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def write_report(rows: Sequence[Any], out_dir: Path | str, plots: bool = True,
                  reference_grasps: Mapping[str, str] | None = None,
                  datasets: Sequence[Path | str] = (), margins: Path | str | None = None,
-                 reference: Path | str | None = None) -> dict[str, Path]:
+                 reference: Path | str | None = None,
+                 board: Sequence[Any] | None = None) -> dict[str, Path]:
     """Write summary.csv, leaderboard.csv, tolerance.csv, tables.md, tables.tex and (unless
     ``plots`` is False) the PNGs.
 
@@ -39,7 +40,8 @@ def write_report(rows: Sequence[Any], out_dir: Path | str, plots: bool = True,
     ``datasets``: the BOP folders of the trials, for the leaderboard's recalls (without
     them the run's AR columns are empty). ``margins``: a margins JSON
     (:func:`metrics_node.tolerance.read_margins`) for the tolerance table. ``reference``:
-    the leaderboard's reference file (default the shipped one).
+    the leaderboard's reference file (default the shipped one); ``board``: the leaderboard
+    rows when the caller has them already (the metrics node publishes them too).
     Returns name -> path, names ``summary``, ``leaderboard``, ``tolerance``, ``tables_md``,
     ``tables_tex`` and one per plot.
     """
@@ -54,7 +56,8 @@ def write_report(rows: Sequence[Any], out_dir: Path | str, plots: bool = True,
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(rows)
     paths = {"summary": write_summary_csv(out / "summary.csv", summary)}
-    board = lb.run_leaderboard(rows, datasets, reference)
+    if board is None:
+        board = lb.run_leaderboard(rows, datasets, reference)
     paths["leaderboard"] = lb.write_leaderboard_csv(out / "leaderboard.csv", board)
     tolerance = tol.tolerance_table(rows, tol.read_margins(margins) if margins else None)
     paths["tolerance"] = tol.write_tolerance_csv(out / "tolerance.csv", tolerance)

@@ -34,9 +34,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dataset", type=Path, required=True, help="BOP dataset folder (meshes)")
     parser.add_argument("--gripper", default=",".join(GRIPPERS))
     parser.add_argument("--no-margins", action="store_true", help="only the zero-error check")
-    parser.add_argument("--max-offset-mm", type=float, default=60.0, help="bisection bound")
-    parser.add_argument("--max-angle-deg", type=float, default=45.0, help="bisection bound")
-    parser.add_argument("--iterations", type=int, default=5, help="bisection steps per margin")
+    from ..margins import ITERATIONS, MAX_ANGLE_RAD, MAX_OFFSET_M
+
+    parser.add_argument("--max-offset-mm", type=float, default=1000.0 * MAX_OFFSET_M,
+                        help="bisection bound")
+    parser.add_argument("--max-angle-deg", type=float, default=float(np.degrees(MAX_ANGLE_RAD)),
+                        help="bisection bound")
+    parser.add_argument("--iterations", type=int, default=ITERATIONS, help="bisection steps per margin")
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--json", type=Path, help="also write the results as JSON")
     parser.add_argument("--probe", action="store_true",
