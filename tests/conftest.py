@@ -1,14 +1,17 @@
 """Test-session setup shared by every test.
 
-ROS isolation: each pytest session gets its own ROS_DOMAIN_ID (from domain_coordinator,
-which hands out ids no other live process holds) and loopback-only discovery, before any
-test can start a node or a subprocess.
+ROS isolation: each pytest session (and each of its xdist worker processes) gets its own
+ROS_DOMAIN_ID (from domain_coordinator, which hands out ids no other live process holds)
+and loopback-only discovery, before any test can start a node or a subprocess.
 """
 from __future__ import annotations
 
 import contextlib
 import os
 import random
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -34,8 +37,31 @@ def pytest_configure(config: pytest.Config) -> None:
     os.environ["ROS_DOMAIN_ID"] = str(_reserve_ros_domain())
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.pop("ROS_STATIC_PEERS", None)
+    _own_simulator_cache(config)
     config.addinivalue_line("markers", "shared_data: optional test that needs ../shared/data")
     config.addinivalue_line("markers", "ros: integration test with real ROS 2 processes")
+
+
+def _own_simulator_cache(config: pytest.Config) -> None:
+    """Test processes side by side (tools/run-tests: pytest-xdist) each get a simulator cache
+    of their own, so two never decompose or plan the same object into the same file at once.
+    Each starts from a copy of one filled before they start (prewarm_cache.py): the demo
+    objects' collision parts and margins, which nearly every graph test needs, are then
+    computed once per session (and kept for the next), not once per process."""
+    base = Path(os.environ.get("GRASP_EVAL_CACHE", REPO_ROOT / ".cache"))
+    seed = base / "test-seed"
+    worker = os.environ.get("PYTEST_XDIST_WORKER")
+    if worker:
+        own = base / f"test-{worker}"
+        if seed.is_dir():
+            shutil.copytree(seed, own, dirs_exist_ok=True)
+        os.environ["GRASP_EVAL_CACHE"] = str(own)
+    elif getattr(config.option, "numprocesses", None) and not config.option.collectonly:
+        done = subprocess.run([sys.executable, str(Path(__file__).with_name("prewarm_cache.py"))],
+                              env={**os.environ, "GRASP_EVAL_CACHE": str(seed)},
+                              capture_output=True, text=True, timeout=900)
+        if done.returncode != 0:  # the tests that need it will say what is wrong
+            print(f"conftest: prewarming {seed} failed:\n{done.stderr[-2000:]}", file=sys.stderr)
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:

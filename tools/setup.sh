@@ -37,7 +37,7 @@ if [[ ! -x .venv/bin/python || "$(cat "$STAMPS/deps" 2>/dev/null)" != "$dep_hash
   .venv/bin/python -m pip install -q --upgrade pip==23.2.1 >/dev/null 2>&1 || true
   .venv/bin/python -m pip install -q -c constraints.txt -r requirements.in
   .venv/bin/python -m pip install -q --no-deps --no-build-isolation \
-    -e src/grasp_eval_core -e src/pose_estimate_bridge -e src/metrics_node -e src/mujoco_grasp_sim -e src/grasp_eval
+    -e src/grasp_eval_core -e src/grasp_eval_ros -e src/pose_estimate_bridge -e src/metrics_node -e src/mujoco_grasp_sim -e src/grasp_eval
   mkdir -p "$STAMPS" && echo "$dep_hash" > "$STAMPS/deps"
   rm -f "$STAMPS/msgs"   # a new venv needs the messages rebuilt against it
 fi

@@ -8,16 +8,20 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>grasp_eval_msgs</exec_depend>
   <exec_depend>grasp_eval_core</exec_depend>
+  <exec_depend>grasp_eval_ros</exec_depend>
   <exec_depend>pose_estimate_bridge</exec_depend>
   <exec_depend>metrics_node</exec_depend>
   <exec_depend>mujoco_grasp_sim</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>visualization_msgs</exec_depend>
-  <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>python3-foxglove-sdk</exec_depend>
+  <exec_depend>python3-mujoco</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-rosbags</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

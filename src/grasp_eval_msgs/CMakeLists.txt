@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TrialsRecorded.msg"
   "msg/LeaderboardRow.msg"
   "msg/Leaderboard.msg"
+  "msg/NodeReady.msg"
   DEPENDENCIES std_msgs geometry_msgs
 )
 

@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 
 from conftest import REPO_ROOT
 from grasp_eval_core.bop import BopDataset
-from pose_estimate_bridge.demo_dataset import make_demo_dataset
+from grasp_eval_core.demo_dataset import make_demo_dataset
 from pose_estimate_bridge.node import HOLD_DONE, HOLD_EXIT, TEST_HOLD_ENV
 
 GRASP_EVAL = str(REPO_ROOT / "grasp-eval")

@@ -11,7 +11,7 @@ import pytest
 
 from conftest import REPO_ROOT
 from grasp_eval_core.bop import BopDataset
-from pose_estimate_bridge.demo_dataset import make_demo_dataset
+from grasp_eval_core.demo_dataset import make_demo_dataset
 from grasp_eval_core.results import HEADER
 
 pytestmark = pytest.mark.ros

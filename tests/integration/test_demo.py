@@ -48,7 +48,7 @@ def _check_leaderboard_and_tolerance(report: Path, run_dir: Path, rows: list) ->
     """The run placed among the shipped estimators (ranks that follow the values, AR beside
     the success rate), the same table on its topic in the bag, and the tolerance table with
     the reference grasps' margins."""
-    from grasp_eval.bag import read_messages
+    from grasp_eval_ros.bag import read_messages
 
     board = list(csv.DictReader((report / "leaderboard.csv").open()))
     mine = {r["estimator"] for r in board if r["source"] == "run"}

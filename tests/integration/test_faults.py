@@ -195,7 +195,7 @@ def test_killed_node_is_restarted_and_the_run_completes(tiny: dict, reference: d
     # The bag survived: the killed recorder's segment was repaired (to its last complete
     # chunk) and merged, and the run directory opens as one bag. Messages published while
     # no recorder was up are missing from the bag, never from the table.
-    from grasp_eval.bag import topic_counts
+    from grasp_eval_ros.bag import topic_counts
 
     counts = topic_counts(run_dir)
     assert counts["/grasp_eval/run_info"] >= 1 and counts["/grasp_eval/workers"] >= 1, counts

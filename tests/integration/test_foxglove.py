@@ -22,7 +22,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from geometry_msgs.msg import PoseStamped, TransformStamped
 from tf2_msgs.msg import TFMessage
-from pose_estimate_bridge.ros_common import QOS_LATCHED, QOS_RELIABLE, TOPIC_POSE_ESTIMATED, TOPIC_TF_STATIC
+from grasp_eval_ros.topics import QOS_LATCHED, QOS_RELIABLE, TOPIC_POSE_ESTIMATED, TOPIC_TF_STATIC
 
 rclpy.init()
 node = rclpy.create_node("test_foxglove_publisher")
@@ -92,7 +92,7 @@ def relay(tmp_path: Path):
 def test_client_gets_advertised_topics_and_cdr_messages(relay, tmp_path: Path) -> None:
     from websockets.sync.client import connect
 
-    from grasp_eval.bag import open_typestore
+    from grasp_eval_ros.bag import open_typestore
 
     proc, port = relay
     script = tmp_path / "publisher.py"
@@ -172,9 +172,9 @@ def _panel_ids(node: object) -> list[str]:
 def test_layout_panels_and_topics_match_the_graph() -> None:
     """The layout is in Foxglove's export format and names only topics and fields that
     exist: a renamed topic or field breaks this test, not the user's view."""
-    from grasp_eval.bag import open_typestore
+    from grasp_eval_ros.bag import open_typestore
     from grasp_eval.foxglove_server import LAYOUT_PATH
-    from pose_estimate_bridge import ros_common
+    from grasp_eval_ros import topics as ros_topics
 
     layout = json.loads(LAYOUT_PATH.read_text())
     assert {"configById", "layout", "globalVariables", "userNodes", "playbackConfig"} <= set(layout)
@@ -188,12 +188,12 @@ def test_layout_panels_and_topics_match_the_graph() -> None:
     kinds = {pid.split("!")[0] for pid in configs}
     assert {"3D", "Image", "Plot", "Table", "RawMessages"} <= kinds
 
-    graph_topics = {v for k, v in vars(ros_common).items() if k.startswith("TOPIC_")}
-    topic_types = {ros_common.TOPIC_TRIAL_RESULTS: "grasp_eval_msgs/msg/GraspTrialResult",
-                   ros_common.TOPIC_SUMMARY: "grasp_eval_msgs/msg/EvalSummary",
-                   ros_common.TOPIC_TRIAL_METRICS: "grasp_eval_msgs/msg/TrialMetrics",
-                   ros_common.TOPIC_RUN_STATUS: "grasp_eval_msgs/msg/RunStatus",
-                   ros_common.TOPIC_LEADERBOARD: "grasp_eval_msgs/msg/Leaderboard"}
+    graph_topics = {v for k, v in vars(ros_topics).items() if k.startswith("TOPIC_")}
+    topic_types = {ros_topics.TOPIC_TRIAL_RESULTS: "grasp_eval_msgs/msg/GraspTrialResult",
+                   ros_topics.TOPIC_SUMMARY: "grasp_eval_msgs/msg/EvalSummary",
+                   ros_topics.TOPIC_TRIAL_METRICS: "grasp_eval_msgs/msg/TrialMetrics",
+                   ros_topics.TOPIC_RUN_STATUS: "grasp_eval_msgs/msg/RunStatus",
+                   ros_topics.TOPIC_LEADERBOARD: "grasp_eval_msgs/msg/Leaderboard"}
     ts = open_typestore()
 
     def check_path(path: str) -> None:
@@ -215,7 +215,7 @@ def test_layout_panels_and_topics_match_the_graph() -> None:
             check_path(series["value"])
     world = configs["3D!grasp_eval_world"]
     assert world["followTf"] == "sim_world"
-    assert {ros_common.TOPIC_MARKERS, ros_common.TOPIC_POSE_ESTIMATED,
-            ros_common.TOPIC_POSE_GROUND_TRUTH} <= set(world["topics"])
+    assert {ros_topics.TOPIC_MARKERS, ros_topics.TOPIC_POSE_ESTIMATED,
+            ros_topics.TOPIC_POSE_GROUND_TRUTH} <= set(world["topics"])
     plot = [s["value"] for s in configs["Plot!grasp_eval_trials"]["paths"]]
     assert plot == ["/grasp_eval/trial_results.success", "/grasp_eval/trial_results.final_deviation"]

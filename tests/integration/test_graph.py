@@ -54,7 +54,7 @@ def test_run_two_workers_every_estimate_once_per_gripper_and_bag_decodes(tiny: d
     # Independent reader 1: rosbags AnyReader over the rosbag2 directory.
     from rosbags.highlevel import AnyReader
 
-    from grasp_eval.bag import open_typestore
+    from grasp_eval_ros.bag import open_typestore
 
     store = open_typestore()
     counts: Counter = Counter()
@@ -114,7 +114,7 @@ def test_sigint_leaves_a_readable_bag_and_the_same_command_resumes(tiny: dict) -
     done_before = {r.id for r in read_trials(run_dir / "trials.csv")}
     assert 2 <= len(done_before) < tiny["pairs"]
 
-    from grasp_eval.bag import topic_counts
+    from grasp_eval_ros.bag import topic_counts
 
     counts = topic_counts(run_dir)
     assert counts["/grasp_eval/trial_results"] >= 2  # closed cleanly: metadata.yaml has counts

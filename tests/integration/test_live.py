@@ -19,7 +19,7 @@ import pytest
 
 from grasp_eval.graph import Graph, Proc
 from grasp_eval_core.bop import BopDataset
-from pose_estimate_bridge.demo_dataset import make_demo_dataset
+from grasp_eval_core.demo_dataset import make_demo_dataset
 from pose_estimate_bridge.live import NS, frame_list, stamp_ns
 from grasp_eval_core.trials import read_trials
 
@@ -56,8 +56,7 @@ class Listener:
         from sensor_msgs.msg import CameraInfo, Image
 
         from grasp_eval_msgs.msg import PoseEstimate, RunStatus
-        from pose_estimate_bridge.ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_CAMERA_INFO,
-                                                     TOPIC_ESTIMATES, TOPIC_IMAGE, TOPIC_RUN_STATUS)
+        from grasp_eval_ros.topics import QOS_LATCHED, QOS_RELIABLE, TOPIC_CAMERA_INFO, TOPIC_ESTIMATES, TOPIC_IMAGE, TOPIC_RUN_STATUS
 
         self.context = rclpy.Context()
         self.context.init()
@@ -80,6 +79,11 @@ class Listener:
                 self.status = msg
 
         self.node.create_subscription(RunStatus, TOPIC_RUN_STATUS, on_status, QOS_LATCHED)
+        from grasp_eval_ros.readiness import Readiness
+
+        # The bridge waits for this announcement: nobody misses the first estimates.
+        self.readiness = Readiness(self.node, run_id, [TOPIC_ESTIMATES, TOPIC_RUN_STATUS])
+        self.readiness.announce()
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -102,10 +106,10 @@ def test_live_run_evaluates_each_frame_once_and_counts_rejections(tmp_path: Path
     graph = Graph(run_dir)
     graph.add(Proc("metrics", "metrics_node.node",
                    {"run_id": run_id, "dataset": str(root), "trials_csv": str(trials_csv),
-                    "report_dir": str(run_dir / "report")}))
+                    "report_dir": str(run_dir / "report"), "wait_for_nodes": ["test_live_listener"]}))
     graph.add(Proc("worker", "mujoco_grasp_sim.node",
                    {"worker_name": "w0", "run_id": run_id, "dataset": str(root),
-                    "grippers": ["parallel"], "capacity": 1}))
+                    "grippers": ["parallel"], "capacity": 1, "wait_for_nodes": ["metrics", "bridge"]}))
     for i, (topic, obj_id) in enumerate(TOPICS.items()):
         extra = ["--dataset", str(root), "--topic", topic, "--obj-id", str(obj_id), "--fps", str(FPS),
                  "--noise-mm", "3", "--noise-deg", "1", "--seed", str(i)]
@@ -113,14 +117,16 @@ def test_live_run_evaluates_each_frame_once_and_counts_rejections(tmp_path: Path
             extra += ["--inject-bad", str(INJECT)]
         graph.add(Proc(f"estimator_{obj_id}", "pose_estimate_bridge.example_estimator", {},
                        extra_args=extra, ros_args=False))
-    graph.add(Proc("bridge", "pose_estimate_bridge.live_node",
-                   {"run_id": run_id, "dataset": str(root), "grippers": ["parallel"],
+    graph.add(Proc("bridge", "pose_estimate_bridge.node",
+                   {"source": "live", "run_id": run_id, "dataset": str(root), "grippers": ["parallel"],
                     "estimator": "example", "min_visib": MIN_VISIB, "window": 2,
                     "estimate_topics": [f"{t}={o}" for t, o in TOPICS.items()],
                     "fps": FPS, "grace_s": 2.0, "start_delay_s": 0.5,
-                    # metrics, worker and this test on the estimates; both estimators and
-                    # this test on the camera, so that nobody misses frame 0.
-                    "min_subscribers": 3, "min_camera_subscribers": 3,
+                    # the metrics node and this test announce themselves, so that nobody
+                    # misses an estimate; both estimators and this test on the camera, so
+                    # that nobody misses frame 0.
+                    "wait_for_nodes": ["metrics", "test_live_listener"],
+                    "min_camera_subscribers": 3,
                     "stats_file": str(stats_file)}))
     graph.write_params()
 

@@ -36,8 +36,10 @@ from geometry_msgs.msg import PoseStamped, TransformStamped
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 from grasp_eval_msgs.msg import GraspTrialResult, PoseEstimate
-from pose_estimate_bridge.ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES,
-    TOPIC_POSE_ESTIMATED, TOPIC_TF_STATIC, TOPIC_TRIAL_RESULTS, msg_to_dict, wait_until)
+from grasp_eval_ros.messages import msg_to_dict
+from grasp_eval_ros.runtime import wait_until
+from grasp_eval_ros.topics import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES,
+    TOPIC_POSE_ESTIMATED, TOPIC_TF_STATIC, TOPIC_TRIAL_RESULTS)
 
 n_poses, n_estimates, n_results, rate, out = (int(sys.argv[1]), int(sys.argv[2]),
                                               int(sys.argv[3]), float(sys.argv[4]), sys.argv[5])
@@ -132,6 +134,15 @@ def _start_recorder(bag: Path, meta: Path | None, *extra: str) -> subprocess.Pop
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
+# The recorder records its own readiness announcement too (latched, once).
+OWN_ANNOUNCEMENT = {"/grasp_eval/ready": 1}
+
+
+def recorded_counts(sent: dict[str, list]) -> dict[str, int]:
+    """What a bag of `sent` holds per topic: what was sent and the recorder's announcement."""
+    return {**{t: len(v) for t, v in sent.items()}, **OWN_ANNOUNCEMENT}
+
+
 def _publish(tmp_path: Path, rate: float = 400.0,
              counts: tuple[int, int, int] = (N_POSES, N_ESTIMATES, N_RESULTS)) -> dict[str, list[dict]]:
     script, out = tmp_path / "publisher.py", tmp_path / "sent.json"
@@ -158,7 +169,7 @@ def _by_topic(messages: list[tuple[str, object]]) -> dict[str, list]:
 def _read_rosbags(bag: Path) -> dict[str, list]:
     from rosbags.highlevel import AnyReader
 
-    from grasp_eval.bag import open_typestore
+    from grasp_eval_ros.bag import open_typestore
 
     ts = open_typestore()
     with AnyReader([bag], default_typestore=ts) as reader:
@@ -201,18 +212,18 @@ def test_every_message_once_field_by_field_with_two_readers(recorded) -> None:
         run_info_msgs = decoded.pop("/grasp_eval/run_info")
         assert len(run_info_msgs) == 1
         assert "/not_recorded/chatter" not in decoded
-        assert {t: len(v) for t, v in decoded.items()} == expected_counts
+        assert {t: len(v) for t, v in decoded.items()} == {**expected_counts, **OWN_ANNOUNCEMENT}
         for topic, msgs in sent.items():
             # One publisher per topic, reliable: the order is kept, so compare in order.
             assert decoded[topic] == msgs, topic
 
 
 def test_metadata_counts_stats_and_qos(recorded) -> None:
-    from grasp_eval.bag import topic_counts
+    from grasp_eval_ros.bag import topic_counts
 
     bag, sent, _, out = recorded
     counts = topic_counts(bag)
-    assert counts == {**{t: len(v) for t, v in sent.items()}, "/grasp_eval/run_info": 1}
+    assert counts == {**recorded_counts(sent), "/grasp_eval/run_info": 1}
     stats = json.loads((bag / "recorder_stats.json").read_text())
     assert stats["topics"] == counts
     assert f"/grasp_eval/pose/estimated  {N_POSES}" in out  # printed on exit
@@ -226,7 +237,7 @@ def test_metadata_counts_stats_and_qos(recorded) -> None:
 
 
 def test_log_times_are_receive_times_in_order(recorded) -> None:
-    from grasp_eval.bag import read_messages
+    from grasp_eval_ros.bag import read_messages
 
     bag, _, _, _ = recorded
     times = [t for topic, _, t, _ in read_messages(bag, ["/grasp_eval/pose/estimated"])]
@@ -238,7 +249,7 @@ def test_log_times_are_receive_times_in_order(recorded) -> None:
 
 
 def test_run_info_in_custom_data_run_json_and_topic(recorded) -> None:
-    from grasp_eval.bag import RUN_INFO_KEY, read_messages, run_info
+    from grasp_eval_ros.bag import RUN_INFO_KEY, read_messages, run_info
 
     bag, _, info, _ = recorded
     assert run_info(bag) == info
@@ -252,8 +263,8 @@ def test_run_info_in_custom_data_run_json_and_topic(recorded) -> None:
 def test_replay_helper_gives_rclpy_messages(recorded) -> None:
     from geometry_msgs.msg import PoseStamped
 
-    from grasp_eval.bag import read_ros_messages
-    from pose_estimate_bridge.ros_common import msg_to_dict
+    from grasp_eval_ros.bag import read_ros_messages
+    from grasp_eval_ros.messages import msg_to_dict
 
     bag, sent, _, _ = recorded
     msgs = [m for _, _, _, m in read_ros_messages(bag, ["/grasp_eval/pose/estimated"])]
@@ -270,7 +281,7 @@ def _assert_prefix(repaired: dict[str, list], full: dict[str, list]) -> int:
 
 
 def test_truncated_bag_is_repaired_to_a_prefix(recorded, tmp_path: Path) -> None:
-    from grasp_eval.bag import read_messages, repair, run_info
+    from grasp_eval_ros.bag import read_messages, repair, run_info
 
     bag, sent, info, _ = recorded
     full = _read_rosbags(bag)
@@ -294,7 +305,7 @@ def test_truncated_bag_is_repaired_to_a_prefix(recorded, tmp_path: Path) -> None
 
 
 def test_killed_recorder_leaves_a_repairable_bag(tmp_path: Path) -> None:
-    from grasp_eval.bag import read_messages, repair
+    from grasp_eval_ros.bag import read_messages, repair
 
     bag = tmp_path / "bag"
     rec = _start_recorder(bag, None)
@@ -302,7 +313,7 @@ def test_killed_recorder_leaves_a_repairable_bag(tmp_path: Path) -> None:
     # The publisher is done (all acknowledged by DDS). Kill once the recorder's flush timer
     # has put every message on disk (without it, nothing would get there), however long a
     # busy machine makes that take.
-    want = {t: len(v) for t, v in sent.items()}
+    want = recorded_counts(sent)
     deadline = time.monotonic() + 60
     for k in itertools.count():
         on_disk = repair(bag, out_dir=tmp_path / f"probe{k}")["topics"]
@@ -316,7 +327,7 @@ def test_killed_recorder_leaves_a_repairable_bag(tmp_path: Path) -> None:
     assert not (bag / "metadata.yaml").exists()
     summary = repair(bag)
     repaired = _by_topic([(t, m) for t, _, _, m in read_messages(bag)])
-    assert {t: len(v) for t, v in repaired.items()} == {t: len(v) for t, v in sent.items()}, summary
+    assert {t: len(v) for t, v in repaired.items()} == recorded_counts(sent), summary
     for topic, msgs in sent.items():
         assert repaired[topic] == msgs, topic
 
@@ -330,12 +341,12 @@ def test_existing_bag_is_not_overwritten(recorded) -> None:
 
 
 def test_sigterm_closes_the_bag_cleanly(tmp_path: Path) -> None:
-    from grasp_eval.bag import topic_counts
+    from grasp_eval_ros.bag import topic_counts
 
     bag = tmp_path / "bag"
     rec = _start_recorder(bag, None)
     sent = _publish(tmp_path, rate=1000.0, counts=(50, 5, 3))
     out = _stop(rec, signal.SIGTERM)
     assert rec.returncode == 0, out
-    assert topic_counts(bag) == {t: len(v) for t, v in sent.items()}
-    assert json.loads((bag / "recorder_stats.json").read_text())["messages"] == 50 + 5 + 3 + 1
+    assert topic_counts(bag) == recorded_counts(sent)
+    assert json.loads((bag / "recorder_stats.json").read_text())["messages"] == 50 + 5 + 3 + 1 + 1

@@ -8,7 +8,7 @@ import subprocess
 from pathlib import Path
 
 from conftest import REPO_ROOT
-from pose_estimate_bridge.demo_dataset import make_demo_dataset
+from grasp_eval_core.demo_dataset import make_demo_dataset
 
 POSE = "1 0 0 0 1 0 0 0 1 0 0 800"
 

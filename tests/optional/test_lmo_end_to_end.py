@@ -21,8 +21,8 @@ import pytest
 
 from conftest import REPO_ROOT
 from grasp_eval_core.bop import BopDataset
-from pose_estimate_bridge.pose_pairs import pose_pairs_from_results
-from pose_estimate_bridge.published import read_published
+from grasp_eval_core.pose_pairs import pose_pairs_from_results
+from grasp_eval_core.published import read_published
 from grasp_eval_core.trials import read_trials
 
 GRASP_EVAL = str(REPO_ROOT / "grasp-eval")

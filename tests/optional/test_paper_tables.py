@@ -30,7 +30,7 @@ import math
 import pytest
 
 from metrics_node.aggregate import summarize
-from pose_estimate_bridge import published
+from grasp_eval_core import published
 
 pytestmark = pytest.mark.shared_data
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from grasp_eval_core.errors import InputError
-from pose_estimate_bridge.published import read_published
+from grasp_eval_core.published import read_published
 from grasp_eval_core.results import read_bop_results
 from grasp_eval_core.se3 import make_T
 

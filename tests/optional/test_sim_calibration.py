@@ -11,12 +11,12 @@ import pytest
 from mujoco_grasp_sim import calibration
 from mujoco_grasp_sim.trial import TrialRunner
 from grasp_eval_core.bop import BopDataset
-from pose_estimate_bridge.demo_dataset import make_demo_dataset
+from grasp_eval_core.demo_dataset import make_demo_dataset
 
 
 @pytest.mark.shared_data
 def test_agreement_with_published_outcomes(shared_data, tmp_path) -> None:
-    trials = calibration.read_published(shared_data / "joyce2025")
+    trials = calibration.published_trials(shared_data / "joyce2025")
     assert len({(t.estimator, t.obj_id, t.gripper) for t in trials}) == 28
     sample = calibration.subsample(trials, per_cell=3, seed=1)
     dataset = BopDataset(make_demo_dataset(tmp_path / "demo", seed=0))

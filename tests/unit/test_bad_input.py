@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from grasp_eval_core.bop import BopDataset, ModelWarning, load_model_mesh
-from pose_estimate_bridge.demo_dataset import make_demo_dataset
+from grasp_eval_core.demo_dataset import make_demo_dataset
 from grasp_eval_core.errors import InputError
 from pose_estimate_bridge.live import FramePlayer, LiveEstimate, LivePairing, RejectionLog
 from grasp_eval_core.results import HEADER, read_bop_results
@@ -30,7 +30,10 @@ HEAD = ",".join(HEADER)
 SCENE, IM = 48, 1  # the demo dataset's first scene and image
 MAX_MESSAGE = 500  # a user-facing error must fit on a screen line or two
 # The streamed big file: 1 GB as the issue asks (~60 s here); GRASP_EVAL_BIG_RESULTS_MB sets another size.
-SIZE_MB = float(os.environ.get("GRASP_EVAL_BIG_RESULTS_MB", 1024))
+# 128 MB is enough to tell streaming from accumulating: a reader that kept the rows would
+# grow by about 3x the file (the control test below), 380 MB against the 50 MB bound. A
+# 1 GB file (4.7 million rows, ~0 MB growth measured) takes minutes: GRASP_EVAL_BIG_RESULTS_MB=1024.
+SIZE_MB = float(os.environ.get("GRASP_EVAL_BIG_RESULTS_MB", 128))
 
 
 # ---------------------------------------------------------------------------- fixtures
@@ -281,15 +284,16 @@ def _stream(path: Path, keep: bool = False) -> tuple[int, float, float]:
 
 
 def test_results_big_file_streams_with_bounded_memory(tmp_path, gt0):
-    """A 1 GB file (4.7 million rows) streams through iter_bop_results in a fresh process
-    with a peak RSS growth under 50 MB (measured: ~0 MB)."""
+    """A big file (SIZE_MB: 128 MB, 590 000 rows; 1 GB with the variable set) streams
+    through iter_bop_results in a fresh process with a peak RSS growth under 50 MB
+    (measured: ~0 MB at 1 GB)."""
     p = tmp_path / "big.csv"
     expected = _big_results(p, gt0, SIZE_MB)
     size_mb = p.stat().st_size / 2**20
     try:
         n, growth_mb, seconds = _stream(p)
     finally:
-        p.unlink()  # do not leave 1 GB in pytest's kept tmp dirs
+        p.unlink()  # do not leave the big file in pytest's kept tmp dirs
     assert n == expected and size_mb > 0.9 * SIZE_MB
     assert growth_mb < 50, f"peak RSS grew by {growth_mb:.1f} MB streaming {size_mb:.0f} MB"
     print(f"streamed {size_mb:.0f} MB ({n} rows) in {seconds:.1f} s, RSS growth {growth_mb:.1f} MB")

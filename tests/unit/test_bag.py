@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from grasp_eval import bag as bagmod
+from grasp_eval_ros import bag as bagmod
 from grasp_eval_core.errors import InputError
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -89,7 +89,7 @@ def test_subscription_qos_matches_every_publisher() -> None:
     from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
     from grasp_eval.recorder import subscription_qos
-    from pose_estimate_bridge.ros_common import QOS_BEST_EFFORT, QOS_LATCHED, QOS_RELIABLE
+    from grasp_eval_ros.topics import QOS_BEST_EFFORT, QOS_LATCHED, QOS_RELIABLE
 
     latched = subscription_qos([QOS_LATCHED, QOS_LATCHED])
     assert latched.durability == DurabilityPolicy.TRANSIENT_LOCAL

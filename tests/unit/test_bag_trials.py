@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pose_estimate_bridge.ros_common import TOPIC_ESTIMATES, TOPIC_TRIAL_METRICS, TOPIC_TRIAL_RESULTS
+from grasp_eval_ros.topics import TOPIC_ESTIMATES, TOPIC_TRIAL_METRICS, TOPIC_TRIAL_RESULTS
 from grasp_eval_core.ids import PosePairId
 from grasp_eval_core.trials import PosePair
 
@@ -53,7 +53,7 @@ def result(estimate, gripper: str, success: bool, *, carry_pair: bool = True):
 
 def test_result_without_its_estimate_uses_its_own_pose_pair(tmp_path: Path) -> None:
     from grasp_eval.bag_trials import trials_from_bag
-    from pose_estimate_bridge.messages import pose_estimate_msg
+    from grasp_eval_ros.messages import pose_estimate_msg
 
     est = [pose_estimate_msg(pair(i), K, run_id="r", seq=i, grippers=["parallel"]) for i in range(3)]
     # Only pair 1's estimate was recorded; pair 2's result carries no pose pair (nothing to
@@ -79,7 +79,7 @@ def old_typestore():
     only changed through the PoseEstimate it carries)."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    from grasp_eval import bag as bagmod
+    from grasp_eval_ros import bag as bagmod
 
     ts = get_typestore(Stores.ROS2_JAZZY)
     for name in OLD_NAMED + ("GraspTrialResult",):
@@ -111,7 +111,7 @@ def write_schema_bag(path: Path, typestore, messages: list[tuple[str, str, objec
 
 def one_run(im_id: int, te_m: float) -> list[tuple[str, str, object]]:
     from grasp_eval_msgs.msg import TrialMetrics
-    from pose_estimate_bridge.messages import pose_estimate_msg
+    from grasp_eval_ros.messages import pose_estimate_msg
 
     est = pose_estimate_msg(pair(im_id), K, run_id="r", seq=im_id, grippers=["parallel"])
     metrics = TrialMetrics()
@@ -123,9 +123,9 @@ def one_run(im_id: int, te_m: float) -> list[tuple[str, str, object]]:
 def test_a_bag_with_the_old_field_names_reads_as_today(tmp_path: Path) -> None:
     from rosbags.highlevel import AnyReader
 
-    from grasp_eval import bag as bagmod
+    from grasp_eval_ros import bag as bagmod
     from grasp_eval.bag_trials import trials_from_bag
-    from grasp_eval.replay import replay_queue
+    from pose_estimate_bridge.replay import replay_queue
 
     ts = old_typestore()
     assert "trial_id" in ts.types["grasp_eval_msgs/msg/PoseEstimate"].__dataclass_fields__
@@ -152,7 +152,7 @@ def test_a_bag_with_the_old_field_names_reads_as_today(tmp_path: Path) -> None:
 
 def test_an_old_run_resumed_after_the_rename_reads_whole(tmp_path: Path) -> None:
     """Segment 0 recorded with the old schema, segment 1 with today's, merged into one bag."""
-    from grasp_eval import bag as bagmod
+    from grasp_eval_ros import bag as bagmod
     from grasp_eval.bag_trials import trials_from_bag
     from grasp_eval.run_bag import merge_segments
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from grasp_eval_core.bop import BopDataset, ModelWarning, load_model_mesh
-from pose_estimate_bridge.demo_dataset import STUDY_OBJECTS, make_demo_dataset
+from grasp_eval_core.demo_dataset import YCBV_FACTS, make_demo_dataset
 from grasp_eval_core.errors import InputError
 
 
@@ -30,7 +30,7 @@ def demo_copy(demo_root, tmp_path) -> Path:
 def test_demo_round_trip(demo_root):
     ds = BopDataset(demo_root)
     assert ds.name == "ycbv" and ds.split == "test"
-    assert ds.obj_ids() == sorted(STUDY_OBJECTS)
+    assert ds.obj_ids() == sorted(YCBV_FACTS)
     assert ds.scene_ids() == [48, 49]
     raw = json.loads((demo_root / "test" / "000048" / "scene_gt.json").read_text())
     info = json.loads((demo_root / "test" / "000048" / "scene_gt_info.json").read_text())

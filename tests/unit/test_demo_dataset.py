@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from grasp_eval_core.bop import BopDataset
-from pose_estimate_bridge.demo_dataset import STUDY_OBJECTS, make_demo_dataset
+from grasp_eval_core.demo_dataset import YCBV_FACTS, make_demo_dataset
 
 
 def digest(root: Path) -> dict[str, str]:
@@ -39,12 +39,12 @@ def test_layout_and_readme(demo):
     ds = BopDataset(demo)
     assert ds.scene_ids() == [48, 49, 50]
     seen = {g.obj_id for s in ds.scene_ids() for i in ds.image_ids(s) for g in ds.gt(s, i)}
-    assert seen == set(STUDY_OBJECTS)
+    assert seen == set(YCBV_FACTS)
 
 
 def test_proxies_match_the_real_bboxes(demo):
     ds = BopDataset(demo)
-    for obj_id, facts in STUDY_OBJECTS.items():
+    for obj_id, facts in YCBV_FACTS.items():
         info = ds.models_info[obj_id]
         np.testing.assert_allclose(info.min_mm, facts.bbox_min, atol=1e-6)
         np.testing.assert_allclose(info.size_mm, facts.bbox_size, atol=1e-6)

@@ -26,7 +26,7 @@ def round_trip(row: PosePair) -> PosePair:
     from rclpy.serialization import deserialize_message, serialize_message
 
     from grasp_eval_msgs.msg import PoseEstimate
-    from pose_estimate_bridge.messages import pose_estimate_msg, pose_pair_from_msg
+    from grasp_eval_ros.messages import pose_estimate_msg, pose_pair_from_msg
 
     msg = pose_estimate_msg(row, K, run_id="r", seq=0, grippers=["parallel"])
     return pose_pair_from_msg(deserialize_message(serialize_message(msg), PoseEstimate))
@@ -38,7 +38,7 @@ def test_given_score_of_any_sign_survives(score: float) -> None:
 
 
 def test_missing_score_and_visib_fract_stay_missing() -> None:
-    from pose_estimate_bridge.messages import pose_estimate_msg
+    from grasp_eval_ros.messages import pose_estimate_msg
 
     msg = pose_estimate_msg(pair(None, None), K, run_id="r", seq=0, grippers=["parallel"])
     assert math.isnan(msg.score) and msg.visib_fract == -1.0  # the documented sentinels
@@ -57,7 +57,7 @@ def test_the_rest_of_the_pair_survives() -> None:
 
 
 def test_the_message_names_the_pair_by_its_id() -> None:
-    from pose_estimate_bridge.messages import pose_estimate_msg
+    from grasp_eval_ros.messages import pose_estimate_msg
 
     msg = pose_estimate_msg(pair(0.5, 0.5), K, run_id="r", seq=0, grippers=["parallel"])
     assert msg.pose_pair_id == "est/ycbv/48/1/2/0" == str(pair(0.5, 0.5).id)

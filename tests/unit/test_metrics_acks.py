@@ -35,7 +35,7 @@ def metrics(tmp_path: Path):
 
 def result(obj_id: int, gripper: str, ok: bool = True):
     from grasp_eval_msgs.msg import GraspTrialResult
-    from pose_estimate_bridge.messages import pose_estimate_msg
+    from grasp_eval_ros.messages import pose_estimate_msg
 
     row = PosePair(estimator="est", dataset="ycbv", scene_id=48, im_id=1, obj_id=obj_id, gt_id=0,
                    score=0.9, visib_fract=0.8, gt_R=np.eye(3), gt_t=[0.0, 0.0, 800.0],

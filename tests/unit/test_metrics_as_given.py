@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 from metrics_node import reference
 from metrics_node.symmetry import symmetry_transformations
 from grasp_eval_core.bop import BopDataset
-from pose_estimate_bridge.demo_dataset import _write_ply, write_bop_json, write_bop_scene
+from grasp_eval_core.demo_dataset import _write_ply, write_bop_json, write_bop_scene
 
 K = np.array([[572.4, 0.0, 325.3], [0.0, 573.6, 242.0], [0.0, 0.0, 1.0]])
 FLIP_Z = [-1.0, 0, 0, 0, 0, -1.0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 1.0]  # 180 deg about z
@@ -103,7 +103,7 @@ def test_metrics_command_uses_the_gt_as_written(tmp_path: Path) -> None:
 
 def test_the_message_round_trip_keeps_the_gt_as_written(tmp_path: Path) -> None:
     from metrics_node.pose_error import MetricsEngine
-    from pose_estimate_bridge.messages import pose_estimate_msg, pose_pair_from_msg
+    from grasp_eval_ros.messages import pose_estimate_msg, pose_pair_from_msg
     from grasp_eval_core.trials import PosePair
 
     rng = np.random.default_rng(5)

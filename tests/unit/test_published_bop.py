@@ -8,8 +8,8 @@ from scipy.spatial.transform import Rotation
 
 from grasp_eval_core.bop import BopDataset
 from grasp_eval_core.errors import InputError
-from pose_estimate_bridge.pose_pairs import pose_pairs_from_results
-from pose_estimate_bridge.published_bop import write_bop_inputs
+from grasp_eval_core.pose_pairs import pose_pairs_from_results
+from grasp_eval_core.published_bop import write_bop_inputs
 from grasp_eval_core.trials import TrialRow
 
 
@@ -59,8 +59,8 @@ def test_objects_without_a_proxy_model_are_refused(tmp_path) -> None:
 
 
 def test_lmo_pose_pairs_with_a_models_folder(tmp_path) -> None:
-    from pose_estimate_bridge.demo_dataset import write_proxy_models
-    from pose_estimate_bridge.published_bop import LMO_K
+    from grasp_eval_core.demo_dataset import write_proxy_models
+    from grasp_eval_core.published_bop import LMO_K
 
     models = tmp_path / "some_models"
     write_proxy_models(models)  # any BOP models folder holding the objects will do

@@ -133,7 +133,7 @@ def test_report_of_no_trials_is_a_clear_error(tmp_path, capsys):
 
 def test_metrics_command_on_the_demo_dataset(tmp_path, capsys):
     from grasp_eval_core.bop import BopDataset
-    from pose_estimate_bridge.demo_dataset import make_demo_dataset
+    from grasp_eval_core.demo_dataset import make_demo_dataset
 
     root = make_demo_dataset(tmp_path / "data", n_scenes=1, images_per_scene=2)
     ds = BopDataset(root)

@@ -8,7 +8,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from grasp_eval_core.bop import BopDataset
-from pose_estimate_bridge.demo_dataset import make_demo_dataset
+from grasp_eval_core.demo_dataset import make_demo_dataset
 from grasp_eval_core.errors import InputError
 from grasp_eval_core.results import (ReadReport, estimator_name_from_path,
                                           iter_bop_results, read_bop_results)

@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from grasp_eval_core.bop import BopDataset
-from pose_estimate_bridge.demo_dataset import make_demo_dataset
+from grasp_eval_core.demo_dataset import make_demo_dataset
 from grasp_eval_core.errors import InputError
 from grasp_eval_core.results import HEADER, ReadReport, iter_bop_results
 

@@ -1,4 +1,4 @@
-"""The graph's shared main loop (ros_common.run_node) at the moment a signal shuts it down."""
+"""The graph's shared main loop (grasp_eval_ros.runtime.run_node) at the moment a signal shuts it down."""
 from __future__ import annotations
 
 
@@ -8,7 +8,7 @@ def test_a_shutdown_between_the_check_and_the_wait_is_an_interrupt() -> None:
     import rclpy
     from rclpy.node import Node
 
-    from pose_estimate_bridge.ros_common import run_node
+    from grasp_eval_ros.runtime import run_node
 
     seen: list[str] = []
 

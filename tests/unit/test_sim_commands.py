@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mujoco_grasp_sim.commands import simulate, trial, validate_grasps
-from pose_estimate_bridge.demo_dataset import make_demo_dataset
+from grasp_eval_core.demo_dataset import make_demo_dataset
 from grasp_eval_core.errors import InputError
 from grasp_eval_core.trials import TrialRow, read_trials, write_trials
 

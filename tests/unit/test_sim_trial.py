@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from mujoco_grasp_sim.trial import GRIPPERS, TrialRunner
 from grasp_eval_core.bop import BopDataset
-from pose_estimate_bridge.demo_dataset import make_demo_dataset
+from grasp_eval_core.demo_dataset import make_demo_dataset
 from grasp_eval_core.errors import InputError
 from grasp_eval_core.se3 import make_T
 

@@ -28,7 +28,7 @@ def worker():
 
 
 def estimate():
-    from pose_estimate_bridge.messages import pose_estimate_msg
+    from grasp_eval_ros.messages import pose_estimate_msg
 
     pair = PosePair("est", "ycbv", 48, 1, 2, 0, 0.9, 0.8, np.eye(3), [0.0, 0.0, 800.0],
                     np.eye(3), [2.0, 0.0, 805.0])

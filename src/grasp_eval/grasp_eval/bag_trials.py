@@ -18,10 +18,10 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from grasp_eval_core.errors import InputError
-from pose_estimate_bridge.ros_common import TOPIC_ESTIMATES, TOPIC_TRIAL_METRICS, TOPIC_TRIAL_RESULTS
+from grasp_eval_ros.topics import TOPIC_ESTIMATES, TOPIC_TRIAL_METRICS, TOPIC_TRIAL_RESULTS
 from grasp_eval_core.trials import PosePair, TrialRow, final_dev_mm_from_m
 
-from .bag import read_ros_messages
+from grasp_eval_ros.bag import read_ros_messages
 from grasp_eval_core.se3 import MM, DEG
 
 
@@ -34,7 +34,7 @@ def bag_segments(run_dir: Path) -> list[Path]:
                        key=lambda p: int(p.name.rpartition("_")[2]))
     if not segments:
         raise InputError("no bag here (expected bags/<run>/metadata.yaml; a bag cut off by a "
-                         "crash is repaired by re-running the run or `python -m grasp_eval.bag repair`)",
+                         "crash is repaired by re-running the run or `python -m grasp_eval_ros.bag repair`)",
                          source=run_dir)
     return segments
 
@@ -48,7 +48,7 @@ def recorded_messages(run_dir: Path, topics: list[str]) -> Iterator[tuple[str, i
 
 def trials_from_bag(run_dir: Path) -> list[TrialRow]:
     """One TrialRow per trial (pose pair x gripper) with a result in the bag."""
-    from pose_estimate_bridge.messages import pose_pair_from_msg
+    from grasp_eval_ros.messages import pose_pair_from_msg
 
     # Keyed by the pose pair id as sent (str of a PosePairId), as the results name it.
     pairs: dict[str, PosePair] = {}

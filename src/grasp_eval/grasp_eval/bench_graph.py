@@ -30,8 +30,8 @@ def _inputs(published: Path | None) -> tuple[Path, list[Path], str]:
     """(dataset, results files, what they are): the published pose pairs as BOP inputs, or
     the demo dataset with its synthetic estimators."""
     if published is not None:
-        from pose_estimate_bridge.published import read_published
-        from pose_estimate_bridge.published_bop import write_bop_inputs
+        from grasp_eval_core.published import read_published
+        from grasp_eval_core.published_bop import write_bop_inputs
 
         out = CACHE / "published_bop"
         if not (out / "README_ycbv.txt").exists():
@@ -40,8 +40,8 @@ def _inputs(published: Path | None) -> tuple[Path, list[Path], str]:
             root, results = out / "ycbv", sorted(out.glob("*_ycbv-test.csv"))
         return root, results, f"published YCB-V pose pairs ({published})"
     from grasp_eval_core.bop import BopDataset
-    from pose_estimate_bridge.demo_dataset import make_demo_dataset
-    from pose_estimate_bridge.synthetic import write_synthetic_results
+    from grasp_eval_core.demo_dataset import make_demo_dataset
+    from grasp_eval_core.synthetic import write_synthetic_results
 
     root = CACHE / "demo" / "ycbv"
     if not (root / "models" / "models_info.json").exists():
@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     report: dict[str, Any] = {"inputs": what, "runs": []}
     published_trials = None
     if args.which == "paper-scale":
-        from pose_estimate_bridge.published import read_published
+        from grasp_eval_core.published import read_published
         from grasp_eval_core.trials import write_trials
 
         published_trials = CACHE / "published_trials.csv"

@@ -74,7 +74,7 @@ class BurstPublisher:
 
         from grasp_eval_core.bop import BopDataset
         from pose_estimate_bridge.live import FramePlayer, ScheduleFollower, frame_list, parse_estimate_topics
-        from pose_estimate_bridge.ros_common import TOPIC_CAMERA_INFO
+        from grasp_eval_ros.topics import TOPIC_CAMERA_INFO
 
         self.node, self.args = node, args
         self.dataset = BopDataset(args.dataset)
@@ -143,7 +143,7 @@ class BurstPublisher:
         from geometry_msgs.msg import PoseStamped
 
         from pose_estimate_bridge.live import stamp_parts
-        from pose_estimate_bridge.ros_common import T_to_pose
+        from grasp_eval_ros.messages import T_to_pose
 
         msg = PoseStamped()
         msg.header.frame_id = info.header.frame_id if frame_id is None else frame_id
@@ -249,7 +249,8 @@ def burst_publisher_main(argv: list[str] | None = None) -> int:
 
     import rclpy
 
-    from pose_estimate_bridge.ros_common import TOPIC_CAMERA_INFO, node_session, wait_until
+    from grasp_eval_ros.runtime import node_session, wait_until
+    from grasp_eval_ros.topics import TOPIC_CAMERA_INFO
 
     with node_session("burst_publisher") as (node, spin):
         burst = BurstPublisher(node, args)
@@ -290,7 +291,8 @@ def seq_publisher_main(argv: list[str] | None = None) -> int:
     from grasp_eval_core.ids import PosePairId
     from grasp_eval_core.study import GRIPPERS
     from grasp_eval_msgs.msg import PoseEstimate
-    from pose_estimate_bridge.ros_common import QOS_RELIABLE, node_session, wait_until
+    from grasp_eval_ros.runtime import node_session, wait_until
+    from grasp_eval_ros.topics import QOS_RELIABLE
 
     with node_session("bench_seq_publisher") as (node, spin):
         pub = node.create_publisher(PoseEstimate, args.topic, QOS_RELIABLE)
@@ -335,7 +337,7 @@ def seq_publisher_main(argv: list[str] | None = None) -> int:
 
 def make_burst_dataset(out: Path) -> Path:
     """The small demo dataset of the burst (1 scene, 4 frames), made once under `out`."""
-    from pose_estimate_bridge.demo_dataset import make_demo_dataset
+    from grasp_eval_core.demo_dataset import make_demo_dataset
 
     root = out / "ycbv"
     if not (root / "models" / "models_info.json").exists():
@@ -420,7 +422,7 @@ def live_burst_once(work: Path, n: int, fps: float = 4.0, min_visib: float = 0.5
     got = {"paired": stats["paired"], **rejected}
     span = (stats["last_estimate_at"] or 0) - (stats["first_estimate_at"] or 0)
     try:
-        from grasp_eval.bag import topic_counts
+        from grasp_eval_ros.bag import topic_counts
 
         in_bag = topic_counts(run_dir)
     except Exception as exc:  # noqa: BLE001 - a side figure; the run's own result is above
@@ -514,7 +516,7 @@ def _wait4(popen: subprocess.Popen, timeout_s: float) -> Any:
 
 def recorder_once(work: Path, seconds: float, rate: float = 1000.0) -> dict[str, Any]:
     """The real recorder process against a seq publisher process; counted from both ends."""
-    from grasp_eval.bag import read_messages
+    from grasp_eval_ros.bag import read_messages
 
     work.mkdir(parents=True, exist_ok=True)
     name = f"rec-{os.getpid()}-{time.monotonic_ns() % 10**9}"

@@ -2,7 +2,7 @@
 
 1. makes the embedded demo dataset once (BOP format, the seven YCB-V study objects as
    proxy solids) and re-uses it afterwards;
-2. writes three synthetic estimators' BOP results files (pose_estimate_bridge.synthetic:
+2. writes three synthetic estimators' BOP results files (grasp_eval_core.synthetic:
    paper-like errors, mostly along the viewing ray, a tail of gross errors);
 3. runs the full node graph on them with both grippers, records the bag, writes the report;
 4. prints where everything is and how to open the bag in Foxglove.
@@ -15,9 +15,11 @@ import sys
 from datetime import datetime, timezone
 from pathlib import Path
 
+from pose_estimate_bridge.params import BridgeParams, DatasetSourceParams, LiveSourceParams
+
 from .graph import Proc
-from .run_graph import (REPO_ROOT, add_graph_arguments, parse_grippers, run_dir_for, run_graph,
-                        run_live)
+from .run_graph import (REPO_ROOT, add_graph_arguments, bridge_inputs, parse_grippers, run_dir_for,
+                        run_graph, run_live)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -26,8 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenes", type=int, default=3, help="demo dataset scenes (default 3)")
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the demo dataset and of the synthetic estimators (default 0)")
-    parser.add_argument("--min-visib", type=float, default=0.5,
-                        help="skip GT instances less visible than this (default 0.5, as the paper)")
+    parser.add_argument("--min-visib", type=float, default=BridgeParams.min_visib,
+                        help="skip GT instances less visible than this "
+                             f"(default {BridgeParams.min_visib:g}, as the paper)")
     parser.add_argument("--live", action="store_true",
                         help="feed the graph live: the bridge plays the frames and the synthetic "
                              "estimator runs as a separate process publishing PoseStamped")
@@ -39,8 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from grasp_eval_core.bop import BopDataset
-    from pose_estimate_bridge.demo_dataset import make_demo_dataset
-    from pose_estimate_bridge.synthetic import DEMO_PROFILES, write_synthetic_results
+    from grasp_eval_core.demo_dataset import make_demo_dataset
+    from grasp_eval_core.synthetic import DEMO_PROFILES, write_synthetic_results
 
     grippers = parse_grippers(args.gripper)
     out: Path = args.out.resolve()
@@ -62,11 +65,10 @@ def run(args: argparse.Namespace) -> int:
     if args.live:
         code, run_dir = _run_live_demo(args, grippers, dataset, info)
     else:
-        bridge = {"dataset": str(dataset_dir), "results": [str(r) for r in results],
-                  "min_visib": args.min_visib, "on_bad_row": "error", "ortho_tol": 1e-3, "limit": 0}
-        run_id, run_dir = run_dir_for(args, bridge, grippers)
-        code = run_graph(args, run_id, run_dir, grippers, bridge_params=bridge, dataset=dataset_dir,
-                         extra_info=info)
+        source = DatasetSourceParams(results=tuple(str(r) for r in results))
+        run_id, run_dir = run_dir_for(args, bridge_inputs(source, dataset_dir, args.min_visib), grippers)
+        code = run_graph(args, run_id, run_dir, grippers, source=source, min_visib=args.min_visib,
+                         dataset=dataset_dir, extra_info=info)
     if (run_dir / "report").exists():
         shutil.copytree(run_dir / "report", out / "report", dirs_exist_ok=True)
     print(f"""
@@ -92,6 +94,8 @@ def _run_live_demo(args: argparse.Namespace, grippers: list[str], dataset, info:
                                  "--profile", args.profile, "--seed", str(args.seed),
                                  *[a for spec in specs for a in ("--object", spec)]])
     args.dataset, args.estimate_topic, args.estimator = Path(dataset.root), specs, f"live-{args.profile}"
-    args.frames, args.max_frames, args.late_after, args.grace = "all", 0, 5.0, 3.0
-    args.camera_frame = "camera"
+    live = LiveSourceParams()  # the live bridge's own defaults, but for the fps
+    args.frames, args.max_frames, args.late_after, args.grace = (
+        live.frames, live.max_frames, live.late_after_s, live.grace_s)
+    args.camera_frame = live.camera_frame
     return run_live(args, grippers, extra_procs=[estimator], extra_info=info)

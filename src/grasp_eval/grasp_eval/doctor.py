@@ -70,7 +70,7 @@ def _echo(token: str) -> int:
     """Child process: echo PoseEstimates from the ping topic to the pong topic, once."""
     import rclpy
     from grasp_eval_msgs.msg import PoseEstimate
-    from pose_estimate_bridge.ros_common import QOS_RELIABLE
+    from grasp_eval_ros.topics import QOS_RELIABLE
 
     rclpy.init()
     node = rclpy.create_node(f"grasp_eval_doctor_echo_{token}")
@@ -93,7 +93,8 @@ def _echo(token: str) -> int:
 
 def _round_trip(timeout: float) -> tuple[bool, str]:
     from grasp_eval_msgs.msg import PoseEstimate
-    from pose_estimate_bridge.ros_common import QOS_RELIABLE, node_session, wait_until
+    from grasp_eval_ros.runtime import node_session, wait_until
+    from grasp_eval_ros.topics import QOS_RELIABLE
 
     token = uuid.uuid4().hex[:8]
     child = subprocess.Popen([sys.executable, "-m", "grasp_eval.doctor", "--echo", token])

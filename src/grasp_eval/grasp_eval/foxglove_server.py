@@ -19,7 +19,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from grasp_eval import bag as bagmod
+from grasp_eval_ros import bag as bagmod
 from grasp_eval.recorder import GRASP_EVAL_PATTERNS, GraphTap, spin_until_signalled
 
 DEFAULT_HOST = "127.0.0.1"

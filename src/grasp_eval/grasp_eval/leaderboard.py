@@ -77,7 +77,7 @@ def _show(path: Path | None) -> int:
 
 
 def _published_rows(root: Path, datasets: dict[str, Any], objects: set[int]) -> list[Any]:
-    from pose_estimate_bridge.published import read_published
+    from grasp_eval_core.published import read_published
 
     return [r for r in read_published(root) if r.dataset in datasets
             and (not objects or r.obj_id in objects)]
@@ -87,7 +87,7 @@ def _results_rows(spec: str, datasets: dict[str, Any], min_visib: float, objects
                   grippers: tuple[str, ...]) -> list[Any]:
     """The trials of one results file: matched pose pairs with their MSSD and MSPD."""
     from metrics_node.pose_error import MetricsEngine
-    from pose_estimate_bridge.pose_pairs import camera_k, pose_pairs_from_results
+    from grasp_eval_core.pose_pairs import camera_k, pose_pairs_from_results
 
     name, _, file = spec.partition("=")
     if not name or not file:

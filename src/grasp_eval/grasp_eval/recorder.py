@@ -11,7 +11,7 @@ latched topics such as /tf_static, best effort where a publisher is best effort)
 
 Crash safety: the MCAP file is written in chunks of at most 1 MiB that are closed and
 flushed to disk at least once a second, so a recorder killed with SIGKILL leaves a file
-readable up to its last complete chunk; `grasp_eval.bag.repair` turns that into a bag.
+readable up to its last complete chunk; `grasp_eval_ros.bag.repair` turns that into a bag.
 SIGINT and SIGTERM close the bag cleanly (summary, metadata.yaml, recorder_stats.json).
 """
 from __future__ import annotations
@@ -27,10 +27,10 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from grasp_eval import bag as bagmod
+from grasp_eval_ros import bag as bagmod
 from grasp_eval_core.errors import InputError
 
-# The topics of the graph (ros_common's TOPIC_* all live under /grasp_eval/) plus the
+# The topics of the graph (grasp_eval_ros.topics' TOPIC_* all live under /grasp_eval/) plus the
 # transforms. fnmatch's `*` also matches `/`, so "/grasp_eval/*" covers nested names.
 GRASP_EVAL_PATTERNS = ("/grasp_eval/*", "/tf", "/tf_static")
 POLL_PERIOD_S = 0.5
@@ -241,6 +241,12 @@ class Recorder:
         self.node = rclpy.create_node(node_name)
         self.tap = GraphTap(self.node, patterns, self._on_topic, self.bag.write)
         self._flush_timer = self.node.create_timer(flush_period_s, self.bag.flush)
+        # Ready at once: it subscribes to each matching topic as its publisher appears, so a
+        # node that waits for it waits for its publisher to be matched (grasp_eval_core.ready).
+        from grasp_eval_ros.readiness import Readiness
+
+        self.readiness = Readiness(self.node, "", list(patterns))
+        self.readiness.announce()
 
     def _on_topic(self, topic: str, msgtype: str, qos: Any) -> None:
         self.node.get_logger().info(f"recording {topic} [{msgtype}]")

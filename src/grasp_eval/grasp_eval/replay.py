@@ -5,20 +5,20 @@ order, with their original stamps and intrinsics); everything else is a new run:
 grippers or simulator settings can be chosen, and a new bag is recorded. ``--rate X`` plays
 the estimates at X times their recorded pace (0, the default: as fast as the workers go).
 
-This module is the command and the replay's pure part (which recorded messages are played,
-in what order and when); the bridge node that plays them, ``ReplayBridgeNode``, is in
-``replay_node.py`` (run by the graph as ``python -m grasp_eval.replay_node``).
+This module is the command; the bridge plays the recorded messages with its replay source
+(pose_estimate_bridge.sources.ReplaySource; the pure part is pose_estimate_bridge.replay).
 """
 from __future__ import annotations
 
 import argparse
-from collections.abc import Iterable
 from datetime import datetime, timezone
 from pathlib import Path
 
 from grasp_eval_core.errors import InputError
 
-from .run_graph import add_graph_arguments, parse_grippers, run_dir_for, run_graph
+from pose_estimate_bridge.params import ReplaySourceParams
+
+from .run_graph import add_graph_arguments, bridge_inputs, parse_grippers, run_dir_for, run_graph
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .bag import run_info
+    from grasp_eval_ros.bag import run_info
     from .bag_trials import bag_segments
 
     segments = bag_segments(args.run)
@@ -50,29 +50,8 @@ def run(args: argparse.Namespace) -> int:
     grippers = parse_grippers(args.gripper)
     if not args.bag and not args.resume:
         args.bag = f"{args.run.resolve().name}-replay-" + datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
-    bridge = {"dataset": str(dataset.resolve()), "replay_from": [str(s.resolve()) for s in segments],
-              "rate": float(args.rate)}
-    run_id, run_dir = run_dir_for(args, bridge, grippers)
-    return run_graph(args, run_id, run_dir, grippers, bridge_params=bridge, dataset=dataset.resolve(),
-                     bridge_module="grasp_eval.replay_node",
+    source = ReplaySourceParams(replay_from=tuple(str(s.resolve()) for s in segments),
+                                rate=float(args.rate))
+    run_id, run_dir = run_dir_for(args, bridge_inputs(source, dataset.resolve()), grippers)
+    return run_graph(args, run_id, run_dir, grippers, source=source, dataset=dataset.resolve(),
                      extra_info={"replay_of": str(args.run.resolve()), "recorded_run": info.get("run_id")})
-
-
-# -- the replay's pure part (used by replay_node.ReplayBridgeNode) ------------------------------
-def replay_queue(recorded: Iterable[tuple[int, object]]) -> list[tuple[int, int, object]]:
-    """(log_time ns, PoseEstimate) in bag order -> [(seq, log_time, msg)] to play: each pose
-    pair (pose_pair_id) once, as first recorded, in the order of its original ``seq``."""
-    first: dict[str, tuple[int, int, object]] = {}
-    for log_time, msg in recorded:
-        first.setdefault(msg.pose_pair_id, (int(msg.seq), log_time, msg))
-    return sorted(first.values(), key=lambda x: x[0])
-
-
-def release_due(queue: list[tuple[int, int, object]], t_first: int,
-                elapsed_recorded_s: float) -> list[object]:
-    """Take from the front of `queue` the messages whose recorded time (since `t_first`, ns)
-    is at most `elapsed_recorded_s`; they are removed from `queue`."""
-    due = []
-    while queue and (queue[0][1] - t_first) * 1e-9 <= elapsed_recorded_s:
-        due.append(queue.pop(0)[2])
-    return due

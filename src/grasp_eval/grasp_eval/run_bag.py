@@ -39,7 +39,7 @@ def _info(bag_dir: Path) -> dict[str, Any]:
 
 def merge_segments(run_dir: Path) -> list[str]:
     """Move every finished (or repaired) segment into the run's bag; returns what was done."""
-    from .bag import repair
+    from grasp_eval_ros.bag import repair
 
     done = []
     for seg in sorted(run_dir.glob(f"{SEGMENT_PREFIX}*"), key=lambda p: int(p.name[len(SEGMENT_PREFIX):])):

@@ -9,6 +9,7 @@ resumed: finished trials are kept and not redone.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -20,9 +21,15 @@ from pathlib import Path
 from collections.abc import Iterable
 from typing import Any
 
-from pose_estimate_bridge.commands import add_results_options
 from grasp_eval_core.errors import InputError
+from grasp_eval_core.params import as_ros_params
+from grasp_eval_core.ready import BRIDGE_NODE, METRICS_NODE, MONITOR_NODE, RECORDER_NODE
+from grasp_eval_core.results import add_results_options
 from grasp_eval_core.study import GRIPPERS
+from metrics_node.params import MetricsParams
+from mujoco_grasp_sim.params import SimWorkerParams
+from pose_estimate_bridge.params import (BridgeParams, DatasetSourceParams, LiveSourceParams,
+                                         source_name)
 
 from .graph import Graph, Proc
 from .run_bag import merge_segments, next_segment
@@ -68,24 +75,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     source.add_argument("--live", action="store_true",
                         help="live mode: play the dataset's frames and evaluate the PoseStamped "
                              "that running estimators publish on --estimate-topic")
-    parser.add_argument("--min-visib", type=float, default=0.5,
-                        help="skip GT instances less visible than this (default 0.5, as the paper)")
+    parser.add_argument("--min-visib", type=float, default=BridgeParams.min_visib,
+                        help="skip GT instances less visible than this "
+                             f"(default {BridgeParams.min_visib:g}, as the paper)")
     add_results_options(parser)
-    parser.add_argument("--limit", type=int, default=0, help="evaluate only the first N pose pairs")
+    parser.add_argument("--limit", type=int, default=DatasetSourceParams.limit,
+                        help="evaluate only the first N pose pairs")
     live = parser.add_argument_group("live mode")
     live.add_argument("--estimate-topic", action="append", default=[], metavar="TOPIC=OBJ_ID",
                       help="a geometry_msgs/PoseStamped topic of an estimator and the BOP obj_id "
                            "it estimates (repeatable), e.g. /dope/pose_soup=4")
-    live.add_argument("--fps", type=float, default=2.0, help="frames per second played (default 2)")
-    live.add_argument("--estimator", default="live", help="estimator name in the tables (default live)")
-    live.add_argument("--frames", choices=("all", "targets"), default="all",
-                      help="play every image, or only the targets file's (default all)")
-    live.add_argument("--max-frames", type=int, default=0, help="play at most N frames (0: all)")
-    live.add_argument("--late-after", type=float, default=5.0,
-                      help="reject estimates that come more than S seconds after their frame")
-    live.add_argument("--grace", type=float, default=3.0,
-                      help="seconds to wait for estimates after the last frame (default 3)")
-    live.add_argument("--camera-frame", default="camera", help="frame_id of the camera (default camera)")
+    lp = LiveSourceParams
+    live.add_argument("--fps", type=float, default=lp.fps,
+                      help=f"frames per second played (default {lp.fps:g})")
+    live.add_argument("--estimator", default=lp.estimator,
+                      help=f"estimator name in the tables (default {lp.estimator})")
+    live.add_argument("--frames", choices=("all", "targets"), default=lp.frames,
+                      help=f"play every image, or only the targets file's (default {lp.frames})")
+    live.add_argument("--max-frames", type=int, default=lp.max_frames,
+                      help="play at most N frames (0: all)")
+    live.add_argument("--late-after", type=float, default=lp.late_after_s,
+                      help="reject estimates that come more than S seconds after their frame "
+                           f"(default {lp.late_after_s:g})")
+    live.add_argument("--grace", type=float, default=lp.grace_s,
+                      help=f"seconds to wait for estimates after the last frame (default {lp.grace_s:g})")
+    live.add_argument("--camera-frame", default=lp.camera_frame,
+                      help=f"frame_id of the camera (default {lp.camera_frame})")
     add_graph_arguments(parser)
 
 
@@ -118,6 +133,13 @@ def run_dir_for(args: argparse.Namespace, bridge_params: dict[str, Any] | None =
         return match.name, match
     name = datetime.now(timezone.utc).strftime("run-%Y%m%d-%H%M%S")
     return name, bags_dir / name
+
+
+def bridge_inputs(source: Any, dataset: Path, min_visib: float = BridgeParams.min_visib) -> dict[str, Any]:
+    """What the bridge reads, as run.json keeps it ("bridge"): a resumed run must match."""
+    fields = {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(source).items()}
+    return {"source": source_name(source), "dataset": str(dataset), "min_visib": float(min_visib),
+            **fields}
 
 
 def _comparable(bridge: dict[str, Any]) -> dict[str, Any]:
@@ -168,12 +190,12 @@ def run(args: argparse.Namespace) -> int:
     # decomposes the uncached objects and plans missing grasps, once, before any worker starts
     check_can_simulate(args.dataset.resolve().name, obj_ids, grippers,
                        dataset_dir=args.dataset.resolve(), jobs=max(1, args.workers))
-    bridge = {"dataset": str(args.dataset.resolve()),
-              "results": [str(r.resolve()) for r in args.results],
-              "min_visib": args.min_visib, "on_bad_row": args.on_bad_row,
-              "ortho_tol": float(args.ortho_tol), "limit": args.limit}
-    run_id, run_dir = run_dir_for(args, bridge, grippers)
-    return run_graph(args, run_id, run_dir, grippers, bridge_params=bridge,
+    source = DatasetSourceParams(results=tuple(str(r.resolve()) for r in args.results),
+                                 on_bad_row=args.on_bad_row, ortho_tol=float(args.ortho_tol),
+                                 limit=args.limit)
+    run_id, run_dir = run_dir_for(args, bridge_inputs(source, args.dataset.resolve(), args.min_visib),
+                                  grippers)
+    return run_graph(args, run_id, run_dir, grippers, source=source, min_visib=args.min_visib,
                      dataset=args.dataset.resolve(), obj_ids=obj_ids)
 
 
@@ -191,28 +213,28 @@ def run_live(args: argparse.Namespace, grippers: list[str], extra_procs: list[Pr
     wanted = parse_estimate_topics(args.estimate_topic, BopDataset(args.dataset))  # errors up front
     check_can_simulate(args.dataset.resolve().name, [obj for _, obj in wanted], grippers,
                        dataset_dir=args.dataset.resolve(), jobs=max(1, args.workers))
-    bridge = {"dataset": str(args.dataset.resolve()), "estimate_topics": list(args.estimate_topic),
-              "fps": float(args.fps), "estimator": args.estimator, "min_visib": float(args.min_visib),
-              "frames": args.frames, "max_frames": int(args.max_frames),
-              "late_after_s": float(args.late_after), "grace_s": float(args.grace),
-              "camera_frame": args.camera_frame}
-    run_id, run_dir = run_dir_for(args, bridge, grippers)
-    bridge["stats_file"] = str(run_dir / "live_stats.json")
+    source = LiveSourceParams(estimate_topics=tuple(args.estimate_topic), fps=float(args.fps),
+                              estimator=args.estimator, frames=args.frames,
+                              max_frames=int(args.max_frames), late_after_s=float(args.late_after),
+                              grace_s=float(args.grace), camera_frame=args.camera_frame)
+    run_id, run_dir = run_dir_for(args, bridge_inputs(source, args.dataset.resolve(), args.min_visib),
+                                  grippers)
+    source = dataclasses.replace(source, stats_file=str(run_dir / "live_stats.json"))
     topics = [spec.rpartition("=")[0] for spec in args.estimate_topic]
-    return run_graph(args, run_id, run_dir, grippers, bridge_params=bridge,
+    return run_graph(args, run_id, run_dir, grippers, source=source, min_visib=args.min_visib,
                      dataset=args.dataset.resolve(), obj_ids=[obj for _, obj in wanted],
-                     bridge_module="pose_estimate_bridge.live_node",
                      record_topics=topics, extra_procs=extra_procs, extra_info=extra_info), run_dir
 
 
 # -- the graph --------------------------------------------------------------------------------
 def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: list[str], *,
-              bridge_params: dict[str, Any], dataset: Path, bridge_module: str = "pose_estimate_bridge.node",
+              source: Any, dataset: Path, min_visib: float = BridgeParams.min_visib,
               extra_info: dict[str, Any] | None = None, record_topics: list[str] | None = None,
               extra_procs: list[Proc] | None = None, obj_ids: Iterable[int] | None = None) -> int:
     """Start the graph for one run, wait for its end, report. Shared by run, demo, replay.
     ``obj_ids``: the objects the run can have trials of (default: every object of the
     dataset), whose reference grasps' margins are measured for the report's tolerance table."""
+    bridge_params = bridge_inputs(source, dataset, min_visib)
     resumed = (run_dir / "run.json").exists()
     run_dir.mkdir(parents=True, exist_ok=True)
     lock = _lock_run(run_dir)  # held until this process ends (also by SIGKILL)
@@ -247,34 +269,35 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
                 "--metadata-json", str(run_dir / "run.json"),
                 *(["--topics", *record_topics] if record_topics else [])]
 
-    graph.add(Proc("grasp_eval_recorder", "grasp_eval.recorder", {}, args_fn=recorder_args,
+    graph.add(Proc(RECORDER_NODE, "grasp_eval.recorder", {}, args_fn=recorder_args,
                    ros_args=False, restart="signal"))
-    graph.add(Proc("grasp_eval_metrics", "metrics_node.node",
-                   {"run_id": run_id, "dataset": str(dataset), "trials_csv": str(trials_csv),
-                    "report_dir": str(report_dir), "min_output_subscribers": 1,
-                    "min_summary_subscribers": 2,  # the recorder and this script's Monitor
-                    "reference_grasps": json.dumps(grasps), "margins_file": str(margins_file)},
-                   restart=True))
+    # Readiness by announcement (/grasp_eval/ready): each node names those it must not
+    # start without; the recorder and this script's monitor announce themselves at once.
+    graph.add(Proc(METRICS_NODE, "metrics_node.node", as_ros_params(MetricsParams(
+        run_id=run_id, dataset=str(dataset), trials_csv=str(trials_csv), report_dir=str(report_dir),
+        reference_grasps=json.dumps(grasps), margins_file=str(margins_file),
+        wait_for_nodes=(RECORDER_NODE, MONITOR_NODE))), restart=True))
     workers = [f"grasp_eval_sim_worker_{i}" for i in range(args.workers)]
     for w in workers:
-        graph.add(Proc(w, "mujoco_grasp_sim.node",
-                       {"worker_name": w, "run_id": run_id, "dataset": str(dataset),
-                        "grippers": grippers, "capacity": 1, "motion_hz": float(args.motion),
-                        "min_result_subscribers": 3},
-                       restart=True))
+        graph.add(Proc(w, "mujoco_grasp_sim.node", as_ros_params(SimWorkerParams(
+            worker_name=w, run_id=run_id, dataset=str(dataset), grippers=tuple(grippers),
+            capacity=1, motion_hz=float(args.motion),
+            wait_for_nodes=(RECORDER_NODE, METRICS_NODE, BRIDGE_NODE))), restart=True))
     extras = [graph.add(p).name for p in (extra_procs or [])]  # e.g. the demo's live estimator
     if args.foxglove:
         graph.add(Proc("grasp_eval_foxglove", "grasp_eval.foxglove_server", {},
                        extra_args=["--host", args.foxglove_host, "--port", str(args.foxglove_port)],
                        ros_args=False))
-    graph.add(Proc("grasp_eval_bridge", bridge_module,
-                   {"run_id": run_id, "grippers": grippers, "window": window,
-                    "resume_from": str(trials_csv), "min_subscribers": 2 + len(workers) + remote,
-                    "min_pose_subscribers": 1,
-                    **bridge_params}, restart="signal"))
+    bridge = BridgeParams(source=source_name(source), run_id=run_id, dataset=str(dataset),
+                          grippers=tuple(grippers), min_visib=float(min_visib), window=window,
+                          resume_from=str(trials_csv),
+                          wait_for_nodes=(RECORDER_NODE, METRICS_NODE, MONITOR_NODE),
+                          min_workers=len(workers) + remote)
+    graph.add(Proc(BRIDGE_NODE, "pose_estimate_bridge.node",
+                   {**as_ros_params(bridge), **as_ros_params(source)}, restart="signal"))
     graph.write_params()
 
-    monitor = Monitor(run_id, quiet=args.quiet, live=bridge_module.endswith("live_node"))
+    monitor = Monitor(run_id, quiet=args.quiet, live=bridge.source == "live")
     stop_requested: list[int] = []
 
     def on_signal(signum: int, _frame: Any) -> None:
@@ -284,8 +307,8 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
     t0 = time.monotonic()
     code = 1
     try:
-        graph.start("grasp_eval_recorder")
-        graph.start("grasp_eval_metrics")
+        graph.start(RECORDER_NODE)
+        graph.start(METRICS_NODE)
         for w in workers:
             graph.start(w)
         for name in extras:
@@ -294,13 +317,13 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
             graph.start("grasp_eval_foxglove")
             print(f"Foxglove: open ws://{args.foxglove_host}:{args.foxglove_port} "
                   "(Open connection > Foxglove WebSocket)", file=sys.stderr)
-        graph.start("grasp_eval_bridge")
+        graph.start(BRIDGE_NODE)
         code = _wait(graph, monitor, workers, stop_requested, trials_csv, report_dir, grasps, dataset)
     finally:
-        graph.stop(["grasp_eval_bridge"])
+        graph.stop([BRIDGE_NODE])
         graph.stop(workers + extras + ["grasp_eval_foxglove"])
-        graph.stop(["grasp_eval_metrics"], timeout_s=60)
-        graph.stop(["grasp_eval_recorder"], timeout_s=60)
+        graph.stop([METRICS_NODE], timeout_s=60)
+        graph.stop([RECORDER_NODE], timeout_s=60)
         for event in merge_segments(run_dir):
             if event.startswith("repaired"):
                 print(f"\ngrasp-eval: bag: {event}", file=sys.stderr)
@@ -344,8 +367,8 @@ def _write_margins(run_dir: Path, dataset: Path, obj_ids: Iterable[int] | None,
 
 def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: list[int],
           trials_csv: Path, report_dir: Path, reference_grasps: dict[str, str], dataset: Path) -> int:
-    bridge, metrics = graph.procs["grasp_eval_bridge"], graph.procs["grasp_eval_metrics"]
-    recorder = graph.procs["grasp_eval_recorder"]
+    bridge, metrics = graph.procs[BRIDGE_NODE], graph.procs[METRICS_NODE]
+    recorder = graph.procs[RECORDER_NODE]
     bridge_done_at: float | None = None
     while True:
         monitor.spin(0.2)
@@ -380,7 +403,7 @@ def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: 
             # after a grace period the report is written from the table here.
             bridge_done_at = bridge_done_at or time.monotonic()
             if time.monotonic() - bridge_done_at > METRICS_GRACE_S:
-                graph.stop(["grasp_eval_metrics"])
+                graph.stop([METRICS_NODE])
                 from metrics_node.commands.report import write_report
                 from metrics_node.tolerance import MARGINS_FILE
                 from grasp_eval_core.trials import read_trials
@@ -487,17 +510,22 @@ class Monitor:
         import rclpy
         import rclpy.executors
         from grasp_eval_msgs.msg import EvalSummary, RunStatus
-        from pose_estimate_bridge.ros_common import QOS_LATCHED, TOPIC_RUN_STATUS, TOPIC_SUMMARY
+        from grasp_eval_ros.topics import QOS_LATCHED, TOPIC_RUN_STATUS, TOPIC_SUMMARY
 
         self.run_id, self.quiet, self.live = run_id, quiet, live
         rclpy.init(args=[])
-        self.node = rclpy.create_node("grasp_eval_run")
+        self.node = rclpy.create_node(MONITOR_NODE)
         self.executor = rclpy.executors.SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.status: Any = None
         self.summary: Any = None
         self.node.create_subscription(RunStatus, TOPIC_RUN_STATUS, self._on_status, QOS_LATCHED)
         self.node.create_subscription(EvalSummary, TOPIC_SUMMARY, self._on_summary, QOS_LATCHED)
+        from grasp_eval_ros.readiness import Readiness
+
+        # The bridge starts the run, and the metrics node exits, once their news reaches it.
+        self.readiness = Readiness(self.node, run_id, [TOPIC_RUN_STATUS, TOPIC_SUMMARY])
+        self.readiness.announce()
         self.t0 = time.monotonic()
         self.first_done: tuple[float, int] | None = None
         self._last_print = 0.0

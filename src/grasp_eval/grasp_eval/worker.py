@@ -20,6 +20,9 @@ import sys
 from pathlib import Path
 
 from grasp_eval_core.errors import InputError
+from grasp_eval_core.params import as_ros_params
+from grasp_eval_core.ready import BRIDGE_NODE, METRICS_NODE, RECORDER_NODE
+from mujoco_grasp_sim.params import SimWorkerParams
 
 from .run_graph import GRIPPERS, parse_grippers
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,62}")
@@ -58,9 +61,10 @@ def node_args(name: str, dataset: Path, grippers: list[str], run_id: str, quiet:
 
     Values are written as JSON, which rcl's YAML parser reads back verbatim (a path with
     ': ' or a name like 'on' stays a string)."""
-    params = {"worker_name": name, "dataset": str(dataset), "grippers": grippers, "capacity": 1,
-              # Results go to the bridge, the metrics node and the recorder of the run.
-              "min_result_subscribers": 3, **({"run_id": run_id} if run_id else {})}
+    params = as_ros_params(SimWorkerParams(
+        worker_name=name, run_id=run_id, dataset=str(dataset), grippers=tuple(grippers), capacity=1,
+        # Results go to the bridge, the metrics node and the recorder of the run.
+        wait_for_nodes=(BRIDGE_NODE, METRICS_NODE, RECORDER_NODE)))
     args = ["--ros-args", "-r", f"__node:=grasp_eval_sim_worker_{re.sub(r'[^A-Za-z0-9_]', '_', name)}"]
     for key, value in params.items():
         args += ["-p", f"{key}:={json.dumps(value)}"]
@@ -89,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
 
     dataset = BopDataset(args.dataset)  # bad datasets fail here, with the file that is wrong
     from mujoco_grasp_sim.node import SimWorkerNode
-    from pose_estimate_bridge.ros_common import run_node
+    from grasp_eval_ros.runtime import run_node
 
     nodes: list[SimWorkerNode] = []
 

@@ -16,6 +16,7 @@ commands take ``--ortho-tol``.
 """
 from __future__ import annotations
 
+import argparse
 import math
 import re
 from collections.abc import Iterator
@@ -285,3 +286,11 @@ def results_obj_ids(path: Path | str) -> set[int]:
     except OSError as exc:
         raise InputError(f"cannot open results file: {exc.strerror or exc}", source=path) from None
     return ids
+
+
+def add_results_options(parser: argparse.ArgumentParser) -> None:
+    """--on-bad-row and --ortho-tol: how a results file's rows are checked."""
+    parser.add_argument("--on-bad-row", choices=("error", "skip"), default="error",
+                        help="a bad results row stops the command (default) or is reported and skipped")
+    parser.add_argument("--ortho-tol", type=float, default=ORTHO_TOL,
+                        help=f"largest max|R R^T - I| accepted (then re-orthonormalised; default {ORTHO_TOL:g})")

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import rclpy
@@ -27,15 +27,17 @@ from grasp_eval_msgs.msg import (EvalSummary, EvalSummaryRow, GraspTrialResult, 
                                  TrialsRecorded)
 from grasp_eval_core.bop import BopDataset
 from grasp_eval_core.errors import InputError
-from pose_estimate_bridge.messages import camera_k_from_msg, pose_pair_from_msg
-from pose_estimate_bridge.ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES,
-                                             TOPIC_LEADERBOARD, TOPIC_RUN_STATUS, TOPIC_SUMMARY, TOPIC_TRIAL_METRICS,
-                                             TOPIC_TRIAL_RESULTS, TOPIC_TRIALS_RECORDED, run_node)
+from grasp_eval_ros.messages import camera_k_from_msg, pose_pair_from_msg
+from grasp_eval_ros.params import declare
+from grasp_eval_ros.readiness import Readiness
+from grasp_eval_ros.runtime import run_node, wait_until
+from grasp_eval_ros.topics import QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_LEADERBOARD, TOPIC_RUN_STATUS, TOPIC_SUMMARY, TOPIC_TRIAL_METRICS, TOPIC_TRIAL_RESULTS, TOPIC_TRIALS_RECORDED
 from grasp_eval_core.ids import TrialId
 from grasp_eval_core.trials import (ErroredTrials, PosePair, TrialRow, TrialsWriter,
                                    final_dev_mm_from_m, read_trials)
 
 from .aggregate import SummaryRow, summarize
+from .params import MetricsParams
 from .pose_error import METRIC_KEYS, MetricsEngine
 from grasp_eval_core.se3 import MM, DEG
 
@@ -44,17 +46,17 @@ from grasp_eval_core.se3 import MM, DEG
 class MetricsNode(Node):
     def __init__(self) -> None:
         super().__init__("grasp_eval_metrics")
-        p = self.declare_parameter
-        self.run_id = p("run_id", "run").value
-        dataset_dir = p("dataset", "").value
-        self.trials_csv = Path(p("trials_csv", "trials.csv").value)
-        self.report_dir = p("report_dir", "").value
-        self.exit_when_done = bool(p("exit_when_done", True).value)
-        # {"OBJ GRIPPER": "hand-made" | "synthesised"} (JSON, as run.json has it): the report
-        # says which kind of reference grasp each cell used.
-        self.reference_grasps = json.loads(p("reference_grasps", "{}").value or "{}")
-        # The reference grasps' margins (the run script measures them), for the tolerance table.
-        self.margins_file = p("margins_file", "").value or None
+        self.params = declare(self, MetricsParams)
+        self.run_id = self.params.run_id
+        dataset_dir = self.params.dataset
+        self.trials_csv = Path(self.params.trials_csv)
+        self.report_dir = self.params.report_dir
+        self.exit_when_done = self.params.exit_when_done
+        try:
+            self.reference_grasps = json.loads(self.params.reference_grasps or "{}")
+        except ValueError as exc:
+            raise InputError(f"not JSON: {exc}", source="parameter reference_grasps") from None
+        self.margins_file = self.params.margins_file or None
         self.dataset_dir = dataset_dir
         self.engine = MetricsEngine(BopDataset(dataset_dir) if dataset_dir else None)
 
@@ -83,18 +85,21 @@ class MetricsNode(Node):
         # never acknowledged (this node died between the write and the acknowledgement) is
         # re-run, and the duplicate result acknowledged (see DESIGN.md, Work distribution).
         self.pub_recorded = self.create_publisher(TrialsRecorded, TOPIC_TRIALS_RECORDED, QOS_RELIABLE)
-        # Inputs only once the outputs reach the recorder: the bridge waits for this node's
-        # subscription, so nothing flows before every output is matched.
-        min_out = int(self.declare_parameter("min_output_subscribers", 0).value)
-        # Subscribers of the summary to wait for before exiting (see main's finish).
-        self.min_summary_subscribers = int(self.declare_parameter("min_summary_subscribers", 0).value)
-        deadline = time.monotonic() + 30.0
-        while (self.pub_metrics.get_subscription_count() < min_out and time.monotonic() < deadline):
-            time.sleep(0.02)
         self.create_subscription(PoseEstimate, TOPIC_ESTIMATES, self._on_estimate, QOS_RELIABLE)
         self.create_subscription(GraspTrialResult, TOPIC_TRIAL_RESULTS, self._on_result, QOS_RELIABLE)
         self.create_subscription(RunStatus, TOPIC_RUN_STATUS, self._on_status, QOS_LATCHED)
         self.create_timer(1.0, self._publish_summary)
+        # Ready once its outputs reach the nodes it waits for (the recorder, the run script's
+        # monitor): the bridge starts the run only after this announcement.
+        self.readiness = Readiness(self, self.run_id, [TOPIC_ESTIMATES, TOPIC_TRIAL_RESULTS,
+                                                       TOPIC_RUN_STATUS])
+        self._outputs = (self.pub_metrics, self.pub_summary, self.pub_leaderboard, self.pub_recorded)
+        self._announce_timer = self.create_timer(0.05, self._announce_when_reached)
+
+    def _announce_when_reached(self) -> None:
+        if self.readiness.reached(self._outputs, self.params.wait_for_nodes):
+            self.readiness.announce()
+            self._announce_timer.cancel()
 
     # -- callbacks -------------------------------------------------------------------------
     def _on_estimate(self, msg: PoseEstimate) -> None:
@@ -264,14 +269,12 @@ def main(argv: list[str] | None = None) -> int:
     def close(node: MetricsNode) -> None:
         node.writer.close()
 
-    def finish(node: MetricsNode) -> None:
-        # The final summary is latched: a known subscriber (the run script's monitor, the
+    def finish(node: MetricsNode, spin: Callable[[float], None]) -> None:
+        # The final summary is latched: a node it waits for (the run script's monitor, the
         # recorder) that has not matched yet on a busy machine gets it once it matches, but
         # only while this node lives. So wait for them (bounded), then for their acks.
-        deadline = time.monotonic() + 15.0
-        while (node.pub_summary.get_subscription_count() < node.min_summary_subscribers
-               and time.monotonic() < deadline):
-            time.sleep(0.05)
+        wait_until(lambda: node.readiness.reached([node.pub_summary], node.params.wait_for_nodes),
+                   15.0, spin)
         node.pub_summary.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
         close(node)
 

@@ -54,9 +54,6 @@ from grasp_eval_core import study
 
 from . import config as cfg
 
-# The paper's study objects (Sec. IV): the seven YCB-V objects of DOPE's selection and the
-# eight LM-O objects.
-STUDY_OBJECTS: dict[str, tuple[int, ...]] = study.STUDY_OBJECTS
 # Global settings a gripper may choose from on its tuning part (gripper YAML overrides).
 # The range spans the datasheet grip (Franka Hand 70 N continuous; our tendon hand 60 N) down
 # to the few newtons of a soft position servo (the public MuJoCo Franka model's ~100 N/m
@@ -116,20 +113,20 @@ class PublishedTrial:
     re_deg: float
 
 
-def read_published(root: Path, dataset: str = "ycbv",
-                   grippers: tuple[str, ...] = cfg.GRIPPERS) -> list[PublishedTrial]:
+def published_trials(root: Path, dataset: str = "ycbv",
+                     grippers: tuple[str, ...] = cfg.GRIPPERS) -> list[PublishedTrial]:
     """Every published (pose pair, gripper, outcome) of a dataset's study objects.
 
-    The authors' layout is read by pose_estimate_bridge.published (one reader for it);
+    The authors' layout is read by grasp_eval_core.published.read_published (the one reader);
     ``index`` is the pose pair's row within its (estimator, object) file.
     """
-    from pose_estimate_bridge.published import read_published as read_rows
+    from grasp_eval_core.published import read_published
 
-    study = STUDY_OBJECTS[dataset]
+    objects = study.STUDY_OBJECTS[dataset]
     trials: list[PublishedTrial] = []
     seen: dict[tuple[str, int, str], int] = defaultdict(int)
-    for row in read_rows(root):
-        if row.dataset != dataset or row.obj_id not in study or row.gripper not in grippers:
+    for row in read_published(root):
+        if row.dataset != dataset or row.obj_id not in objects or row.gripper not in grippers:
             continue
         k = seen[(row.estimator, row.obj_id, row.gripper)]
         seen[(row.estimator, row.obj_id, row.gripper)] += 1
@@ -325,7 +322,7 @@ def _run_one(task: tuple[PublishedTrial, str]) -> dict[str, Any]:
 
 def demo_dataset_dir(cache: Path | None = None) -> Path:
     """The demo dataset (YCB-V proxies), made once under the cache folder."""
-    from pose_estimate_bridge.demo_dataset import make_demo_dataset
+    from grasp_eval_core.demo_dataset import make_demo_dataset
 
     root = cfg.cache_dir(cache) / "demo_dataset"
     marker = root / "ycbv" / "models" / "models_info.json"
@@ -414,7 +411,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--markdown", type=Path, nargs="+", metavar="REPORT.json",
                     help="print the held-out tables of finished reports and exit")
     ap.add_argument("--published", type=Path, help="the joyce2025 folder")
-    ap.add_argument("--dataset", choices=sorted(STUDY_OBJECTS), default="ycbv")
+    ap.add_argument("--dataset", choices=sorted(study.STUDY_OBJECTS), default="ycbv")
     ap.add_argument("--out", type=Path, help="JSON report to write")
     ap.add_argument("--per-cell", type=int, default=25,
                     help="trials per estimator and cell (0: all)")
@@ -443,7 +440,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--dataset-dir is required for {args.dataset} (no proxies: give its BOP folder)")
     overrides = cfg.load_yaml(args.config) if args.config else {}
     dataset_dir = args.dataset_dir or demo_dataset_dir()
-    published = read_published(args.published, args.dataset, grippers)
+    published = published_trials(args.published, args.dataset, grippers)
     if args.objects:
         keep = {int(x) for x in args.objects.split(",")}
         published = [t for t in published if t.obj_id in keep]

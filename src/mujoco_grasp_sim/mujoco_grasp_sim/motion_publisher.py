@@ -25,9 +25,9 @@ from std_msgs.msg import ColorRGBA
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import Marker, MarkerArray
 
-from pose_estimate_bridge.markers import mesh_marker, text_marker
-from pose_estimate_bridge.ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_MARKERS, TOPIC_TF,
-                                             TOPIC_TF_STATIC, T_to_pose)
+from grasp_eval_ros.markers import mesh_marker, text_marker
+from grasp_eval_ros.messages import T_to_pose
+from grasp_eval_ros.topics import QOS_LATCHED, QOS_RELIABLE, TOPIC_MARKERS, TOPIC_TF, TOPIC_TF_STATIC
 from grasp_eval_core.se3 import make_T, pos_quat_xyzw
 
 WORKER_SPACING_M = 1.2  # workers' scenes side by side along y

@@ -26,10 +26,13 @@ from grasp_eval_msgs.msg import GraspTrialResult, PoseEstimate, WorkerStatus
 from grasp_eval_core.bop import BopDataset
 from grasp_eval_core.errors import InputError
 from grasp_eval_core.ids import PosePairId
-from grasp_eval_core.study import GRIPPERS
-from pose_estimate_bridge.ros_common import (QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_TRIAL_RESULTS,
-                                             TOPIC_WORKERS, T_to_pose, pose_to_T, run_node)
+from grasp_eval_ros.messages import T_to_pose, pose_to_T
+from grasp_eval_ros.params import declare
+from grasp_eval_ros.readiness import Readiness
+from grasp_eval_ros.runtime import run_node, wait_until
+from grasp_eval_ros.topics import QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_TRIAL_RESULTS, TOPIC_WORKERS
 
+from .params import SimWorkerParams
 from .trial import TrialOutcome, TrialRunner
 
 
@@ -38,16 +41,13 @@ class SimWorkerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("grasp_eval_sim_worker")
-        p = self.declare_parameter
-        self.worker = p("worker_name", f"{socket.gethostname()}-{os.getpid()}").value
-        self.run_id = p("run_id", "").value               # "" = serve any run
-        self.dataset_dir = p("dataset", "").value
-        self.grippers = list(p("grippers", list(GRIPPERS)).value)
-        self.capacity = int(p("capacity", 1).value)
-        self.motion_hz = float(p("motion_hz", 0.0).value)  # 0 = no motion for Foxglove
-        # Results go to the bridge, the metrics node and the recorder: a result published
-        # before they all matched would be lost to one of them.
-        self.min_result_subscribers = int(p("min_result_subscribers", 1).value)
+        self.params = declare(self, SimWorkerParams)
+        self.worker = self.params.worker_name or f"{socket.gethostname()}-{os.getpid()}"
+        self.run_id = self.params.run_id
+        self.dataset_dir = self.params.dataset
+        self.grippers = list(self.params.grippers)
+        self.capacity = self.params.capacity
+        self.motion_hz = self.params.motion_hz  # 0 = no motion for Foxglove
         self.incarnation = uuid.uuid4().hex[:12]
         self.dataset = BopDataset(self.dataset_dir, models_only=True) if self.dataset_dir else None
         self.runners: dict[str, TrialRunner] = {}
@@ -60,6 +60,8 @@ class SimWorkerNode(Node):
         self.pub_results = self.create_publisher(GraspTrialResult, TOPIC_TRIAL_RESULTS, QOS_RELIABLE)
         self.pub_status = self.create_publisher(WorkerStatus, TOPIC_WORKERS, QOS_RELIABLE)
         self.create_subscription(PoseEstimate, TOPIC_ESTIMATES, self._on_estimate, QOS_RELIABLE)
+        # The worker's announcement names it as the bridge knows it (its worker name).
+        self.readiness = Readiness(self, self.run_id, [TOPIC_ESTIMATES], name=self.worker)
         self.create_timer(0.5, self._heartbeat)
         self.motion = None
         if self.motion_hz > 0:
@@ -79,7 +81,17 @@ class SimWorkerNode(Node):
             self.holding[msg.pose_pair_id] = msg.attempt
         self.jobs.put(msg)
 
+    def _results_reach(self) -> bool:
+        """Its results reach every node it waits for (and every announced subscriber)."""
+        return self.readiness.reached([self.pub_results], self.params.wait_for_nodes)
+
     def _heartbeat(self) -> None:
+        if not self.readiness.is_announced:
+            # Announced (and heartbeating, so the bridge assigns it work) only once its
+            # results reach the bridge, the metrics node and the recorder.
+            if not self._results_reach():
+                return
+            self.readiness.announce()
         msg = WorkerStatus()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.worker, msg.incarnation, msg.host = self.worker, self.incarnation, socket.gethostname()
@@ -105,12 +117,10 @@ class SimWorkerNode(Node):
                     del self.holding[msg.pose_pair_id]
 
     def _wait_for_subscribers(self, timeout_s: float = 30.0) -> None:
-        deadline = time.monotonic() + timeout_s
-        while self.pub_results.get_subscription_count() < self.min_result_subscribers:
-            if time.monotonic() > deadline:
-                self.get_logger().warning("publishing results before every subscriber matched")
-                return
-            time.sleep(0.02)
+        # This thread only reads; the executor's thread spins and updates what it reads
+        # (a restarted metrics node or recorder rejoins): so wait, not spin.
+        if not wait_until(self._results_reach, timeout_s, time.sleep):
+            self.get_logger().warning("publishing results before every subscriber matched")
 
     def _run_trial(self, msg: PoseEstimate, gripper: str) -> GraspTrialResult:
         out = GraspTrialResult()

@@ -46,7 +46,9 @@ from sensor_msgs.msg import CameraInfo
 from grasp_eval_core.bop import BopDataset
 from grasp_eval_core.errors import InputError
 from .live import NS, FramePlayer, ScheduleFollower, frame_list, parse_estimate_topics, stamp_ns, stamp_parts
-from .ros_common import TOPIC_CAMERA_INFO, T_to_pose, run_node
+from grasp_eval_ros.messages import T_to_pose
+from grasp_eval_ros.runtime import run_node
+from grasp_eval_ros.topics import TOPIC_CAMERA_INFO
 from grasp_eval_core.se3 import MM, make_T
 
 
@@ -60,7 +62,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--object", action="append", default=[], metavar="TOPIC=OBJ_ID",
                     help="estimate several objects, one topic each (repeatable)")
     ap.add_argument("--profile", default=None,
-                    help="error statistics of a synthetic estimator (pose_estimate_bridge.synthetic: "
+                    help="error statistics of a synthetic estimator (grasp_eval_core.synthetic: "
                          "refinedpose, densepose, keypointpose) instead of --noise-mm/--noise-deg")
     ap.add_argument("--fps", type=float, default=2.0, help="the bridge's fps (default 2)")
     ap.add_argument("--frames", choices=("all", "targets"), default="all",
@@ -91,7 +93,7 @@ class ExampleEstimator(Node):
         self.topics = parse_estimate_topics(specs, self.dataset)
         self.profile = None
         if args.profile:
-            from .synthetic import DEMO_PROFILES
+            from grasp_eval_core.synthetic import DEMO_PROFILES
 
             by_name = {p.name: p for p in DEMO_PROFILES}
             if args.profile not in by_name:
@@ -141,7 +143,7 @@ class ExampleEstimator(Node):
     def _noisy(self, R: np.ndarray, t_mm: np.ndarray) -> np.ndarray:
         """The GT pose with this estimator's error (metres out)."""
         if self.profile is not None:
-            from .synthetic import perturb
+            from grasp_eval_core.synthetic import perturb
 
             R, t = perturb(self.rng, R, t_mm, self.profile)
             return make_T(R, t * MM)
@@ -174,7 +176,7 @@ class ExampleEstimator(Node):
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
 
-    def finish(node: ExampleEstimator) -> None:
+    def finish(node: ExampleEstimator, _spin: object) -> None:
         for pub in node.pubs.values():
             pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
         node.get_logger().info(f"published {node.published} estimates ({node.injected} frames with "

@@ -41,9 +41,9 @@ counted: ``grace_s`` must cover the burst. The stats file also holds the bridge'
 RSS, the receive times of the first and last estimate and the camera timer's worst lag.
 
 This module is the pure core and imports no rclpy (unit tests and the example estimator's
-schedule need no ROS); the counting is ``LivePairing.receive``'s. The ROS node,
-``LiveBridgeNode`` (``python -m pose_estimate_bridge.live_node``), is in ``live_node.py``;
-it only maps messages to the core's calls.
+schedule need no ROS); the counting is ``LivePairing.receive``'s. The ROS side,
+``LiveSource`` (``python -m pose_estimate_bridge.node --ros-args -p source:=live``), is in
+``live_source.py``; it only maps messages to the core's calls.
 """
 from __future__ import annotations
 
@@ -71,7 +71,7 @@ QUAT_NORM_TOL = 1e-3
 # Details kept per rejection reason for the stats file: the first few only, so that a flood
 # of bad estimates costs a counter, never a growing list.
 MAX_EXAMPLES = 3
-# Estimates taken per subscription callback at most (live_node's _drain).
+# Estimates taken per subscription callback at most (live_source's _drain).
 DRAIN_BATCH = 100
 REJECTION_REASONS: tuple[str, ...] = ("malformed", "unknown_object", "unknown_stamp", "late",
                                       "below_min_visib", "duplicate", "overflow", "error")

@@ -1,14 +1,19 @@
 """The bridge node: pose pairs in, dispatched trials out.
 
-Dataset mode: a BOP dataset and one or more BOP results CSVs are matched into pose pairs
-(pose_pairs.py). Each pair is sent, when a simulator worker has a free slot (dispatch.py),
-as a PoseEstimate on /grasp_eval/estimates plus the two PoseStamped on
-/grasp_eval/pose/{estimated,ground_truth}. The run ends explicitly: RunStatus DONE once every
-pair has a result for every gripper and the metrics node has acknowledged each of those
-trials as recorded (/grasp_eval/trials_recorded). Live mode is in live.py (the pure core) and
-live_node.py (the node; same dispatching).
+One node, composed with a pair source (sources.py): dataset mode (BOP results files matched
+with the dataset's ground truth, pose_pairs.py), live mode (the dataset played as a camera,
+live estimates paired as they come; live.py is its pure core, live_source.py the source) or
+replay mode (the PoseEstimates of a recorded bag). Each pair is sent, when a simulator
+worker has a free slot (dispatch.py), as a PoseEstimate on /grasp_eval/estimates plus the
+two PoseStamped on /grasp_eval/pose/{estimated,ground_truth}. The run starts once the nodes
+it names (wait_for_nodes) have announced themselves on /grasp_eval/ready and this bridge's
+outputs reach them, and ends explicitly: RunStatus DONE once every pair has a result for
+every gripper and the metrics node has acknowledged each of those trials as recorded
+(/grasp_eval/trials_recorded).
 
 Run: python -m pose_estimate_bridge.node --ros-args -p dataset:=DIR -p results:="['a.csv']"
+     (-p source:=live -p estimate_topics:="['/dope/pose_soup=4']", or -p source:=replay
+     -p replay_from:="['bags/<run>/<run>_0.mcap']")
 """
 from __future__ import annotations
 
@@ -19,26 +24,27 @@ import time
 from pathlib import Path
 
 import rclpy
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, TransformStamped
 from rclpy.node import Node
-
-from geometry_msgs.msg import TransformStamped
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from grasp_eval_msgs.msg import GraspTrialResult, PoseEstimate, RunStatus, TrialsRecorded, WorkerStatus
 
 from grasp_eval_core.bop import BopDataset
-from .dispatch import Dispatcher
-from .messages import pose_estimate_msg, pose_stamped
-from .pose_pairs import camera_k, pose_pairs_from_results
-from .markers import ESTIMATE_COLOR, GT_COLOR, camera_marker, display_triangles, mesh_marker
-from .ros_common import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_MARKERS,
-                         TOPIC_POSE_ESTIMATED, TOPIC_POSE_GROUND_TRUTH, TOPIC_RUN_STATUS,
-                         TOPIC_TF, TOPIC_TRIAL_RESULTS, TOPIC_TRIALS_RECORDED, TOPIC_WORKERS,
-                         run_node)
 from grasp_eval_core.trials import PosePair, read_trials
-from grasp_eval_core.study import GRIPPERS
+from grasp_eval_ros.markers import ESTIMATE_COLOR, GT_COLOR, camera_marker, display_triangles, mesh_marker
+from grasp_eval_ros.messages import pose_estimate_msg, pose_stamped
+from grasp_eval_ros.params import declare
+from grasp_eval_ros.readiness import Readiness
+from grasp_eval_ros.runtime import run_node
+from grasp_eval_ros.topics import (QOS_LATCHED, QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_MARKERS,
+                                   TOPIC_POSE_ESTIMATED, TOPIC_POSE_GROUND_TRUTH, TOPIC_RUN_STATUS,
+                                   TOPIC_TF, TOPIC_TRIAL_RESULTS, TOPIC_TRIALS_RECORDED, TOPIC_WORKERS)
+
+from .dispatch import Dispatcher
+from .params import BridgeParams
+from .sources import PairSource, make_source
 
 # Test hook, for the integration tests only (tests/integration/graph_run.py, BridgeHold).
 # When this variable names a file that holds one of the points below, the bridge that
@@ -70,26 +76,11 @@ class BridgeNode(Node):
 
     def __init__(self) -> None:
         super().__init__("grasp_eval_bridge")
-        p = self.declare_parameter
-        self.run_id = p("run_id", "run").value
-        self.dataset_dir = p("dataset", "").value
-        self.results = list(p("results", [""]).value)
-        self.estimators = [e for e in p("estimators", [""]).value if e]
-        self.grippers = list(p("grippers", list(GRIPPERS)).value)
-        self.min_visib = float(p("min_visib", 0.0).value)
-        self.on_bad_row = p("on_bad_row", "error").value
-        self.ortho_tol = float(p("ortho_tol", 1e-3).value)
-        self.window = int(p("window", 8).value)
-        self.worker_timeout = float(p("worker_timeout", 10.0).value)
-        self.resume_from = p("resume_from", "").value          # trials CSV of this run
-        self.min_subscribers = int(p("min_subscribers", 1).value)      # on /grasp_eval/estimates
-        self.min_pose_subscribers = int(p("min_pose_subscribers", 0).value)  # e.g. the recorder
-        self.limit = int(p("limit", 0).value)                   # 0 = all pose pairs
-        # With a trials table (resume_from) the run is done when the metrics node has
-        # acknowledged every trial as recorded in it, not merely answered: a trial answered
-        # but not acknowledged this long (the metrics node was down) is run again.
-        self.verify_grace_s = float(p("verify_grace_s", 10.0).value)
-        self.visualize = bool(p("visualize", True).value)       # camera + meshes for Foxglove
+        self.params = declare(self, BridgeParams)
+        self.run_id = self.params.run_id
+        self.grippers = list(self.params.grippers)
+        self.resume_from = self.params.resume_from
+        self.dataset = BopDataset(Path(self.params.dataset)) if self.params.dataset else None
 
         self.pub_estimates = self.create_publisher(PoseEstimate, TOPIC_ESTIMATES, QOS_RELIABLE)
         self.pub_est_pose = self.create_publisher(PoseStamped, TOPIC_POSE_ESTIMATED, QOS_RELIABLE)
@@ -99,13 +90,16 @@ class BridgeNode(Node):
         self.pub_tf = self.create_publisher(TFMessage, TOPIC_TF, QOS_RELIABLE)
         self._shown_obj: int | None = None
         self._markers: dict[tuple, MarkerArray] = {}  # (obj_id, camera K, frame) -> markers
-        self.dataset = None
         self.create_subscription(WorkerStatus, TOPIC_WORKERS, self._on_worker, QOS_RELIABLE)
         self.create_subscription(GraspTrialResult, TOPIC_TRIAL_RESULTS, self._on_result, QOS_RELIABLE)
         self.sub_recorded = self.create_subscription(TrialsRecorded, TOPIC_TRIALS_RECORDED,
                                                      self._on_recorded, QOS_RELIABLE)
+        self.readiness = Readiness(self, self.run_id, [TOPIC_WORKERS, TOPIC_TRIAL_RESULTS,
+                                                       TOPIC_TRIALS_RECORDED])
+        self._waiting_logged: set[tuple[str, str]] = set()  # (worker, incarnation) logged
+        self._worker_names: set[str] = set()  # every worker that announced itself
 
-        self.dispatcher = Dispatcher(self.window, self.worker_timeout)
+        self.dispatcher = Dispatcher(self.params.window, self.params.worker_timeout)
         self.messages: dict[str, PoseEstimate] = {}
         self.state = RunStatus.STATE_STARTING
         # (pose pair, gripper) accounted for by the metrics node: in the table when this
@@ -115,30 +109,20 @@ class BridgeNode(Node):
         self.input_done = False  # no more pose pairs will come (dataset read / live input ended)
         self.rejected = 0        # live mode: estimates not evaluated
         self._verify: tuple[float, int] | None = None  # since when, how many trials missing
-        self.load_pairs()
+        self.source: PairSource = make_source(self.params.source)
+        self.source.attach(self)
+        self.readiness.announce()  # its subscriptions exist: workers may publish to it
         self._publish_status("loaded")
         self.create_timer(0.05, self._tick)
         self.create_timer(1.0, lambda: self._publish_status())
 
-    # -- pose pairs ------------------------------------------------------------------------
-    def load_pairs(self) -> None:
-        """Dataset mode: every matched GT instance of every results file, in order."""
-        self.dataset = BopDataset(Path(self.dataset_dir))
-        pairs, sources = pose_pairs_from_results(
-            self.dataset, [Path(r) for r in self.results if r], min_visib=self.min_visib,
-            on_bad_row=self.on_bad_row, ortho_tol=self.ortho_tol, estimators=self.estimators or None)
-        for s in sources:
-            self.get_logger().info(f"{s.path.name}: estimator {s.estimator!r}: {s.read.summary()}; "
-                                   f"{s.match_summary}")
-            for line, problem in s.read.skipped:
-                self.get_logger().warning(f"{s.path}:{line}: skipped: {problem}")
-        if self.limit > 0:
-            pairs = pairs[: self.limit]
-        for row in pairs:
-            self.add_pair(row, camera_k(self.dataset, row))
-        resumed = sum(1 for s in self.dispatcher.pairs.values() if s.complete)
-        self.get_logger().info(f"{len(pairs)} pose pairs x {len(self.grippers)} grippers"
-                               + (f"; {resumed} pose pairs already done (resumed)" if resumed else ""))
+    # -- pose pairs (called by the source) -------------------------------------------------
+    @property
+    def running(self) -> bool:
+        return self.state == RunStatus.STATE_RUNNING
+
+    def close_input(self) -> None:
+        """No more pose pairs will come: the run ends once those queued are recorded."""
         self.input_done = True
 
     def add_pair(self, row: PosePair, K, stamp=None) -> str:
@@ -162,6 +146,11 @@ class BridgeNode(Node):
         self.dispatcher.add(pid, msg.seq, set(self.grippers), already_done=self.done.get(pid))
         return pid
 
+    def destroy_node(self) -> None:
+        # Every way out of main() passes here (the live source writes its final counters).
+        self.source.close()
+        super().destroy_node()
+
     def _done_trials(self) -> dict[str, set[str]]:
         """The trials table, read once at start (a resumed run, or this bridge restarted):
         its trials are recorded, and those with an outcome are not run again. After this the
@@ -178,11 +167,37 @@ class BridgeNode(Node):
 
     # -- callbacks -------------------------------------------------------------------------
     def _on_worker(self, msg: WorkerStatus) -> None:
+        known = self.dispatcher.workers.get(msg.worker)
+        if known is None or known.incarnation != msg.incarnation:
+            # A worker new to the dispatcher (or restarted) is used once it has announced
+            # itself and this bridge's estimates reach it; until then its heartbeats wait.
+            waiting = self._worker_waiting_for(msg.worker)
+            if waiting:
+                if (msg.worker, msg.incarnation) not in self._waiting_logged:
+                    self._waiting_logged.add((msg.worker, msg.incarnation))
+                    self.get_logger().info(f"worker {msg.worker}: not used yet: waiting for {waiting}")
+                return
         requeued = self.dispatcher.heartbeat(msg.worker, msg.incarnation, msg.capacity,
                                              list(msg.grippers), time.monotonic(),
                                              in_flight=list(msg.in_flight))
         if requeued:
             self.get_logger().warning(f"worker {msg.worker} restarted: re-dispatching {len(requeued)} pose pairs")
+
+    def _worker_waiting_for(self, worker: str) -> str:
+        """What using `worker` waits for: its announcement, and the estimates reaching it and
+        every other announced node that is still there (a worker that went silent is not)."""
+        if worker not in self.readiness.announced:
+            return f"{worker} to announce itself"
+        self._worker_names.add(worker)
+        return "; ".join(self.readiness.waiting_for(self.pub_estimates,
+                                                    announced=self._present(also=worker)))
+
+    def _present(self, also: str = "") -> dict[str, tuple[str, ...]]:
+        """The announcements that still count: a worker's while it heartbeats (a worker that
+        went away has no subscription left to wait for), every other node's always (the
+        run script restarts them under the same name)."""
+        return {n: topics for n, topics in self.readiness.announced.items()
+                if n == also or n in self.dispatcher.workers or n not in self._worker_names}
 
     def _on_result(self, msg: GraspTrialResult) -> None:
         if msg.run_id != self.run_id:
@@ -197,12 +212,7 @@ class BridgeNode(Node):
     def _tick(self) -> None:
         now = time.monotonic()
         if self.state == RunStatus.STATE_STARTING:
-            if (self.pub_estimates.get_subscription_count() < self.min_subscribers
-                    or self.pub_est_pose.get_subscription_count() < self.min_pose_subscribers
-                    or self.pub_gt_pose.get_subscription_count() < self.min_pose_subscribers
-                    or self.pub_status.get_subscription_count() < self.min_pose_subscribers
-                    # the metrics node's acknowledgements must reach us before any trial runs
-                    or (self.resume_from and self.sub_recorded.get_publisher_count() < 1)):
+            if self._waiting_for():
                 return
             self.state = RunStatus.STATE_RUNNING
             self._publish_status("running")
@@ -221,13 +231,27 @@ class BridgeNode(Node):
                 # The two plain poses, once per pose pair, for tools that speak only PoseStamped.
                 self.pub_est_pose.publish(pose_stamped(msg, "estimate"))
                 self.pub_gt_pose.publish(pose_stamped(msg, "ground_truth"))
-                if self.visualize:
+                if self.params.visualize:
                     self._show(msg)
             self.pub_estimates.publish(msg)
         if self.input_done and self.dispatcher.finished and self._all_recorded(now):
             hold_for_test(HOLD_DONE)
             self.state = RunStatus.STATE_DONE
             self._publish_status("every trial is recorded")
+
+    def _waiting_for(self) -> str:
+        """What the run's start still waits for ("" = nothing), for RunStatus.message."""
+        required = self.params.wait_for_nodes
+        missing = [w for pub in (self.pub_estimates, self.pub_est_pose, self.pub_gt_pose,
+                                 self.pub_status)
+                   for w in self.readiness.waiting_for(pub, required, announced=self._present())]
+        workers = len(self.dispatcher.workers)
+        if workers < self.params.min_workers:
+            missing.append(f"simulator workers ({workers} of {self.params.min_workers})")
+        if self.resume_from and self.sub_recorded.get_publisher_count() < 1:
+            # the metrics node's acknowledgements must reach us before any trial runs
+            missing.append(f"a publisher on {TOPIC_TRIALS_RECORDED}")
+        return "; ".join(dict.fromkeys(missing))
 
     def _all_recorded(self, now: float) -> bool:
         """Every answered trial is accounted for by the metrics node: in the table at start,
@@ -246,7 +270,7 @@ class BridgeNode(Node):
         if self._verify is None or self._verify[1] != n:
             self._verify = (now, n)  # still arriving: give the metrics node time
             return False
-        if now - self._verify[0] >= self.verify_grace_s:
+        if now - self._verify[0] >= self.params.verify_grace_s:
             self.get_logger().warning(f"{n} trials were answered but the metrics node never "
                                       "acknowledged them as recorded (was it down?): running them again")
             for pid, grippers in missing.items():
@@ -298,15 +322,14 @@ class BridgeNode(Node):
         msg.estimates_rejected = self.rejected
         if not message and self.state == RunStatus.STATE_STARTING:
             # What the run waits for, e.g. workers on other machines that have not joined yet.
-            message = (f"starting: waiting for subscribers on {TOPIC_ESTIMATES} "
-                       f"({self.pub_estimates.get_subscription_count()} of {self.min_subscribers}: "
-                       f"workers {len(d.workers)}, metrics, recorder)")
+            message = f"starting: waiting for {self._waiting_for() or 'the next tick'}"
+        message = message or self.source.progress()
         msg.message = message or f"{d.in_flight} in flight, {d.redispatched} re-dispatched, {d.duplicates} duplicate results"
         self.pub_status.publish(msg)
 
 
-def main(argv: list[str] | None = None, node_class: type[BridgeNode] = BridgeNode) -> int:
-    def acked(node: BridgeNode) -> None:
+def main(argv: list[str] | None = None) -> int:
+    def acked(node: BridgeNode, _spin: object) -> None:
         # An exiting publisher loses what was not acknowledged yet.
         for pub in (node.pub_estimates, node.pub_status):
             pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
@@ -315,7 +338,7 @@ def main(argv: list[str] | None = None, node_class: type[BridgeNode] = BridgeNod
     def aborted(node: BridgeNode) -> None:
         node.state = RunStatus.STATE_ABORTED
 
-    return run_node(node_class, "grasp_eval_bridge", argv, on_done=acked, on_interrupt=aborted,
+    return run_node(BridgeNode, "grasp_eval_bridge", argv, on_done=acked, on_interrupt=aborted,
                     done=lambda node: node.state == RunStatus.STATE_DONE)
 
 

@@ -10,7 +10,9 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
 from grasp_eval_msgs.msg import GraspTrialResult, PoseEstimate
-from pose_estimate_bridge.ros_common import QOS_RELIABLE, msg_to_dict, wait_until
+from grasp_eval_ros.messages import msg_to_dict
+from grasp_eval_ros.runtime import wait_until
+from grasp_eval_ros.topics import QOS_RELIABLE
 
 ESTIMATES, RESULTS = "/test/estimates", "/test/trial_results"
 

@@ -17,7 +17,7 @@ OUTPUT_COLUMNS = ("scene_id", "im_id", "obj_id", "gt_id", "score", "re_deg", "te
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from pose_estimate_bridge.commands import add_results_options
+    from grasp_eval_core.results import add_results_options
 
     parser.add_argument("--dataset", type=Path, required=True,
                         help="BOP dataset directory (models/, test/ ...)")

@@ -28,7 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from grasp_eval_core.errors import InputError
-    from pose_estimate_bridge.published import read_published
+    from grasp_eval_core.published import read_published
     from grasp_eval_core.trials import write_trials
 
     def log(msg: str) -> None:
@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     pairs = len({r.id.pose_pair for r in rows})
     log(f"wrote {n} trials ({pairs} pose pairs) to {args.out}")
     if args.bop:
-        from pose_estimate_bridge.published_bop import write_bop_inputs
+        from grasp_eval_core.published_bop import write_bop_inputs
 
         root, results = write_bop_inputs(rows, args.bop, args.dataset, args.models)
         log(f"wrote the {args.dataset} pose pairs as BOP inputs: dataset {root}, results "

@@ -16,7 +16,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pose_estimate_bridge.demo_dataset import make_demo_dataset
+    from grasp_eval_core.demo_dataset import make_demo_dataset
     from grasp_eval_core.errors import InputError
 
     if args.scenes < 1 or args.images < 1:

@@ -11,7 +11,7 @@ from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker
 
-from .ros_common import T_to_pose
+from grasp_eval_ros.messages import T_to_pose
 
 MAX_DISPLAY_FACES = 6000
 

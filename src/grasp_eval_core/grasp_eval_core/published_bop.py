@@ -19,8 +19,7 @@ import shutil
 
 import numpy as np
 
-from .demo_dataset import (DEPTH_SCALE, STUDY_OBJECTS, YCBV_K, flat, write_bop_json, write_bop_scene,
-                           write_proxy_models)
+from grasp_eval_core.demo_dataset import DEPTH_SCALE, YCBV_FACTS, YCBV_K, flat, write_bop_json, write_bop_scene, write_proxy_models
 from grasp_eval_core.errors import InputError
 from grasp_eval_core.ids import PosePairId
 from grasp_eval_core.trials import TrialRow
@@ -69,7 +68,7 @@ def write_bop_inputs(rows: list[TrialRow], out: Path | str, dataset: str = "ycbv
         _copy_models(Path(models), root / "models", obj_ids)
         what = f"the meshes of {models}"
     else:
-        unknown = sorted(obj_ids - set(STUDY_OBJECTS))
+        unknown = sorted(obj_ids - set(YCBV_FACTS))
         if dataset != "ycbv" or unknown:
             raise InputError(f"{dataset} objects {unknown or sorted(obj_ids)} have no proxy model "
                              "(only the YCB-V study objects do): give a BOP models folder (--models)")

@@ -145,7 +145,7 @@ def schema_text(msgtype: str, typestore: Any | None = None) -> str:
 def _check_bag_dir(bag_dir: Path | str) -> Path:
     path = Path(bag_dir)
     if not (path / "metadata.yaml").is_file():
-        hint = " (a recorder killed mid-run? try grasp_eval.bag.repair)" if any(
+        hint = " (a recorder killed mid-run? try grasp_eval_ros.bag.repair)" if any(
             path.glob("*.mcap")) else ""
         raise InputError(f"not a rosbag2 directory: no metadata.yaml{hint}", source=str(path))
     return path
@@ -406,11 +406,11 @@ def run_info_from_dir(bag_dir: Path) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`python -m grasp_eval.bag info DIR` | `python -m grasp_eval.bag repair DIR [--out OUT]`."""
+    """`python -m grasp_eval_ros.bag info DIR` | `python -m grasp_eval_ros.bag repair DIR [--out OUT]`."""
     import argparse
     import sys
 
-    parser = argparse.ArgumentParser(prog="python -m grasp_eval.bag", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m grasp_eval_ros.bag", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="action", required=True)
     info_p = sub.add_parser("info", help="messages per topic and the stored run info")
     info_p.add_argument("bag", type=Path)
@@ -430,7 +430,7 @@ def main(argv: list[str] | None = None) -> int:
             for name, why in summary["stopped"].items():
                 print(f"{name}: read until {why}")
     except InputError as exc:
-        print(f"grasp_eval.bag: error: {exc}", file=sys.stderr)
+        print(f"grasp_eval_ros.bag: error: {exc}", file=sys.stderr)
         return 2
     return 0
 

@@ -1,38 +1,41 @@
-"""Live mode's ROS node: ``LiveBridgeNode``, the bridge that plays a BOP dataset as a camera
-and pairs the live estimates it receives with the frames' GT.
+"""Live mode's pair source: ``LiveSource`` plays a BOP dataset as a camera and pairs the
+live estimates it receives with the frames' GT (composed into the bridge, node.py).
 
 The rules (pairing, rejection reasons, the counting ``estimates_received == paired +
-rejected_total``, load behaviour) are the pure core's, in ``live.py``; this node only maps
+rejected_total``, load behaviour) are the pure core's, in ``live.py``; this source only maps
 ROS messages to its calls: it publishes the frames the ``FramePlayer`` schedules, hands
 every received ``PoseStamped`` to ``LivePairing.receive`` and queues the pose pairs it
 returns for the simulator workers.
 
-Run: python -m pose_estimate_bridge.live_node --ros-args -p dataset:=DIR \
+Run: python -m pose_estimate_bridge.node --ros-args -p source:=live -p dataset:=DIR \
         -p estimate_topics:="['/dope/pose_soup=4']" -p fps:=2.0
 """
 from __future__ import annotations
 
 import math
 import resource
-import sys
 import time
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
-from grasp_eval_msgs.msg import RunStatus
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 
-from grasp_eval_core.bop import BopDataset
+from grasp_eval_msgs.msg import RunStatus
+
 from grasp_eval_core.errors import InputError
+from grasp_eval_ros.params import declare
+from grasp_eval_ros.topics import TOPIC_CAMERA_INFO, TOPIC_IMAGE
+
 from .live import (DRAIN_BATCH, NS, Frame, FramePlayer, LiveEstimate, LivePairing, PairingOutcome,
                    RejectionLog, frame_list, parse_estimate_topics, stamp_ns, stamp_parts,
                    write_stats)
-from .node import BridgeNode
-from .node import main as bridge_main
-from .ros_common import TOPIC_CAMERA_INFO, TOPIC_IMAGE
+from .params import LiveSourceParams
+
+if TYPE_CHECKING:
+    from .node import BridgeNode
 
 
 # Camera streams: reliable (so reliable and best-effort subscribers both match, as with
@@ -58,102 +61,71 @@ def estimate_qos(name: str) -> QoSProfile:
                      source="estimate_qos")
 
 
-class LiveBridgeNode(BridgeNode):
-    """The bridge in live mode: plays the dataset as a camera, pairs live estimates.
+class LiveSource:
+    """Live mode's pair source: plays the dataset as a camera, pairs live estimates.
 
-    Parameters (besides BridgeNode's run_id, dataset, grippers, min_visib, window,
-    worker_timeout, resume_from, min_subscribers):
-      estimate_topics  ["TOPIC=OBJ_ID", ...]: PoseStamped topics, one object each
-      estimator        name of the estimator in the results ("live")
-      fps              frames per second played (2.0)
-      frames           "all" images of every scene, or "targets" (test_targets_bop19)
-      max_frames       play only the first N frames (0: all)
-      camera_frame     frame_id of the camera messages ("camera")
-      check_frame_id   reject estimates whose frame_id is not camera_frame (true)
-      late_after_s     reject estimates arriving later than this after their frame (5.0)
-      grace_s          after the last frame, wait this long before closing the input (3.0)
-      max_pending      pose pairs waiting for results at most; more are rejected (1000)
-      start_delay_s    wait this long once everything is matched, before frame 0 (1.0)
-      wait_for_estimators  play only once every estimate topic has a publisher (true)
-      min_camera_subscribers  ... and the camera_info topic this many subscribers (0)
-      estimate_qos     "reliable" (KEEP_ALL: a burst is held back, never dropped) or
-                       "best_effort" (KEEP_LAST 100: drops what it cannot keep up with)
-      image_width/image_height  CameraInfo size when the dataset has no image (640x480)
-      stats_file       JSON of the counters, written when the input closes and at exit
+    Its parameters are LiveSourceParams (params.py); the bridge's own (dataset, grippers,
+    min_visib, window, ...) are BridgeParams.
     """
 
-    def load_pairs(self) -> None:
-        p = self.declare_parameter
-        self.fps = float(p("fps", 2.0).value)
-        self.estimator_name = p("estimator", "live").value
-        self.late_after_s = float(p("late_after_s", 5.0).value)
-        self.grace_s = float(p("grace_s", 3.0).value)
-        self.max_pending = int(p("max_pending", 1000).value)
-        self.start_delay_s = float(p("start_delay_s", 1.0).value)
-        self.camera_frame = p("camera_frame", "camera").value
-        self.check_frame_id = bool(p("check_frame_id", True).value)
-        self.frames_source = p("frames", "all").value
-        self.max_frames = int(p("max_frames", 0).value)
-        self.min_camera_subscribers = int(p("min_camera_subscribers", 0).value)
-        self.wait_for_estimators = bool(p("wait_for_estimators", True).value)
-        self.stats_file = p("stats_file", "").value
-        self.image_size = (int(p("image_width", 640).value), int(p("image_height", 480).value))
-        topics_param = list(p("estimate_topics", [""]).value)
-        qos_name = p("estimate_qos", "reliable").value
-
-        self.dataset = BopDataset(Path(self.dataset_dir))
-        self.topics = parse_estimate_topics(topics_param, self.dataset)
-        self.player = FramePlayer(frame_list(self.dataset, self.frames_source, self.max_frames),
-                                  self.fps)
-        self.pairing = LivePairing(self.dataset, self.player, late_after_s=self.late_after_s,
-                                   min_visib=self.min_visib,
-                                   frame_id=self.camera_frame if self.check_frame_id else None)
+    def attach(self, bridge: "BridgeNode") -> None:
+        self.bridge = bridge
+        self.p = p = declare(bridge, LiveSourceParams)
+        if bridge.dataset is None:
+            raise InputError("live mode needs a BOP dataset to play (parameter dataset)",
+                             source="dataset")
+        self.dataset = bridge.dataset
+        self.topics = parse_estimate_topics(list(p.estimate_topics), self.dataset)
+        self.player = FramePlayer(frame_list(self.dataset, p.frames, p.max_frames), p.fps)
+        self.pairing = LivePairing(self.dataset, self.player, late_after_s=p.late_after_s,
+                                   min_visib=bridge.params.min_visib,
+                                   frame_id=p.camera_frame if p.check_frame_id else None)
         self.rejection_log = RejectionLog()
-        self.pub_camera_info = self.create_publisher(CameraInfo, TOPIC_CAMERA_INFO, QOS_CAMERA)
-        self.pub_image = self.create_publisher(Image, TOPIC_IMAGE, QOS_CAMERA)
-        qos = estimate_qos(qos_name)
+        self.pub_camera_info = bridge.create_publisher(CameraInfo, TOPIC_CAMERA_INFO, QOS_CAMERA)
+        self.pub_image = bridge.create_publisher(Image, TOPIC_IMAGE, QOS_CAMERA)
+        qos = estimate_qos(p.estimate_qos)
         for topic, obj_id in self.topics:
             self._subscribe(topic, obj_id, qos)
         self.next_frame = 0
         self._play_after: float | None = None   # monotonic time playing may begin
         self._last_frame_at: float | None = None
         self._waiting_logged = -math.inf   # when "waiting for ..." was last logged
-        self.input_done = False
+        self.closed = False
         self.first_estimate_ns = 0   # wall clock of the first and last estimate received
         self.last_estimate_ns = 0
-        self.create_timer(1.0 / self.fps, self._play)
-        self.get_logger().info(
-            f"live: {len(self.player)} frames of {self.dataset.name} at {self.fps:g} fps; "
+        bridge.create_timer(1.0 / p.fps, self._play)
+        bridge.get_logger().info(
+            f"live: {len(self.player)} frames of {self.dataset.name} at {p.fps:g} fps; "
             f"estimates from {', '.join(f'{t} (object {o})' for t, o in self.topics)} "
-            f"as estimator {self.estimator_name!r}")
+            f"as estimator {p.estimator!r}")
 
     # -- the camera ------------------------------------------------------------------
     def _play(self) -> None:
         try:
             self._play_step()
         except Exception as exc:  # noqa: BLE001 - a frame failing must not end the run
-            self.get_logger().error(f"live: frame {self.next_frame} not published: {exc!r}")
+            self.bridge.get_logger().error(f"live: frame {self.next_frame} not published: {exc!r}")
             self.next_frame += 1
 
     def _play_step(self) -> None:
-        if self.state != RunStatus.STATE_RUNNING or self.input_done:
+        if self.bridge.state != RunStatus.STATE_RUNNING or self.closed:
             return
         now = time.monotonic()
         if self.next_frame >= len(self.player):
-            if now - (self._last_frame_at or now) >= self.grace_s:
+            if now - (self._last_frame_at or now) >= self.p.grace_s:
                 self._close_input()
             return
         waiting = self._waiting_for()
         if waiting:
             if now - self._waiting_logged >= 10.0:  # every 10 s, not every tick
-                self.get_logger().info(f"live: not playing yet: waiting for {waiting}")
+                self.bridge.get_logger().info(f"live: not playing yet: waiting for {waiting}")
                 self._waiting_logged = now
             return
         if self._play_after is None:
-            self._play_after = now + self.start_delay_s
+            self._play_after = now + self.p.start_delay_s
         if now < self._play_after:
             return
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = self.bridge.get_clock().now().nanoseconds
         if self.player.start_ns is None:
             self.player.start(now_ns)
         frame = self.player.frame(self.next_frame)
@@ -165,12 +137,12 @@ class LiveBridgeNode(BridgeNode):
     def _waiting_for(self) -> str:
         """What playing still waits for ("" = nothing): estimators and camera subscribers."""
         missing = []
-        if self.wait_for_estimators:
+        if self.p.wait_for_estimators:
             missing += [f"a publisher on {t}" for t, _ in self.topics
-                        if self.count_publishers(t) < 1]
+                        if self.bridge.count_publishers(t) < 1]
         subs = self.pub_camera_info.get_subscription_count()
-        if subs < self.min_camera_subscribers:
-            missing.append(f"{self.min_camera_subscribers} subscribers on {TOPIC_CAMERA_INFO} "
+        if subs < self.p.min_camera_subscribers:
+            missing.append(f"{self.p.min_camera_subscribers} subscribers on {TOPIC_CAMERA_INFO} "
                            f"(have {subs})")
         return ", ".join(missing)
 
@@ -182,9 +154,9 @@ class LiveBridgeNode(BridgeNode):
             image = self._image_msg(path)
         info = CameraInfo()
         info.header.stamp.sec, info.header.stamp.nanosec = sec, nanosec
-        info.header.frame_id = self.camera_frame
+        info.header.frame_id = self.p.camera_frame
         info.width, info.height = ((image.width, image.height) if image is not None
-                                   else self.image_size)
+                                   else (self.p.image_width, self.p.image_height))
         K = np.asarray(self.dataset.camera(frame.scene_id, frame.im_id).K, dtype=float)
         info.k = [float(v) for v in K.reshape(9)]
         info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
@@ -207,16 +179,17 @@ class LiveBridgeNode(BridgeNode):
         return msg
 
     def _close_input(self) -> None:
-        self.input_done = True
+        self.closed = True
+        self.bridge.close_input()
         for line in self.rejection_log.flush():
-            self.get_logger().warning(f"live: {line}")
+            self.bridge.get_logger().warning(f"live: {line}")
         s = self.pairing.stats()
-        self.get_logger().info(
+        self.bridge.get_logger().info(
             f"live: input closed: {s['frames_published']} frames played, "
             f"{s['estimates_received']} estimates, {s['paired']} paired, "
             f"{s['rejected_total']} rejected {_nonzero(s['rejected'])}")
         if s["paired"] == 0:
-            self.get_logger().warning(
+            self.bridge.get_logger().warning(
                 "live: no estimate was paired: is the estimator publishing PoseStamped on "
                 f"{', '.join(t for t, _ in self.topics)}, stamped with the frames' stamps?")
         self._write_stats()
@@ -230,7 +203,7 @@ class LiveBridgeNode(BridgeNode):
             self._on_live_estimate(msg, obj_id, topic, info)
             self._drain(subs[0], obj_id, topic)
 
-        subs.append(self.create_subscription(PoseStamped, topic, on_message, qos))
+        subs.append(self.bridge.create_subscription(PoseStamped, topic, on_message, qos))
 
     def _drain(self, sub, obj_id: int, topic: str) -> None:
         """Take up to DRAIN_BATCH more waiting estimates of `sub` in this callback.
@@ -264,7 +237,7 @@ class LiveBridgeNode(BridgeNode):
             # An error's detail names the topic already (it is the one in the stats file).
             self._log_rejection(outcome.reason, outcome.detail if outcome.reason == "error"
                                 else f"{topic}: {outcome.detail}")
-        self.rejected = self.pairing.rejected
+        self.bridge.rejected = self.pairing.rejected
 
     def _received_ns(self, info: dict | None) -> int:
         """When DDS received the message (the bridge's clock), else now.
@@ -272,19 +245,19 @@ class LiveBridgeNode(BridgeNode):
         Lateness is the estimator's, counted at reception: a backlog in this node's own
         queue (after a burst) must not make estimates late.
         """
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = self.bridge.get_clock().now().nanoseconds
         rx = int((info or {}).get("received_timestamp") or 0)
         return rx if 0 < rx <= now_ns + NS else now_ns   # a clock from elsewhere: now
 
     def _refusal(self) -> tuple[str, str] | None:
         """The node's own reason to reject an estimate before pairing it, or None."""
-        if self.input_done:
+        if self.closed:
             return ("late", "the live input is closed (all frames played "
-                    f"and grace_s {self.grace_s:g} s passed)")
-        backlog = self.dispatcher.total - self.dispatcher.completed
-        if backlog >= self.max_pending:
+                    f"and grace_s {self.p.grace_s:g} s passed)")
+        backlog = self.bridge.dispatcher.total - self.bridge.dispatcher.completed
+        if backlog >= self.p.max_pending:
             return ("overflow", f"{backlog} pose pairs wait for results "
-                    f"(max_pending {self.max_pending})")
+                    f"(max_pending {self.p.max_pending})")
         return None
 
     def _estimate(self, msg: PoseStamped, obj_id: int) -> LiveEstimate:
@@ -293,62 +266,50 @@ class LiveBridgeNode(BridgeNode):
         return LiveEstimate(obj_id=obj_id, position_m=(pos.x, pos.y, pos.z),
                             quat_xyzw=(q.x, q.y, q.z, q.w),
                             stamp_ns=stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec),
-                            estimator=self.estimator_name, frame_id=msg.header.frame_id)
+                            estimator=self.p.estimator, frame_id=msg.header.frame_id)
 
     def _queue(self, outcome: PairingOutcome) -> None:
         """A pose pair: queue it for the simulator workers, stamped with its frame's stamp."""
         sec, nanosec = stamp_parts(outcome.frame.stamp_ns)
         K = self.dataset.camera(outcome.frame.scene_id, outcome.frame.im_id).K
-        pid = self.add_pair(outcome.pose_pair, K, stamp=Time(sec=sec, nanosec=nanosec))
-        self.messages[pid].header.frame_id = self.camera_frame
+        pid = self.bridge.add_pair(outcome.pose_pair, K, stamp=Time(sec=sec, nanosec=nanosec))
+        self.bridge.messages[pid].header.frame_id = self.p.camera_frame
 
     def _log_rejection(self, reason: str, detail: str) -> None:
         line = self.rejection_log.note(reason, detail, time.monotonic())
         if line is not None:
-            self.get_logger().warning(f"live: {line}")
+            self.bridge.get_logger().warning(f"live: {line}")
 
     # -- the end ---------------------------------------------------------------------
-    def _publish_status(self, message: str = "") -> None:
+    def progress(self) -> str:
         # Live progress in RunStatus.message: the total of pose pairs is not known ahead.
-        if not message and hasattr(self, "pairing"):
-            s = self.pairing.stats()
-            message = (f"live: frame {s['frames_published']}/{s['frames_total']}, "
-                       f"{s['paired']} paired, {s['rejected_total']} rejected, "
-                       f"{self.dispatcher.in_flight} in flight")
-        super()._publish_status(message)
+        s = self.pairing.stats()
+        return (f"live: frame {s['frames_published']}/{s['frames_total']}, "
+                f"{s['paired']} paired, {s['rejected_total']} rejected, "
+                f"{self.bridge.dispatcher.in_flight} in flight")
 
     def _write_stats(self) -> None:
-        if not self.stats_file:
+        if not self.p.stats_file:
             return
-        stats = {**self.pairing.stats(), "run_id": self.run_id, "fps": self.fps,
-                 "estimator": self.estimator_name, "dataset": self.dataset.name,
+        stats = {**self.pairing.stats(), "run_id": self.bridge.run_id, "fps": self.p.fps,
+                 "estimator": self.p.estimator, "dataset": self.dataset.name,
                  "topics": {t: o for t, o in self.topics},
-                 "pose_pairs_done": self.dispatcher.completed,
-                 "finished": self.state == RunStatus.STATE_DONE,
+                 "pose_pairs_done": self.bridge.dispatcher.completed,
+                 "finished": self.bridge.state == RunStatus.STATE_DONE,
                  "first_estimate_at": self.first_estimate_ns / NS or None,
                  "last_estimate_at": self.last_estimate_ns / NS or None,
                  # Linux reports ru_maxrss in KiB: the bridge's peak resident memory so far.
                  "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
         try:
-            write_stats(self.stats_file, stats)
+            write_stats(self.p.stats_file, stats)
         except OSError as exc:
-            self.get_logger().error(f"live: cannot write {self.stats_file}: {exc}")
+            self.bridge.get_logger().error(f"live: cannot write {self.p.stats_file}: {exc}")
 
-    def destroy_node(self) -> None:
-        # Every way out of main() passes here: the stats file holds the final counters.
+    def close(self) -> None:
+        # Every way out of the bridge's main loop passes here: the stats file holds the
+        # final counters.
         self._write_stats()
-        super().destroy_node()
-
 
 def _nonzero(counts: dict[str, int]) -> str:
     items = [f"{r} {n}" for r, n in counts.items() if n]
     return f"({', '.join(items)})" if items else ""
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Entry point: the bridge's main loop with the live node."""
-    return bridge_main(argv, node_class=LiveBridgeNode)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

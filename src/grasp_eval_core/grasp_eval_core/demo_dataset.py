@@ -47,7 +47,8 @@ class ObjectFacts:
     rest_up_axes: tuple[str, ...]  # model axes that may point up when resting on a table
 
 
-STUDY_OBJECTS: dict[int, ObjectFacts] = {f.obj_id: f for f in (
+# One entry per YCB-V study object (ids as grasp_eval_core.study.YCBV_OBJECTS).
+YCBV_FACTS: dict[int, ObjectFacts] = {f.obj_id: f for f in (
     ObjectFacts(2, "003_cracker_box", "box", (-35.865, -81.9885, -106.743),
                 (71.73, 163.977, 213.486), 269.573, ("+z", "-z", "+x", "-x", "+y")),
     ObjectFacts(3, "004_sugar_box", "box", (-24.772, -47.024, -88.0075),
@@ -208,7 +209,7 @@ def _place_objects(rng: np.random.Generator, obj_ids: list[int],
     """Rest each object on the table (z = 0) on a stable face, without overlaps."""
     placed: list[_Placed] = []
     for obj_id in obj_ids:
-        facts = STUDY_OBJECTS[obj_id]
+        facts = YCBV_FACTS[obj_id]
         for _ in range(200):
             up = facts.rest_up_axes[int(rng.integers(len(facts.rest_up_axes)))]
             R = _rot_z(float(rng.uniform(-np.pi, np.pi))) @ _UP[up]
@@ -357,7 +358,7 @@ def write_proxy_models(models: Path) -> tuple[dict[int, np.ndarray], dict[int, n
     verts: dict[int, np.ndarray] = {}
     faces: dict[int, np.ndarray] = {}
     info = {}
-    for obj_id, facts in STUDY_OBJECTS.items():
+    for obj_id, facts in YCBV_FACTS.items():
         v, f = _proxy_geometry(facts)
         verts[obj_id], faces[obj_id] = v, f
         _write_ply(models / f"obj_{obj_id:06d}.ply", v, f)
@@ -378,7 +379,7 @@ def make_demo_dataset(out: Path | str, seed: int = 0, n_scenes: int = 3,
     verts, faces = write_proxy_models(root / "models")
     rng = np.random.default_rng(seed)
 
-    ids = list(STUDY_OBJECTS)
+    ids = list(YCBV_FACTS)
     targets = []
     for s in range(n_scenes):
         scene_id = FIRST_SCENE_ID + s

@@ -1,17 +1,50 @@
-"""PoseEstimate <-> pose pair (PosePair) conversions, used by every node of the graph.
+"""Conversions between ROS messages and the project's data, used by every node of the graph.
 
 Poses travel in metres (SI on topics); the trials table keeps BOP's millimetres.
 """
 from __future__ import annotations
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import Pose, PoseStamped
 
 from grasp_eval_msgs.msg import PoseEstimate
 
-from .ros_common import T_to_pose, pose_to_T
-from grasp_eval_core.se3 import MM, make_T
+from grasp_eval_core.se3 import MM, T_from_pos_quat_xyzw, make_T, pos_quat_xyzw
 from grasp_eval_core.trials import PosePair
+
+
+def pose_to_T(pose: Pose) -> np.ndarray:
+    """geometry_msgs/Pose (metres) -> 4x4 transform."""
+    p, q = pose.position, pose.orientation
+    return T_from_pos_quat_xyzw((p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
+
+
+def T_to_pose(T: np.ndarray) -> Pose:
+    """4x4 transform (metres) -> geometry_msgs/Pose."""
+    pos, quat = pos_quat_xyzw(T)
+    msg = Pose()
+    msg.position.x, msg.position.y, msg.position.z = (float(v) for v in pos)
+    msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = (
+        float(v) for v in quat)
+    return msg
+
+
+def msg_to_dict(msg: object) -> object:
+    """A ROS message as plain Python data (dicts, lists, floats), recursively.
+
+    rosidl_runtime_py is not shipped as a wheel; this covers what grasp_eval needs
+    (comparisons in tests, JSON dumps of bags).
+    """
+    if hasattr(msg, "get_fields_and_field_types"):
+        return {name: msg_to_dict(getattr(msg, name)) for name in msg.get_fields_and_field_types()}
+    if isinstance(msg, (list, tuple)):
+        return [msg_to_dict(v) for v in msg]
+    if isinstance(msg, np.ndarray):
+        return msg.tolist()
+    if isinstance(msg, (bytes, bytearray)):
+        return list(msg)
+    return msg
+
 
 
 def pose_estimate_msg(row: PosePair, K: np.ndarray, *, run_id: str, seq: int,
