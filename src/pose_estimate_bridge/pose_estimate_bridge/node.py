@@ -22,8 +22,10 @@ import signal
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import rclpy
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, TransformStamped
 from rclpy.node import Node
 from tf2_msgs.msg import TFMessage
@@ -55,6 +57,7 @@ from .sources import PairSource, make_source
 TEST_HOLD_ENV = "GRASP_EVAL_TEST_HOLD_BRIDGE"
 HOLD_DONE = "done"   # every trial is acknowledged as in the table; RunStatus DONE is not published yet
 HOLD_EXIT = "exit"   # DONE was published and acknowledged; the bridge is about to exit
+WAITING_NOTICE_S = 3.0  # a worker not usable this long after its first heartbeat is logged
 
 
 def hold_for_test(point: str) -> None:
@@ -96,7 +99,8 @@ class BridgeNode(Node):
                                                      self._on_recorded, QOS_RELIABLE)
         self.readiness = Readiness(self, self.run_id, [TOPIC_WORKERS, TOPIC_TRIAL_RESULTS,
                                                        TOPIC_TRIALS_RECORDED])
-        self._waiting_logged: set[tuple[str, str]] = set()  # (worker, incarnation) logged
+        self._waiting_since: dict[tuple[str, str], float] = {}  # (worker, incarnation): since
+        self._waiting_logged: set[tuple[str, str]] = set()
         self._worker_names: set[str] = set()  # every worker that announced itself
 
         self.dispatcher = Dispatcher(self.params.window, self.params.worker_timeout)
@@ -125,7 +129,7 @@ class BridgeNode(Node):
         """No more pose pairs will come: the run ends once those queued are recorded."""
         self.input_done = True
 
-    def add_pair(self, row: PosePair, K, stamp=None) -> str:
+    def add_pair(self, row: PosePair, K: Any, stamp: Time | None = None) -> str:
         """Queue one pose pair for the simulator workers; returns its id.
 
         `stamp` (builtin_interfaces/Time): the image's stamp in live mode; in dataset mode the
@@ -173,8 +177,12 @@ class BridgeNode(Node):
             # itself and this bridge's estimates reach it; until then its heartbeats wait.
             waiting = self._worker_waiting_for(msg.worker)
             if waiting:
-                if (msg.worker, msg.incarnation) not in self._waiting_logged:
-                    self._waiting_logged.add((msg.worker, msg.incarnation))
+                # Said once, when it lasts: a heartbeat often comes just before its
+                # announcement (another topic), which is no news.
+                key = (msg.worker, msg.incarnation)
+                since = self._waiting_since.setdefault(key, time.monotonic())
+                if time.monotonic() - since > WAITING_NOTICE_S and key not in self._waiting_logged:
+                    self._waiting_logged.add(key)
                     self.get_logger().info(f"worker {msg.worker}: not used yet: waiting for {waiting}")
                 return
         requeued = self.dispatcher.heartbeat(msg.worker, msg.incarnation, msg.capacity,
