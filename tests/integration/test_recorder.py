@@ -126,12 +126,28 @@ def _plain(obj: object) -> object:
     return obj
 
 
+_STARTED: list[subprocess.Popen] = []
+
+
 def _start_recorder(bag: Path, meta: Path | None, *extra: str) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "grasp_eval.recorder", "--bag", str(bag), "--all-grasp-eval",
            "--flush-period", "0.2", *extra]
     if meta is not None:
         cmd += ["--metadata-json", str(meta)]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    _STARTED.append(subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+    return _STARTED[-1]
+
+
+@pytest.fixture(autouse=True)
+def _no_recorder_left_behind():
+    """A test that fails half-way leaves no recorder running (it would record the next
+    test's traffic, and outlive the session)."""
+    yield
+    while _STARTED:
+        proc = _STARTED.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=30)
 
 
 # The recorder records its own readiness announcement too (latched, once).

@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.shared_data
+@pytest.mark.timeout(3600)  # cold: 22 scans through CoACD; measured 600 s and more beside another test process
 def test_synthesis_covers_the_ycb_extra_scans(shared_data: Path, tmp_path: Path) -> None:
     folder = shared_data / "ycb_extra"
     if not (folder / "models" / "models_info.json").is_file():

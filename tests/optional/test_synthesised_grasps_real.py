@@ -39,6 +39,7 @@ def _dataset(shared_data: Path, name: str, tmp_path: Path) -> BopDataset:
 
 
 @pytest.mark.shared_data
+@pytest.mark.timeout(1800)  # cold CoACD beside another test process: LM-O parallel measured 636 s
 @pytest.mark.parametrize("name", ["lmo", "ycbv"])
 @pytest.mark.parametrize("gripper", GRIPPERS)
 def test_synthesised_grasps_succeed_on_the_real_meshes(shared_data, name, gripper, tmp_path) -> None:
