@@ -33,6 +33,7 @@ from .live import (DRAIN_BATCH, NS, Frame, FramePlayer, LiveEstimate, LivePairin
                    RejectionLog, frame_list, parse_estimate_topics, stamp_ns, stamp_parts,
                    write_stats)
 from .params import LiveSourceParams
+from .sources import PairSource
 
 if TYPE_CHECKING:
     from .node import BridgeNode
@@ -61,7 +62,7 @@ def estimate_qos(name: str) -> QoSProfile:
                      source="estimate_qos")
 
 
-class LiveSource:
+class LiveSource(PairSource):
     """Live mode's pair source: plays the dataset as a camera, pairs live estimates.
 
     Its parameters are LiveSourceParams (params.py); the bridge's own (dataset, grippers,
@@ -108,7 +109,7 @@ class LiveSource:
             self.next_frame += 1
 
     def _play_step(self) -> None:
-        if self.bridge.state != RunStatus.STATE_RUNNING or self.closed:
+        if not self.bridge.running or self.closed:
             return
         now = time.monotonic()
         if self.next_frame >= len(self.player):

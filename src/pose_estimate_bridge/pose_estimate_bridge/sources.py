@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING
 
 from grasp_eval_core.errors import InputError
 from grasp_eval_core.pose_pairs import camera_k, pose_pairs_from_results
@@ -24,20 +24,22 @@ if TYPE_CHECKING:
     from .node import BridgeNode
 
 
-class PairSource(Protocol):
-    """What the bridge needs of a source of pose pairs."""
+class PairSource:
+    """What the bridge needs of a source of pose pairs (the defaults: nothing to add)."""
 
     def attach(self, bridge: "BridgeNode") -> None:
         """Declare the source's parameters, set up on the bridge's node, queue pairs."""
+        raise NotImplementedError
 
     def progress(self) -> str:
         """A line of progress for RunStatus.message ("" = the bridge's own)."""
+        return ""
 
     def close(self) -> None:
         """The bridge is going away (every way out of its main loop)."""
 
 
-class DatasetSource:
+class DatasetSource(PairSource):
     """Dataset mode: every matched GT instance of every BOP results file, in order."""
 
     def attach(self, bridge: "BridgeNode") -> None:
@@ -61,14 +63,8 @@ class DatasetSource:
                  + (f"; {resumed} pose pairs already done (resumed)" if resumed else ""))
         bridge.close_input()
 
-    def progress(self) -> str:
-        return ""
 
-    def close(self) -> None:
-        pass
-
-
-class ReplaySource:
+class ReplaySource(PairSource):
     """Replay mode: the PoseEstimates recorded in a bag, each pose pair once, bit for bit,
     at `rate` times the recorded pace (0: as fast as the workers go)."""
 
@@ -106,12 +102,6 @@ class ReplaySource:
             self.bridge.add_message(msg)
         if not self.queue:
             self.bridge.close_input()
-
-    def progress(self) -> str:
-        return ""
-
-    def close(self) -> None:
-        pass
 
 
 def make_source(name: str) -> PairSource:
