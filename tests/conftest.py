@@ -46,8 +46,8 @@ def _own_simulator_cache(config: pytest.Config) -> None:
     """Test processes side by side (tools/run-tests: pytest-xdist) each get a simulator cache
     of their own, so two never decompose or plan the same object into the same file at once.
     Each starts from a copy of one filled before they start (prewarm_cache.py): the demo
-    objects' collision parts and margins, which nearly every graph test needs, are then
-    computed once per session (and kept for the next), not once per process."""
+    objects' collision parts, which nearly every graph test needs, are then computed once
+    per session (and kept for the next), not once per process."""
     base = Path(os.environ.get("GRASP_EVAL_CACHE", REPO_ROOT / ".cache"))
     seed = base / "test-seed"
     worker = os.environ.get("PYTEST_XDIST_WORKER")
@@ -62,6 +62,30 @@ def _own_simulator_cache(config: pytest.Config) -> None:
                               capture_output=True, text=True, timeout=900)
         if done.returncode != 0:  # the tests that need it will say what is wrong
             print(f"conftest: prewarming {seed} failed:\n{done.stderr[-2000:]}", file=sys.stderr)
+
+
+# The files that take longest, longest first (measured with --durations; the optional ones
+# with ../shared). tools/run-tests hands whole files to its processes in collection order
+# (--dist loadfile --no-loadscope-reorder): the long ones start first, so no process is left
+# with a long file at the end while the other idles.
+LONGEST_FIRST = (
+    "optional/test_synthesis_ycb_extra.py", "optional/test_synthesised_grasps_real.py",
+    "optional/test_lmo_end_to_end.py", "optional/test_leaderboard_rebuild.py",
+    "integration/test_faults.py", "unit/test_grasp_synthesis_sim.py", "integration/test_graph.py",
+    "integration/test_demo.py", "integration/test_grasp_planning.py",
+    "integration/test_multihost.py", "integration/test_load.py", "integration/test_recorder.py",
+    "unit/test_bad_input.py", "unit/test_pose_error.py", "integration/test_bad_input_cli.py",
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+
+    def order(item: pytest.Item) -> int:
+        rel = Path(str(item.fspath)).relative_to(REPO_ROOT / "tests").as_posix()
+        return rank.get(rel, len(rank))
+
+    items.sort(key=order)  # stable: a file's tests keep their order
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:

@@ -44,9 +44,14 @@ def make_tiny(root: Path) -> dict:
     return {"dataset": ds_dir, "results": results, "pairs": pairs, "bags": root / "bags"}
 
 
-def run_cmd(tiny: dict, bag: str | None, *extra: str, bags: Path | None = None) -> list[str]:
+def run_cmd(tiny: dict, bag: str | None, *extra: str, bags: Path | None = None,
+            plots: bool = False) -> list[str]:
+    """`grasp-eval run` on the tiny inputs; without the report's PNGs unless ``plots`` and
+    without the reference grasps' margins (the trials and tables are what these tests
+    compare; test_graph draws the plots, test_demo measures the margins too)."""
     return [GRASP_EVAL, "run", "--dataset", str(tiny["dataset"]), "--results", str(tiny["results"]),
-            *(["--bag", bag] if bag else []), "--bags-dir", str(bags or tiny["bags"]), "--quiet", *extra]
+            *(["--bag", bag] if bag else []), "--bags-dir", str(bags or tiny["bags"]), "--quiet",
+            "--no-margins", *([] if plots else ["--no-plots"]), *extra]
 
 
 def exactly_once(rows: list, pairs: int, grippers: tuple[str, ...]) -> None:

@@ -105,7 +105,7 @@ def test_trial_bad_pose(case):
 def test_run_bad_results_stops_with_the_bridge_error(case, tmp_path):
     p = _ge("run", "--dataset", str(case["dataset"]), "--results", str(case["bad"]),
             "--bag", "b", "--bags-dir", str(tmp_path), "--quiet", "--workers", "1",
-            "--gripper", "parallel", timeout=120)
+            "--gripper", "parallel", "--no-margins", "--no-plots", timeout=120)
     assert p.returncode == 1, p.stderr
     assert "Traceback" not in p.stderr, p.stderr
     lines = p.stderr.splitlines()

@@ -43,6 +43,7 @@ def reference(tiny: dict) -> dict:
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     run_dir = tiny["bags"] / "reference"
+    assert not list((run_dir / "report").glob("*.png"))  # --no-plots: the tables only
     return {"trials": {r.id: r for r in read_trials(run_dir / "trials.csv")},
             "summary": (run_dir / "report" / "summary.csv").read_text()}
 

@@ -32,7 +32,7 @@ def tiny(tmp_path_factory: pytest.TempPathFactory) -> dict:
 
 
 def test_run_two_workers_every_estimate_once_per_gripper_and_bag_decodes(tiny: dict) -> None:
-    out = subprocess.run(run_cmd(tiny, "two"), capture_output=True, text=True, timeout=300)
+    out = subprocess.run(run_cmd(tiny, "two", plots=True), capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     run_dir = tiny["bags"] / "two"
     rows = read_trials(run_dir / "trials.csv")
@@ -40,6 +40,7 @@ def test_run_two_workers_every_estimate_once_per_gripper_and_bag_decodes(tiny: d
     assert {r.estimator for r in rows} == {"noisy"}
     assert "Success Rate (Parallel)" in out.stdout  # the summary table is printed
     assert (run_dir / "report" / "summary.csv").exists()
+    assert (run_dir / "report" / "failure_curves_by_gripper.png").exists()
 
     # Both workers took part.
     from collections import Counter
@@ -92,7 +93,8 @@ def test_run_two_workers_every_estimate_once_per_gripper_and_bag_decodes(tiny: d
 
     # Replaying the bag gives identical outcomes, trial by trial.
     rp = subprocess.run([GRASP_EVAL, "replay", str(run_dir), "--bag", "two-replay",
-                         "--bags-dir", str(tiny["bags"]), "--quiet", "--workers", "1"],
+                         "--bags-dir", str(tiny["bags"]), "--quiet", "--workers", "1",
+                         "--no-margins", "--no-plots"],
                         capture_output=True, text=True, timeout=300)
     assert rp.returncode == 0, rp.stderr[-3000:]
     first = {r.id: r for r in rows}

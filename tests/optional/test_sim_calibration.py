@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from mujoco_grasp_sim import calibration
-from mujoco_grasp_sim.trial import TrialRunner
+from mujoco_grasp_sim.grasp_source import GraspSource
+from mujoco_grasp_sim.trial import TrialRunner, TrialSettings
 from grasp_eval_core.bop import BopDataset
 from grasp_eval_core.demo_dataset import make_demo_dataset
 
@@ -20,9 +21,10 @@ def test_agreement_with_published_outcomes(shared_data, tmp_path) -> None:
     assert len({(t.estimator, t.obj_id, t.gripper) for t in trials}) == 28
     sample = calibration.subsample(trials, per_cell=3, seed=1)
     dataset = BopDataset(make_demo_dataset(tmp_path / "demo", seed=0))
-    runners = {g: TrialRunner(dataset, g, config={"cache_dir": tmp_path / "cache"})
-               for g in ("parallel", "underactuated")}
-    ours = np.array([runners[t.gripper].run(t.obj_id, t.T_gt, t.T_est).success for t in sample])
+    grasps = {g: GraspSource(TrialRunner(dataset, g, TrialSettings(cache_dir=tmp_path / "cache")))
+              for g in ("parallel", "underactuated")}
+    ours = np.array([grasps[t.gripper].runner.run(grasps[t.gripper].get(t.obj_id), t.T_gt, t.T_est).success
+                     for t in sample])
     theirs = np.array([bool(t.success) for t in sample])
     agreement = float(np.mean(ours == theirs))
     # measured on larger subsamples: ~0.85; a broken simulator sits near the base rate

@@ -21,7 +21,8 @@ from grasp_eval_core.study import GRIPPERS
 from mujoco_grasp_sim.commands.plan_grasps import write_grasps_yaml
 from mujoco_grasp_sim.config import gripper_params
 from mujoco_grasp_sim.plan import load_reference_grasps
-from mujoco_grasp_sim.trial import TrialRunner
+from mujoco_grasp_sim.grasp_source import GraspSource, GraspSourceSettings
+from mujoco_grasp_sim.trial import TrialRunner, TrialSettings
 
 INFEASIBLE = {("lmo", 10, "parallel")}  # the egg box, 150 x 107 x 69 mm, lying flat
 
@@ -45,9 +46,9 @@ def _dataset(shared_data: Path, name: str, tmp_path: Path) -> BopDataset:
 def test_synthesised_grasps_succeed_on_the_real_meshes(shared_data, name, gripper, tmp_path) -> None:
     dataset = _dataset(shared_data, name, tmp_path)
     objs = sorted(dataset.models_info)
-    planner = TrialRunner(dataset, gripper, config={"dataset": name})
+    runner = TrialRunner(dataset, gripper, TrialSettings(param_set=name))
     # plan every object, hand-made grasp or not (as plan-grasps --all)
-    results = [(planner.synthesise_grasp(o), False) for o in objs]
+    results = [(GraspSource(runner).synthesise(o), False) for o in objs]
     missing = {(name, r.obj_id, gripper) for r, _ in results if r.entry is None}
     assert missing == {k for k in INFEASIBLE if k[0] == name and k[2] == gripper}, \
         [(r.obj_id, r.infeasible) for r, _ in results if r.entry is None]
@@ -55,16 +56,16 @@ def test_synthesised_grasps_succeed_on_the_real_meshes(shared_data, name, grippe
     write_grasps_yaml(out, name, results)
     refs = load_reference_grasps(name, {gripper: float(gripper_params(gripper).tcp_offset_m)}, out)
     assert set(refs) == {(o, gripper) for o in objs}  # so they replace every hand-made one
-    fresh = TrialRunner(dataset, gripper, config={"dataset": name, "reference_grasps": refs,
-                                                  "plan_missing_grasps": False})
+    fresh = GraspSource(TrialRunner(dataset, gripper, TrialSettings(param_set=name)),
+                        GraspSourceSettings(given=refs, plan_missing=False))
     pose = np.eye(4)
     pose[:3, 3] = [0.0, 0.0, 0.8]
     failed = []
     for obj in objs:
         if (name, obj, gripper) in INFEASIBLE:
-            assert fresh.run(obj, pose, pose).fail_stage == "infeasible_grasp"
+            assert fresh.runner.run(fresh.get(obj), pose, pose).fail_stage == "infeasible_grasp"
             continue
-        out_z = fresh.run(obj, pose, pose)
+        out_z = fresh.runner.run(fresh.get(obj), pose, pose)
         if not out_z.success:
             failed.append((obj, out_z.fail_stage))
     assert not failed, failed

@@ -648,16 +648,15 @@ def test_config_unknown_gripper(dataset):
 
 
 def test_config_object_without_reference_grasp(dataset):
+    from mujoco_grasp_sim.grasp_source import GraspSource, GraspSourceSettings
     from mujoco_grasp_sim.trial import TrialRunner
 
-    T = np.eye(4)
-    T[2, 3] = 0.8
+    runner = TrialRunner(dataset, "parallel")
     # planning missing grasps (the default): an object without a model is named as such
     with pytest.raises(InputError, match=r"^object 1 is not an object of dataset 'ycbv'"):
-        TrialRunner(dataset, "parallel").run(1, T, T)
-    runner = TrialRunner(dataset, "parallel", config={"plan_missing_grasps": False})
+        GraspSource(runner).get(1)
     with pytest.raises(InputError) as exc:
-        runner.run(1, T, T)
+        GraspSource(runner, GraspSourceSettings(plan_missing=False)).get(1)
     msg = str(exc.value)
     assert msg.startswith("object 1 has no reference grasp for the parallel gripper in dataset")
     assert "objects with one: 2, 3, 4, 5, 8, 9, 12" in msg
@@ -668,11 +667,11 @@ def test_config_object_without_reference_grasp(dataset):
 
 
 def test_config_misspelt_sim_override_key(dataset):
-    from mujoco_grasp_sim.trial import TrialRunner
+    from mujoco_grasp_sim.trial import TrialRunner, TrialSettings
 
     with pytest.raises(InputError) as exc:
-        TrialRunner(dataset, "parallel", config={"sim": {"trial": {"hold_ss": 1.0}}})
-    assert str(exc.value) == ("TrialRunner config['sim'] (override of sim.yaml): "
+        TrialRunner(dataset, "parallel", TrialSettings(sim={"trial": {"hold_ss": 1.0}}))
+    assert str(exc.value) == ("TrialSettings.sim (override of sim.yaml): "
                               "unknown key trial.hold_ss (did you mean hold_s?)")
 
 
@@ -698,17 +697,17 @@ def test_config_missing_key_in_sim_yaml(tmp_path, monkeypatch):
 
 
 def test_config_unknown_key_in_gripper_override(dataset):
-    from mujoco_grasp_sim.trial import TrialRunner
+    from mujoco_grasp_sim.trial import TrialRunner, TrialSettings
 
     with pytest.raises(InputError) as exc:
-        TrialRunner(dataset, "parallel", config={"gripper": {"actuator": {"force_limt_n": 25.0}}})
-    assert str(exc.value) == ("TrialRunner config['gripper'] (override of franka_hand.yaml): "
+        TrialRunner(dataset, "parallel", TrialSettings(gripper={"actuator": {"force_limt_n": 25.0}}))
+    assert str(exc.value) == ("TrialSettings.gripper (override of franka_hand.yaml): "
                               "unknown key actuator.force_limt_n (did you mean force_limit_n?)")
     # a key of the other gripper is unknown too
     with pytest.raises(InputError, match=r"override of underactuated_hand.yaml\): unknown key "
                                          r"actuator.force_limit_n"):
         TrialRunner(dataset, "underactuated",
-                    config={"gripper": {"actuator": {"force_limit_n": 25.0}}})
+                    TrialSettings(gripper={"actuator": {"force_limit_n": 25.0}}))
 
 
 def test_config_gripper_override_that_is_valid_still_works():
@@ -732,12 +731,12 @@ def test_config_unknown_key_in_object_entry(tmp_path, monkeypatch):
 
 
 def test_config_unknown_key_in_object_override(dataset):
-    from mujoco_grasp_sim.trial import TrialRunner
+    from mujoco_grasp_sim.trial import TrialRunner, TrialSettings
 
-    runner = TrialRunner(dataset, "parallel", config={"objects": {2: {"frction": [1, 0, 0]}}})
+    runner = TrialRunner(dataset, "parallel", TrialSettings(objects={2: {"frction": [1, 0, 0]}}))
     with pytest.raises(InputError) as exc:
         runner.object_model(2)
-    assert str(exc.value) == ("TrialRunner config['objects']: object 2: unknown key frction "
+    assert str(exc.value) == ("TrialSettings.objects: object 2: unknown key frction "
                               "(did you mean friction?)")
 
 

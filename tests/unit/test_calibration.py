@@ -166,3 +166,18 @@ def test_candidates_start_from_the_grasp_as_designed() -> None:
     again = calibration._moved_grasps({(12, "parallel"): shipped},
                                       calibration.PLACEMENTS["shallower_15mm"])[(12, "parallel")]
     np.testing.assert_allclose(again.T_obj_hand, shipped.T_obj_hand, atol=1e-12)
+
+
+def test_a_config_file_is_typed_settings_and_a_bad_key_is_named() -> None:
+    from grasp_eval_core.errors import InputError
+
+    settings, hand_made = calibration.config_settings(
+        {"sim": {"trial": {"hold_s": 5.0}}, "hand_made_grasps": False}, "synth.yaml")
+    assert settings.sim == {"trial": {"hold_s": 5.0}} and settings.gripper is None
+    assert hand_made is False
+    assert calibration.config_settings({}, "empty.yaml")[1] is True
+    with pytest.raises(InputError, match=r"^synth.yaml: unknown key hand_made \(expected sim, "
+                                         r"gripper, objects, hand_made_grasps\)$"):
+        calibration.config_settings({"hand_made": False}, "synth.yaml")
+    with pytest.raises(InputError, match="hand_made_grasps: expected true or false, got 'no'"):
+        calibration.config_settings({"hand_made_grasps": "no"}, "synth.yaml")

@@ -179,7 +179,7 @@ def test_the_geometric_probe_moves_the_hand_as_a_pose_error_does() -> None:
                                                                gripper=SimpleNamespace(tcp_offset=0.1034)),
                                                None))
     for _, off, rot in gs.PROBE:
-        T_gt, T_est = estimate_for_hand_error(runner, 1, off, rot, grasp=ref)
+        T_gt, T_est = estimate_for_hand_error(runner, ref, off, rot)
         planned = planned_hand_pose(T_gt, T_est, C, ref.hand_in_sim(C))
         ours = geo.perturbed(T_hand[None], 0.1034, np.array(off), np.array(rot))[0]
         np.testing.assert_allclose(ours, planned, atol=1e-12)

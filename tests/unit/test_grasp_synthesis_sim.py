@@ -21,10 +21,12 @@ from grasp_eval_core.bop import BopDataset
 from grasp_eval_core.study import GRIPPERS
 from mujoco_grasp_sim.commands import plan_grasps, simulate, trial, validate_grasps
 from mujoco_grasp_sim.config import gripper_params
+from grasp_eval_core.errors import notice
+from mujoco_grasp_sim.grasp_source import GraspSource, GraspSourceSettings
 from mujoco_grasp_sim.grasp_synthesis import PROBE, SynthesisSettings
 from mujoco_grasp_sim.plan import load_reference_grasps
 from mujoco_grasp_sim.shapes import freeform_shapes, write_bop_models
-from mujoco_grasp_sim.trial import TrialRunner
+from mujoco_grasp_sim.trial import TrialRunner, TrialSettings
 
 # lighter than the defaults (resolution 1000, preprocess 40: ~60 s for the mug here), fine
 # enough that the mug's handle stays a part of its own (~35 s)
@@ -45,19 +47,19 @@ def cache(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("cache")
 
 
-def runner_config(cache: Path, **extra) -> dict:
-    return {"objects": {o: {"coacd": LIGHT_COACD} for o in SHAPES}, "cache_dir": cache,
-            "synthesis": FAST, **extra}
+def light(cache: Path) -> TrialSettings:
+    return TrialSettings(objects={o: {"coacd": LIGHT_COACD} for o in SHAPES}, cache_dir=cache)
 
 
 @pytest.mark.parametrize("gripper", GRIPPERS)
 def test_synthesised_grasps_pick_up_free_form_shapes_at_zero_error(freeform, cache, gripper,
                                                                    tmp_path, capsys) -> None:
     dataset = BopDataset(freeform, models_only=True)
-    planner = TrialRunner(dataset, gripper, config=runner_config(cache))
+    runner = TrialRunner(dataset, gripper, light(cache))
+    planner = GraspSource(runner, GraspSourceSettings(synthesis=FAST))
     results = []
     for obj, (name, _) in SHAPES.items():
-        res = planner.synthesise_grasp(obj)
+        res = planner.synthesise(obj)
         assert res.entry is not None, f"{name} ({gripper}): {res.infeasible}; {res.simulated}"
         assert res.chosen["success"] and 0.0 <= res.chosen["robustness"] <= 1.0
         assert res.chosen["probe_trials"] == len(PROBE)  # the first success: probed in full
@@ -68,20 +70,21 @@ def test_synthesised_grasps_pick_up_free_form_shapes_at_zero_error(freeform, cac
     plan_grasps.write_grasps_yaml(out, dataset.name, results)
     refs = load_reference_grasps(dataset.name, {gripper: float(gripper_params(gripper).tcp_offset_m)}, out)
     assert set(refs) == {(o, gripper) for o in SHAPES}
-    # ... each succeeds at zero error in a fresh runner that knows only that file
-    fresh = TrialRunner(dataset, gripper, config=runner_config(
-        cache, reference_grasps=refs, plan_missing_grasps=False))
+    # ... each succeeds at zero error in a fresh runner, from a source that knows only that file
+    fresh = TrialRunner(dataset, gripper, light(cache))
+    written = GraspSource(fresh, GraspSourceSettings(given=refs, plan_missing=False))
     pose = np.eye(4)
     pose[:3, 3] = [0.05, -0.02, 0.7]
     for obj, (name, _) in SHAPES.items():
-        outcome = fresh.run(obj, pose, pose)
+        outcome = fresh.run(written.get(obj), pose, pose)
         assert outcome.success, f"{name} ({gripper}): {outcome.fail_stage}"
-    # the default path: no hand-made grasp, so the runner takes the cached synthesised one
+    # the default path: no hand-made grasp, so the source takes the cached synthesised one
     # and says so once per object
     capsys.readouterr()
-    auto = TrialRunner(dataset, gripper, config=runner_config(cache))
-    assert auto.run(3, pose, pose).success and auto.grasp_source(3) == "synthesised"
-    auto.run(3, pose, pose)
+    auto = GraspSource(runner, GraspSourceSettings(synthesis=FAST), notify=notice)
+    assert runner.run(auto.get(3), pose, pose).success and auto.kind(3) == "synthesised"
+    runner.run(auto.get(3), pose, pose)
+    assert list(auto.notices) == [3]
     err = capsys.readouterr().err.splitlines()
     assert err == [f"grasp-eval: object 3 (default) has no hand-made reference grasp for the "
                    f"{gripper} gripper: " + err[0].split(f"{gripper} gripper: ", 1)[1]]
@@ -89,7 +92,7 @@ def test_synthesised_grasps_pick_up_free_form_shapes_at_zero_error(freeform, cac
 
 
 def test_objects_without_a_canonical_pose_rest_in_their_most_stable_one(freeform, cache) -> None:
-    runner = TrialRunner(BopDataset(freeform, models_only=True), "parallel", config=runner_config(cache))
+    runner = TrialRunner(BopDataset(freeform, models_only=True), "parallel", light(cache))
     heights = {name: runner.object_model(obj).rest_height for obj, (name, _) in SHAPES.items()}
     assert heights["plate"] == pytest.approx(0.007, abs=1e-4)  # flat
     assert heights["long_cylinder"] == pytest.approx(0.018, abs=1e-3)  # on its side

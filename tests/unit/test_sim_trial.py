@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from mujoco_grasp_sim.trial import GRIPPERS, TrialRunner
+from mujoco_grasp_sim.grasp_source import GraspSource, GraspSourceSettings
+from mujoco_grasp_sim.trial import GRIPPERS, TrialRunner, TrialSettings
 from grasp_eval_core.bop import BopDataset
 from grasp_eval_core.demo_dataset import make_demo_dataset
 from grasp_eval_core.errors import InputError
@@ -26,15 +27,21 @@ def dataset(tmp_path_factory) -> BopDataset:
 
 
 @pytest.fixture(scope="module")
-def runners(dataset, tmp_path_factory) -> dict[str, TrialRunner]:
+def runners(dataset, tmp_path_factory) -> dict[str, GraspSource]:
+    """Per gripper, the hand-made grasps and (``.runner``) the runner they run on."""
     cache = tmp_path_factory.mktemp("cache")
-    return {g: TrialRunner(dataset, g, config={"cache_dir": cache}) for g in GRIPPERS}
+    return {g: GraspSource(TrialRunner(dataset, g, TrialSettings(cache_dir=cache))) for g in GRIPPERS}
+
+
+def run(grasps: GraspSource, obj_id: int, T_gt: np.ndarray, T_est: np.ndarray, **kw):
+    """One trial of the object's reference grasp."""
+    return grasps.runner.run(grasps.get(obj_id), T_gt, T_est, **kw)
 
 
 @pytest.mark.parametrize("gripper", GRIPPERS)
 def test_zero_error_trials_succeed(runners, gripper) -> None:
     for obj_id in STUDY:
-        out = runners[gripper].run(obj_id, T_GT, T_GT)
+        out = run(runners[gripper], obj_id, T_GT, T_GT)
         assert out.success, (gripper, obj_id, out.fail_stage, out.final_dev_m)
         assert out.fail_stage is None
         assert out.final_dev_m <= 0.05
@@ -50,19 +57,19 @@ def test_gross_sideways_error_grasps_nothing(runners) -> None:
     # close beside the can.
     T_est = T_GT @ make_T(np.eye(3), [0.0, 0.10, 0.0])
     for gripper in GRIPPERS:
-        out = runners[gripper].run(4, T_GT, T_est)
+        out = run(runners[gripper], 4, T_GT, T_est)
         assert not out.success
         assert out.fail_stage == "nothing_grasped", (gripper, out.fail_stage)
         assert not out.finger_contact
         # the plan moved 10 cm sideways in the sim world
-        ref = runners[gripper].run(4, T_GT, T_GT)
+        ref = run(runners[gripper], 4, T_GT, T_GT)
         assert np.linalg.norm(out.T_plan[:3, 3] - ref.T_plan[:3, 3]) == pytest.approx(0.10)
 
 
 def test_landing_on_top_is_an_approach_collision(runners) -> None:
     # 4 cm off along the closing axis: one Franka finger lands on the can's lid.
     T_est = T_GT @ make_T(np.eye(3), [0.04, 0.0, 0.0])
-    out = runners["parallel"].run(4, T_GT, T_est)
+    out = run(runners["parallel"], 4, T_GT, T_est)
     assert not out.success
     assert out.fail_stage == "approach_collision"
 
@@ -70,10 +77,11 @@ def test_landing_on_top_is_an_approach_collision(runners) -> None:
 def test_same_input_same_outcome(runners) -> None:
     T_est = T_GT @ make_T(Rotation.from_euler("xyz", [4, -3, 6], degrees=True).as_matrix(),
                           [0.006, -0.004, 0.008])
-    a = runners["underactuated"].run(5, T_GT, T_est)
-    b = runners["underactuated"].run(5, T_GT, T_est)
-    fresh = TrialRunner(runners["underactuated"].dataset, "underactuated",
-                        config=runners["underactuated"].config).run(5, T_GT, T_est)
+    a = run(runners["underactuated"], 5, T_GT, T_est)
+    b = run(runners["underactuated"], 5, T_GT, T_est)
+    old = runners["underactuated"].runner
+    fresh = TrialRunner(old.dataset, "underactuated", old.settings).run(
+        runners["underactuated"].get(5), T_GT, T_est)
     for other in (b, fresh):
         assert other.success == a.success and other.fail_stage == a.fail_stage
         assert other.final_dev_m == a.final_dev_m
@@ -81,7 +89,7 @@ def test_same_input_same_outcome(runners) -> None:
 
 
 def test_outcome_json_and_motion(runners) -> None:
-    out = runners["parallel"].run(8, T_GT, T_GT, record_motion_hz=10.0)
+    out = run(runners["parallel"], 8, T_GT, T_GT, record_motion_hz=10.0)
     d = json.loads(json.dumps(out.to_dict()))
     assert d["success"] is True and len(d["T_plan"]) == 4
     assert len(out.motion) >= int(out.sim_time_s * 10) - 1 >= 50  # every 0.1 s of the trial
@@ -96,20 +104,24 @@ def test_bad_input_raises_input_error(dataset, runners) -> None:
     with pytest.raises(InputError, match="unknown gripper 'suction'"):
         TrialRunner(dataset, "suction")
     with pytest.raises(InputError, match="object 1 is not an object of dataset"):
-        runners["parallel"].run(1, T_GT, T_GT)
+        run(runners["parallel"], 1, T_GT, T_GT)
     with pytest.raises(InputError, match="T_est"):
-        runners["parallel"].run(2, T_GT, np.ones((4, 4)))
+        run(runners["parallel"], 2, T_GT, np.ones((4, 4)))
+    with pytest.raises(InputError, match="object 2: a reference grasp for the underactuated "
+                                         "gripper given to the parallel gripper's runner"):
+        runners["parallel"].runner.run(runners["underactuated"].get(2), T_GT, T_GT)
 
 
 @pytest.mark.parametrize("gripper", GRIPPERS)
 def test_settled_hold_stop_keeps_the_outcome_of_the_full_hold(dataset, runners, gripper, tmp_path) -> None:
     """The early end of the hold (object at rest in the still hand) against the full 15 s:
     the same outcome and final deviation within 0.5 mm, on a held and on a perturbed trial."""
-    full = TrialRunner(dataset, gripper, config={"cache_dir": tmp_path,
-                                                 "sim": {"trial": {"hold_settled_window_s": 0.0}}})
+    full = TrialRunner(dataset, gripper, TrialSettings(
+        cache_dir=tmp_path, sim={"trial": {"hold_settled_window_s": 0.0}}))
     err = make_T(Rotation.from_rotvec([0.0, 0.08, 0.03]).as_matrix(), [0.006, -0.004, 0.008])
     for obj_id, T_est in ((5, T_GT), (3, T_GT @ err)):
-        a, b = runners[gripper].run(obj_id, T_GT, T_est), full.run(obj_id, T_GT, T_est)
+        grasp = runners[gripper].get(obj_id)
+        a, b = runners[gripper].runner.run(grasp, T_GT, T_est), full.run(grasp, T_GT, T_est)
         assert b.sim_time_s == pytest.approx(19.8, abs=0.05) or b.fail_stage is not None
         assert (a.success, a.fail_stage) == (b.success, b.fail_stage), (obj_id, a, b)
         assert abs(a.final_dev_m - b.final_dev_m) < 5e-4, (obj_id, a.final_dev_m, b.final_dev_m)
@@ -119,11 +131,11 @@ def test_settled_hold_stop_keeps_the_outcome_of_the_full_hold(dataset, runners, 
 def test_an_infeasible_grasp_fails_without_simulating(dataset, tmp_path) -> None:
     from dataclasses import replace
 
-    base = TrialRunner(dataset, "parallel", config={"cache_dir": tmp_path})
-    ref = replace(base.reference_grasp(3), infeasible="wider than the stroke")
-    runner = TrialRunner(dataset, "parallel", config={"cache_dir": tmp_path,
-                                                      "reference_grasps": {(3, "parallel"): ref}})
-    out = runner.run(3, T_GT, T_GT)
+    runner = TrialRunner(dataset, "parallel", TrialSettings(cache_dir=tmp_path))
+    ref = replace(GraspSource(runner).get(3), infeasible="wider than the stroke")
+    grasps = GraspSource(runner, GraspSourceSettings(given={(3, "parallel"): ref}))
+    assert grasps.get(3) is ref
+    out = runner.run(grasps.get(3), T_GT, T_GT)
     assert (out.success, out.fail_stage, out.sim_time_s) == (False, "infeasible_grasp", 0.0)
     assert not runner._scenes, "no model is built for an infeasible cell"
     from grasp_eval_core.trials import final_dev_mm_from_m
@@ -141,14 +153,14 @@ def test_a_models_only_folder_is_enough_to_simulate(dataset, tmp_path) -> None:
     assert models.name == "ycbv" and models.split is None and models.scene_ids() == []
     with pytest.raises(InputError, match="scene 48: this folder has models only"):
         models.gt(48, 1)
-    runner = TrialRunner(models, "parallel", config={"cache_dir": tmp_path / "cache"})
-    assert runner.run(3, T_GT, T_GT).success
+    grasps = GraspSource(TrialRunner(models, "parallel", TrialSettings(cache_dir=tmp_path / "cache")))
+    assert run(grasps, 3, T_GT, T_GT).success
 
 
 def test_hand_made_grasps_can_be_left_out_so_every_grasp_is_synthesised() -> None:
-    from mujoco_grasp_sim.trial import TrialRunner
+    runner = TrialRunner(None, "parallel", TrialSettings(param_set="ycbv"))
+    with_them = GraspSource(runner)
+    without = GraspSource(runner, GraspSourceSettings(hand_made=False))
+    assert with_them.kind(2) == "hand-made" and (2, "parallel") in with_them.reference_grasps
+    assert without.kind(2) == "synthesised" and without.reference_grasps == {}
 
-    with_them = TrialRunner(None, "parallel", config={"dataset": "ycbv"})
-    without = TrialRunner(None, "parallel", config={"dataset": "ycbv", "hand_made_grasps": False})
-    assert with_them.grasp_source(2) == "hand-made" and (2, "parallel") in with_them.reference_grasps
-    assert without.grasp_source(2) == "synthesised" and without.reference_grasps == {}

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from mujoco_grasp_sim.trial import TrialRunner
+from mujoco_grasp_sim.grasp_source import GraspSource
+from mujoco_grasp_sim.trial import TrialRunner, TrialSettings
 from grasp_eval_core.se3 import make_T
 
 MESHES = {4: trimesh.creation.cylinder(radius=34.0, height=102.0, sections=48),  # soup-can-like
@@ -14,8 +15,8 @@ MESHES = {4: trimesh.creation.cylinder(radius=34.0, height=102.0, sections=48), 
 
 
 def closed_angles(obj_id: int, tmp_path) -> dict[str, float]:
-    runner = TrialRunner(None, "underactuated", config={"meshes": MESHES, "dataset": "ycbv",
-                                                         "cache_dir": tmp_path})
+    runner = TrialRunner(None, "underactuated", TrialSettings(meshes=MESHES, param_set="ycbv",
+                                                              cache_dir=tmp_path))
     angles: dict[str, float] = {}
 
     def grab(stage, model, data):
@@ -24,7 +25,7 @@ def closed_angles(obj_id: int, tmp_path) -> dict[str, float]:
                 jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)
                 angles[j] = float(data.qpos[model.jnt_qposadr[jid]])
 
-    out = runner.run(obj_id, np.eye(4), np.eye(4), stage_hook=grab)
+    out = runner.run(GraspSource(runner).get(obj_id), np.eye(4), np.eye(4), stage_hook=grab)
     assert out.success and out.finger_contact
     return angles
 

@@ -385,7 +385,8 @@ def live_burst_once(work: Path, n: int, fps: float = 4.0, min_visib: float = 0.5
                *[a for s in specs for a in ("--estimate-topic", s)], "--fps", str(fps),
                "--min-visib", str(min_visib), "--gripper", "parallel", "--workers", "1",
                "--late-after", "120", "--grace", str(grace_s), "--estimator", "burst",
-               "--bag", run_name, "--bags-dir", str(work / "bags"), "--quiet"]
+               "--bag", run_name, "--bags-dir", str(work / "bags"), "--quiet",
+               "--no-margins", "--no-plots"]  # what is measured is the burst, not the report
     t0 = time.monotonic()
     with open(work / f"{run_name}-publisher.log", "wb") as pub_log, \
             open(work / f"{run_name}-run.log", "wb") as run_log:

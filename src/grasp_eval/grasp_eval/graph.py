@@ -45,6 +45,7 @@ class Proc:
     extra_args: list[str] = field(default_factory=list)
     ros_args: bool = True  # False: a tool with its own argparse options (recorder, Foxglove)
     args_fn: Callable[[], list[str]] | None = None  # extra_args computed at each (re)start
+    started_at: float | None = None  # time.monotonic() of the latest (re)start
 
     @property
     def alive(self) -> bool:
@@ -98,6 +99,7 @@ class Graph:
         proc.popen = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
                                       stdin=subprocess.DEVNULL, start_new_session=True, env=env,
                                       preexec_fn=_die_with_parent(os.getpid()))
+        proc.started_at = time.monotonic()
         log.close()
         return proc
 

@@ -65,6 +65,11 @@ def add_graph_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--window", type=int, default=0,
                         help="pose pairs in flight at most (default: 2 per worker)")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
+    parser.add_argument("--no-margins", action="store_true",
+                        help="do not measure the reference grasps' margins for the tolerance table "
+                             "(a minute or more per dataset the first time; cached after)")
+    parser.add_argument("--no-plots", action="store_true",
+                        help="write the report's tables, not its PNGs (grasp-eval report draws them later)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -257,7 +262,7 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
         info["resumed_at"] = info.pop("created")
         info = {**previous, **{k: info[k] for k in ("resumed_at", "command", "workers")}}
     (run_dir / "run.json").write_text(json.dumps(info, indent=2))
-    margins_file = _write_margins(run_dir, dataset, obj_ids, grippers)
+    margins_file = _write_margins(run_dir, dataset, obj_ids, grippers, measure=not args.no_margins)
 
     window = args.window or 2 * (args.workers + remote)
     graph = Graph(run_dir)
@@ -276,6 +281,7 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
     graph.add(Proc(METRICS_NODE, "metrics_node.node", as_ros_params(MetricsParams(
         run_id=run_id, dataset=str(dataset), trials_csv=str(trials_csv), report_dir=str(report_dir),
         reference_grasps=json.dumps(grasps), margins_file=str(margins_file),
+        plots=not args.no_plots,
         wait_for_nodes=(RECORDER_NODE, MONITOR_NODE))), restart=True))
     workers = [f"grasp_eval_sim_worker_{i}" for i in range(args.workers)]
     for w in workers:
@@ -318,7 +324,8 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
             print(f"Foxglove: open ws://{args.foxglove_host}:{args.foxglove_port} "
                   "(Open connection > Foxglove WebSocket)", file=sys.stderr)
         graph.start(BRIDGE_NODE)
-        code = _wait(graph, monitor, workers, stop_requested, trials_csv, report_dir, grasps, dataset)
+        code = _wait(graph, monitor, workers, stop_requested, trials_csv, report_dir, grasps, dataset,
+                     plots=not args.no_plots)
     finally:
         graph.stop([BRIDGE_NODE])
         graph.stop(workers + extras + ["grasp_eval_foxglove"])
@@ -346,13 +353,17 @@ def _reference_grasp_kinds(dataset: Path, grippers: list[str]) -> dict[str, str]
 
 
 def _write_margins(run_dir: Path, dataset: Path, obj_ids: Iterable[int] | None,
-                   grippers: list[str]) -> Path:
+                   grippers: list[str], measure: bool = True) -> Path:
     """The margins of the run's reference grasps (for the tolerance table) in
     run_dir/margins.json, measured before the graph starts (every CPU; cached, so once per
-    grasp and simulator version)."""
+    grasp and simulator version). Without ``measure`` the file has none (the table's
+    margins are then empty: not measured)."""
     from grasp_eval_core.bop import BopDataset
     from metrics_node.tolerance import MARGINS_FILE, write_margins
     from mujoco_grasp_sim.margins import run_margins
+
+    if not measure:
+        return write_margins(run_dir / MARGINS_FILE, {})
 
     objects = sorted(set(obj_ids) if obj_ids is not None else BopDataset(dataset, models_only=True).models_info)
     t0 = time.monotonic()
@@ -366,7 +377,8 @@ def _write_margins(run_dir: Path, dataset: Path, obj_ids: Iterable[int] | None,
 
 
 def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: list[int],
-          trials_csv: Path, report_dir: Path, reference_grasps: dict[str, str], dataset: Path) -> int:
+          trials_csv: Path, report_dir: Path, reference_grasps: dict[str, str], dataset: Path,
+          plots: bool = True) -> int:
     bridge, metrics = graph.procs[BRIDGE_NODE], graph.procs[METRICS_NODE]
     recorder = graph.procs[RECORDER_NODE]
     bridge_done_at: float | None = None
@@ -376,6 +388,8 @@ def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: 
             print("\ngrasp-eval: interrupted; stopping the graph (finished trials are kept, "
                   "re-run the same command to resume)", file=sys.stderr)
             return 130
+        if bridge.returncode == 0 and bridge_done_at is None:
+            bridge_done_at = time.monotonic()  # before a restart below: that one comes after
         for event in graph.supervise():
             print(f"\ngrasp-eval: {event}", file=sys.stderr)
         if bridge.returncode not in (None, 0) and not _will_restart(bridge):
@@ -397,18 +411,19 @@ def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: 
         if metrics.returncode == 0 and (bridge.returncode == 0 or bridge.restarts > 0):
             monitor.spin(0.5)
             return 0
-        if bridge.returncode == 0 and metrics.restarts > 0:
-            # Every trial is in the table, but a metrics node restarted after the bridge
-            # announced the end never hears it (the latched status left with the bridge):
-            # after a grace period the report is written from the table here.
-            bridge_done_at = bridge_done_at or time.monotonic()
-            if time.monotonic() - bridge_done_at > METRICS_GRACE_S:
+        if bridge_done_at is not None and metrics.restarts > 0:
+            # Every trial is in the table, but a metrics node started after the bridge left
+            # never hears the end (the latched status left with the bridge): the report is
+            # written from the table here, at once. One restarted before may have heard it
+            # and be writing the report: it gets a grace period.
+            started_after = (metrics.started_at or 0.0) > bridge_done_at
+            if started_after or time.monotonic() - bridge_done_at > METRICS_GRACE_S:
                 graph.stop([METRICS_NODE])
                 from metrics_node.commands.report import write_report
                 from metrics_node.tolerance import MARGINS_FILE
                 from grasp_eval_core.trials import read_trials
 
-                write_report(read_trials(trials_csv), report_dir, reference_grasps=reference_grasps,
+                write_report(read_trials(trials_csv), report_dir, plots=plots, reference_grasps=reference_grasps,
                              datasets=[dataset], margins=report_dir.parent / MARGINS_FILE)
                 print("\ngrasp-eval: the metrics node was restarted after the end of the run; "
                       f"report written from {trials_csv}", file=sys.stderr)

@@ -25,15 +25,14 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
-from .se3 import make_T, rotation_problem
+from .se3 import GT_ORTHO_TOL, make_T, rotation_problem
 
 _SCENE_DIR = re.compile(r"^\d{6}$")
 _IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".tif")
 # Ground-truth rotations: LM-O's deviate from orthonormal by up to ~1e-2 (old annotations).
 # They are kept exactly as written (the BOP toolkit and the published errors use them so);
-# only matrices further than 2e-2 from a rotation are rejected. Code that needs an exact
-# rigid transform projects with se3.orthonormalize.
-_GT_ORTHO_TOL = 2e-2
+# only matrices further than se3.GT_ORTHO_TOL from a rotation are rejected. Code that needs
+# an exact rigid transform projects with se3.orthonormalize.
 
 
 class ModelWarning(UserWarning):
@@ -158,7 +157,7 @@ def _parse_model_info(key: str, entry: Any, path: Path) -> ModelInfo:
     sym_d = []
     for i, flat in enumerate(entry.get("symmetries_discrete", []) or []):
         S = _numbers(flat, 16, f"{where} symmetries_discrete[{i}]", path).reshape(4, 4)
-        if rotation_problem(S[:3, :3], _GT_ORTHO_TOL):
+        if rotation_problem(S[:3, :3], GT_ORTHO_TOL):
             raise InputError(f"{where} symmetries_discrete[{i}]: not a rotation", source=path)
         sym_d.append(S)
     sym_c = []
@@ -359,7 +358,7 @@ class BopDataset:
                     if k not in inst:
                         raise InputError(f"{where}: missing key {k!r}", source=gt_path)
                 R = _numbers(inst["cam_R_m2c"], 9, f"{where} cam_R_m2c", gt_path).reshape(3, 3)
-                problem = rotation_problem(R, _GT_ORTHO_TOL)
+                problem = rotation_problem(R, GT_ORTHO_TOL)
                 if problem:
                     raise InputError(f"{where}: cam_R_m2c is not a rotation matrix ({problem})",
                                      source=gt_path)

@@ -32,3 +32,11 @@ def one_line_warnings(prog: str = "grasp-eval") -> None:
         print(f"{prog}: warning: {message}", file=file or sys.stderr, flush=True)
 
     warnings.showwarning = show
+
+
+def notice(text: str, prog: str = "grasp-eval") -> None:
+    """A command-line tool's notice (what it does on the user's behalf): ``PROG: TEXT``, one
+    line on stderr."""
+    import sys
+
+    print(f"{prog}: {text}", file=sys.stderr, flush=True)

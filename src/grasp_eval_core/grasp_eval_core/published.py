@@ -37,13 +37,12 @@ from pathlib import Path
 import numpy as np
 
 from grasp_eval_core.errors import InputError
-from grasp_eval_core.se3 import rotation_problem
+from grasp_eval_core.se3 import GT_ORTHO_TOL, rotation_problem
 from grasp_eval_core.trials import TrialRow
 
 GRIPPERS = (("Parallel-Gripper", "parallel"), ("Underactuated-Gripper", "underactuated"))
 _NPZ = re.compile(r"^pose_data_([a-z0-9]+)-(\d+)-([A-Za-z0-9]+)\.npz$")
 _DATASETS = {"ycbv": "ycbv", "lmo": "lmo"}
-_ROT_TOL = 2e-2
 
 
 @dataclass(frozen=True)
@@ -153,7 +152,7 @@ def _rigid(T: np.ndarray, what: str, path: Path) -> tuple[np.ndarray, np.ndarray
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise InputError(f"{what}: not a finite 4x4 transform", source=path)
     R = T[:3, :3]
-    problem = rotation_problem(R, _ROT_TOL)
+    problem = rotation_problem(R, GT_ORTHO_TOL)
     if problem:
         raise InputError(f"{what}: not a rotation ({problem})", source=path)
     return R.copy(), 1000.0 * T[:3, 3]

@@ -63,6 +63,11 @@ def rotation_deviation(R: ArrayLike) -> float:
     return float(np.abs(R @ R.T - np.eye(3)).max())
 
 
+# How far from orthonormal a ground-truth rotation may be: real annotations are off by up to
+# ~1e-2 (LM-O 9.6e-3). The dataset reader, the published-data reader and a trial accept it.
+GT_ORTHO_TOL = 2e-2
+
+
 def rotation_problem(R: ArrayLike, tol: float) -> str | None:
     """Why ``R`` is not a rotation within ``tol`` (None when it is): off orthonormal by more
     than ``tol``, or a reflection. The one near-rotation check of every reader of poses

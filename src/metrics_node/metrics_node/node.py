@@ -200,8 +200,9 @@ class MetricsNode(Node):
             rows = list(self.rows.values())
             datasets = [self.dataset_dir] if self.dataset_dir else []
             board = run_leaderboard(rows, datasets)  # once: for the report and the topic
-            paths = write_report(rows, Path(self.report_dir), reference_grasps=self.reference_grasps,
-                                 datasets=datasets, margins=self.margins_file, board=board)
+            paths = write_report(rows, Path(self.report_dir), plots=self.params.plots,
+                                 reference_grasps=self.reference_grasps, datasets=datasets,
+                                 margins=self.margins_file, board=board)
             self.get_logger().info(f"report written to {self.report_dir} ({len(paths)} files)")
             self.pub_leaderboard.publish(self._leaderboard_msg(board))
         self._dirty = True

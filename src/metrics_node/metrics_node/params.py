@@ -16,6 +16,7 @@ class MetricsParams:
     # says which kind of reference grasp each cell used.
     reference_grasps: str = "{}"
     margins_file: str = ""               # the reference grasps' margins, for the tolerance table
+    plots: bool = True                   # the report's PNGs (False: tables only, ~2 s sooner)
     # Readiness by announcement: the nodes its outputs must reach (the recorder, the run
     # script's monitor) before it announces itself ready, and before it exits.
     wait_for_nodes: tuple[str, ...] = ()

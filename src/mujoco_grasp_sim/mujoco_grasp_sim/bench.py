@@ -47,20 +47,22 @@ def perturbations(n: int, seed: int, t_sigma: float = 0.012, r_sigma_deg: float 
     return out
 
 
-def simulated_objects(runner: Any, dataset: Any) -> tuple[int, ...]:
-    """The dataset's objects that have a (feasible) reference grasp for this runner's gripper."""
-    with_grasp = {o for (o, g), ref in runner.reference_grasps.items()
-                  if g == runner.gripper and not ref.infeasible}
+def simulated_objects(grasps: Any, dataset: Any) -> tuple[int, ...]:
+    """The dataset's objects that have a (feasible) hand-made reference grasp for the
+    gripper of ``grasps`` (a GraspSource)."""
+    with_grasp = {o for (o, g), ref in grasps.reference_grasps.items()
+                  if g == grasps.gripper and not ref.infeasible}
     return tuple(o for o in dataset.obj_ids() if o in with_grasp)
 
 
-def throughput(runner: Any, cases: list[tuple[int, np.ndarray]]) -> tuple[dict[str, float], list[Any]]:
+def throughput(runner: Any, grasps: Any,
+               cases: list[tuple[int, np.ndarray]]) -> tuple[dict[str, float], list[Any]]:
     """Trials per second on one core over the cases (models built beforehand), the overhead
     of the trials over their own mj_step calls summed over all of them; and the outcomes."""
     for o, _ in cases:
         runner.scene(o)
     t0 = time.perf_counter()
-    outs = [runner.run(o, np.eye(4), E) for o, E in cases]
+    outs = [runner.run(grasps.get(o), np.eye(4), E) for o, E in cases]
     wall = time.perf_counter() - t0
     step = sum(out.step_wall_s for out in outs)
     sim_s = sum(out.sim_time_s for out in outs)
@@ -76,10 +78,11 @@ def side_by_side(name: str, on_dataset: dict[str, float], proxies: Any, gripper:
                  n: int, seed: int) -> dict[str, Any]:
     """The dataset's throughput (measured by the caller) beside the proxies' on as many
     perturbed trials, with the same gripper, in the same run."""
-    from .trial import TrialRunner
+    from .grasp_source import runner_and_grasps
 
-    runner = TrialRunner(proxies, gripper)
-    on_proxies, _ = throughput(runner, perturbations(n, seed, objects=simulated_objects(runner, proxies)))
+    runner, grasps = runner_and_grasps(proxies, gripper)
+    on_proxies, _ = throughput(runner, grasps,
+                               perturbations(n, seed, objects=simulated_objects(grasps, proxies)))
     ratio = on_proxies["trials_per_s_per_core"] / on_dataset["trials_per_s_per_core"]
     d, p = on_dataset, on_proxies
     print(f"{gripper:13s} {name} meshes {d['trials_per_s_per_core']:.2f} trials/s/core "
@@ -96,37 +99,37 @@ def side_by_side(name: str, on_dataset: dict[str, float], proxies: Any, gripper:
             "dataset_over_proxies_wall_per_sim_s": per_sim}
 
 
-def bare_step_time(runner: Any, obj_id: int, n_steps: int) -> float:
+def bare_step_time(runner: Any, grasp: Any, n_steps: int) -> float:
     """Wall time of n_steps plain mj_step calls on the trial's model from the rest state."""
-    scene, _ = runner.scene(obj_id)
+    scene, _ = runner.scene(grasp.obj_id)
     data = mujoco.MjData(scene.model)
-    runner._reset(scene, data, _plan(runner, obj_id))
+    runner._reset(scene, data, _plan(runner, grasp))
     t0 = time.perf_counter()
     mujoco.mj_step(scene.model, data, nstep=n_steps)
     return time.perf_counter() - t0
 
 
-def _plan(runner: Any, obj_id: int) -> Any:
+def _plan(runner: Any, grasp: Any) -> Any:
     from .plan import make_plan
 
-    scene, _ = runner.scene(obj_id)
-    return make_plan(runner.reference_grasp(obj_id), scene.obj.canonical_pose, np.eye(4),
+    scene, _ = runner.scene(grasp.obj_id)
+    return make_plan(grasp, scene.obj.canonical_pose, np.eye(4),
                      np.eye(4), float(runner.sim.trial.stage0_clearance_m))
 
 
-def overhead(runner: Any, obj_id: int, repeats: int) -> dict[str, float]:
+def overhead(runner: Any, grasp: Any, repeats: int) -> dict[str, float]:
     """Trial wall time vs the time of its own mj_step calls (same model, same steps, same
     contacts), plus bare stepping of the same step count from rest for scale."""
     trial_s, step_s, bare_s = [], [], []
     steps = 0
     for _ in range(repeats):
-        out = runner.run(obj_id, np.eye(4), np.eye(4))
-        steps = int(round(out.sim_time_s / runner.scene(obj_id)[0].model.opt.timestep))
+        out = runner.run(grasp, np.eye(4), np.eye(4))
+        steps = int(round(out.sim_time_s / runner.scene(grasp.obj_id)[0].model.opt.timestep))
         trial_s.append(out.wall_time_s)
         step_s.append(out.step_wall_s)
-        bare_s.append(bare_step_time(runner, obj_id, steps))
+        bare_s.append(bare_step_time(runner, grasp, steps))
     t, s, b = float(np.median(trial_s)), float(np.median(step_s)), float(np.median(bare_s))
-    return {"obj_id": obj_id, "steps": steps, "trial_wall_s": t, "mj_step_wall_s": s,
+    return {"obj_id": grasp.obj_id, "steps": steps, "trial_wall_s": t, "mj_step_wall_s": s,
             "overhead": t / s - 1.0, "bare_step_from_rest_wall_s": b}
 
 
@@ -142,7 +145,8 @@ def main(argv: list[str] | None = None) -> int:
     from grasp_eval_core.bop import BopDataset
 
     from .calibration import demo_dataset_dir
-    from .trial import TrialRunner
+    from .grasp_source import runner_and_grasps
+    from .trial import TrialRunner, TrialSettings
 
     dataset = BopDataset(args.dataset or demo_dataset_dir(), models_only=True)
     n_dt = args.trials or (40 if args.quick else 200)
@@ -150,23 +154,24 @@ def main(argv: list[str] | None = None) -> int:
     report: dict[str, Any] = {"timestep_s": dt, "grippers": {}}
     proxies = BopDataset(demo_dataset_dir(), models_only=True) if args.dataset else None
     for gripper in cfg.GRIPPERS:
-        runner = TrialRunner(dataset, gripper)
-        fine = TrialRunner(dataset, gripper, config={"sim": {"physics": {"timestep": dt / 2}}})
-        objects = simulated_objects(runner, dataset)
+        runner, grasps = runner_and_grasps(dataset, gripper)
+        fine = TrialRunner(dataset, gripper, TrialSettings(sim={"physics": {"timestep": dt / 2}}))
+        objects = simulated_objects(grasps, dataset)
         for o in objects:
             runner.scene(o)
             fine.scene(o)
-        ov = overhead(runner, 5 if 5 in objects else objects[0], 2 if args.quick else 5)
+        ov = overhead(runner, grasps.get(5 if 5 in objects else objects[0]), 2 if args.quick else 5)
         cases = perturbations(n_dt // len(cfg.GRIPPERS), args.seed, objects=objects)
-        coarse, coarse_out = throughput(runner, cases)
+        coarse, coarse_out = throughput(runner, grasps, cases)
         t_coarse = coarse["wall_s"]
-        fine_out = [fine.run(o, np.eye(4), E) for o, E in cases]
+        # the same grasps: they depend on the hand, not on the physics settings
+        fine_out = [fine.run(grasps.get(o), np.eye(4), E) for o, E in cases]
         agree = [a.success == b.success for a, b in zip(coarse_out, fine_out)]
-        full = TrialRunner(dataset, gripper, config={"sim": {"trial": {"hold_settled_window_s": 0.0}}})
+        full = TrialRunner(dataset, gripper, TrialSettings(sim={"trial": {"hold_settled_window_s": 0.0}}))
         for o in objects:
             full.scene(o)
         t0 = time.perf_counter()
-        full_out = [full.run(o, np.eye(4), E) for o, E in cases]
+        full_out = [full.run(grasps.get(o), np.eye(4), E) for o, E in cases]
         t_full = time.perf_counter() - t0
         hold_agree = [a.success == b.success for a, b in zip(coarse_out, full_out)]
         report["grippers"][gripper] = {

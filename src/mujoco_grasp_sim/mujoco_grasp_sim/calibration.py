@@ -43,12 +43,14 @@ import multiprocessing as mp
 import sys
 import time
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from grasp_eval_core import errors
+from grasp_eval_core.errors import InputError
 from grasp_eval_core.se3 import make_T
 from grasp_eval_core import study
 
@@ -278,8 +280,6 @@ def _moved_grasps(grasps: dict[tuple[int, str], Any],
                   offset_mm: Sequence[float]) -> dict[tuple[int, str], Any]:
     """The reference grasps as designed (without the placement an earlier calibration
     adopted, ``calibrated_offset``) with the hand moved by ``offset_mm`` in its own frame."""
-    from dataclasses import replace
-
     def moved(ref: Any) -> Any:
         shift = np.asarray(offset_mm, dtype=float) / 1000.0 - np.asarray(ref.calibrated_offset)
         return replace(ref, T_obj_hand=ref.T_obj_hand @ make_T(np.eye(3), shift),
@@ -292,19 +292,41 @@ def _runner(gripper: str, candidate: str) -> Any:
     if (gripper, candidate) not in _RUNNERS:
         from grasp_eval_core.bop import BopDataset
 
+        from .grasp_source import GraspSource, GraspSourceSettings
         from .trial import TrialRunner
 
         setting, placement = candidate.split("/")
         dataset = BopDataset(Path(_WORKER_CFG["dataset_dir"]), models_only=True)
-        overrides = dict(_WORKER_CFG["overrides"])
-        overrides["gripper"] = cfg.deep_update(overrides.get("gripper") or {},
-                                               GLOBAL_CANDIDATES[setting].get(gripper, {}))
+        base, hand_made = config_settings(_WORKER_CFG["overrides"], "--config")
+        gripper_over = cfg.deep_update(dict(base.gripper or {}),
+                                       GLOBAL_CANDIDATES[setting].get(gripper, {}))
+        runner = TrialRunner(dataset, gripper, replace(base, gripper=gripper_over))
         # the placement is an override of the grasps as written (no scene is built yet),
         # from the grasp as designed ("reference" too, where a placement was adopted)
-        written = TrialRunner(dataset, gripper, config=overrides).reference_grasps
-        overrides["reference_grasps"] = _moved_grasps(written, PLACEMENTS[placement])
-        _RUNNERS[(gripper, candidate)] = TrialRunner(dataset, gripper, config=overrides)
+        written = GraspSource(runner, GraspSourceSettings(hand_made=hand_made)).reference_grasps
+        moved = GraspSourceSettings(given=_moved_grasps(written, PLACEMENTS[placement]),
+                                    hand_made=hand_made)
+        _RUNNERS[(gripper, candidate)] = (runner, GraspSource(runner, moved, errors.notice))
     return _RUNNERS[(gripper, candidate)]
+
+
+CONFIG_KEYS = ("sim", "gripper", "objects", "hand_made_grasps")
+
+
+def config_settings(overrides: dict[str, Any], source: str) -> tuple[Any, bool]:
+    """A ``--config`` file's TrialSettings (its keys sim, gripper, objects) and whether the
+    hand-made grasps are used (``hand_made_grasps``, default true; false: every grasp is
+    synthesised)."""
+    from .trial import TrialSettings
+
+    unknown = sorted(set(overrides) - set(CONFIG_KEYS))
+    if unknown:
+        raise InputError(f"unknown key {unknown[0]} (expected {', '.join(CONFIG_KEYS)})", source=source)
+    hand_made = overrides.get("hand_made_grasps", True)
+    if not isinstance(hand_made, bool):
+        raise InputError(f"hand_made_grasps: expected true or false, got {hand_made!r}", source=source)
+    return TrialSettings(sim=overrides.get("sim"), gripper=overrides.get("gripper"),
+                         objects=overrides.get("objects")), hand_made
 
 
 def trial_key(t: PublishedTrial, candidate: str) -> str:
@@ -313,7 +335,8 @@ def trial_key(t: PublishedTrial, candidate: str) -> str:
 
 def _run_one(task: tuple[PublishedTrial, str]) -> dict[str, Any]:
     t, candidate = task
-    out = _runner(t.gripper, candidate).run(t.obj_id, t.T_gt, t.T_est)
+    runner, grasps = _runner(t.gripper, candidate)
+    out = runner.run(grasps.get(t.obj_id), t.T_gt, t.T_est)
     return {"key": trial_key(t, candidate), "estimator": t.estimator, "obj_id": t.obj_id,
             "gripper": t.gripper, "index": t.index, "candidate": candidate,
             "published": t.success, "sim": int(out.success), "fail_stage": out.fail_stage,
@@ -421,7 +444,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--objects", help="comma-separated object ids (default: all study objects)")
     ap.add_argument("--no-tuning", action="store_true",
                     help="only the configuration and reference grasps as written")
-    ap.add_argument("--config", type=Path, help="YAML overrides for TrialRunner (sim/gripper/objects)")
+    ap.add_argument("--config", type=Path, help="YAML overrides: sim, gripper, objects (TrialSettings) "
+                    "and hand_made_grasps (false: synthesised grasps only)")
     ap.add_argument("--dataset-dir", type=Path, help="BOP dataset with the object meshes "
                     "(default for ycbv: the demo dataset's proxies, made under the cache)")
     ap.add_argument("--label", help="what the meshes are, for the report (default: the "
@@ -439,6 +463,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.dataset_dir is None and args.dataset != "ycbv":
         ap.error(f"--dataset-dir is required for {args.dataset} (no proxies: give its BOP folder)")
     overrides = cfg.load_yaml(args.config) if args.config else {}
+    if args.config:
+        config_settings(overrides, str(args.config))  # a bad key: named now, not in a worker
     dataset_dir = args.dataset_dir or demo_dataset_dir()
     published = published_trials(args.published, args.dataset, grippers)
     if args.objects:

@@ -31,11 +31,16 @@ GRIPPER_FILES: dict[str, str] = {"parallel": "franka_hand.yaml",
                                  "underactuated": "underactuated_hand.yaml"}
 
 
+# libyaml's safe loader where PyYAML has it (the same data, ~10x faster: every node parses
+# these files at start), else PyYAML's own.
+SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 def load_yaml(path: Path) -> dict[str, Any]:
-    """Read a YAML mapping (safe_load); bad files raise InputError naming the file."""
+    """Read a YAML mapping (safe loading); bad files raise InputError naming the file."""
     try:
         with open(path, encoding="utf-8") as fh:
-            data = yaml.safe_load(fh)
+            data = yaml.load(fh, Loader=SAFE_LOADER)
     except FileNotFoundError:
         raise InputError("file not found", source=path) from None
     except yaml.YAMLError as exc:

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import yaml
 
+from .config import SAFE_LOADER
+
 PACKAGE_DIR = Path(__file__).resolve().parent
 # The modules that build a trial's model and run its stages.
 TRIAL_CODE = ("trial.py", "scene.py", "grippers.py", "objects.py", "plan.py", "config.py")
@@ -36,7 +38,7 @@ def _code(path: Path) -> str:
 
 
 def _data(path: Path) -> str:
-    return json.dumps(yaml.safe_load(path.read_text()), sort_keys=True, default=str)
+    return json.dumps(yaml.load(path.read_text(), Loader=SAFE_LOADER), sort_keys=True, default=str)
 
 
 def fingerprint_parts(root: Path = PACKAGE_DIR) -> dict[str, str]:

@@ -632,8 +632,8 @@ def _trial(runner: Any, obj_id: int, ref: ReferenceGrasp, offset: Any = (0, 0, 0
            rotvec: Any = (0, 0, 0)) -> tuple[bool, str | None]:
     from .margins import estimate_for_hand_error
 
-    T_gt, T_est = estimate_for_hand_error(runner, obj_id, offset, rotvec, grasp=ref)
-    out = runner.run(obj_id, T_gt, T_est, grasp=ref)
+    T_gt, T_est = estimate_for_hand_error(runner, ref, offset, rotvec)
+    out = runner.run(ref, T_gt, T_est)
     return bool(out.success), out.fail_stage
 
 
@@ -659,7 +659,8 @@ def plan_objects(dataset_dir: Path | str, objects: Sequence[tuple[int, Sequence[
         yield map(_plan_object, tasks)
 
 
-_RUNNERS: dict[tuple[str, str], Any] = {}  # per process: scenes built once per object
+# per process, by (dataset folder, gripper): (TrialRunner, GraspSource); scenes built once
+_RUNNERS: dict[tuple[str, str], Any] = {}
 
 
 def _plan_object(task: tuple[str, int, tuple[str, ...], bool]) -> dict[str, Any]:
@@ -670,7 +671,7 @@ def _plan_object(task: tuple[str, int, tuple[str, ...], bool]) -> dict[str, Any]
     from grasp_eval_core.bop import BopDataset
     from grasp_eval_core.errors import InputError, one_line_warnings
 
-    from .trial import TrialRunner
+    from .grasp_source import runner_and_grasps
 
     dataset_dir, obj, grippers, fresh = task
     one_line_warnings()
@@ -678,10 +679,10 @@ def _plan_object(task: tuple[str, int, tuple[str, ...], bool]) -> dict[str, Any]
     runner = None
     try:
         for g in grippers:
-            runner = _RUNNERS.get((dataset_dir, g))
-            if runner is None:
-                runner = TrialRunner(BopDataset(Path(dataset_dir), models_only=True), g)
-                _RUNNERS[(dataset_dir, g)] = runner
+            if (dataset_dir, g) not in _RUNNERS:
+                _RUNNERS[(dataset_dir, g)] = runner_and_grasps(
+                    BopDataset(Path(dataset_dir), models_only=True), g)
+            runner, grasps = _RUNNERS[(dataset_dir, g)]
             if out["coacd_s"] is None and not runner.collision_parts_cached(obj):
                 t0 = time.monotonic()
                 n = len(runner.object_model(obj).hulls)
@@ -689,9 +690,9 @@ def _plan_object(task: tuple[str, int, tuple[str, ...], bool]) -> dict[str, Any]
                 print(f"  object {obj}: {n} convex parts (CoACD) in {out['coacd_s']:.0f} s",
                       file=sys.stderr, flush=True)
             t0 = time.monotonic()
-            path = runner.synthesis_cache_path(obj)
+            path = grasps.cache_path(obj)
             cached = not fresh and path.is_file()
-            res = runner.synthesise_grasp(
+            res = grasps.synthesise(
                 obj, progress=lambda msg, g=g: print(f"  object {obj} {g}: {msg}", file=sys.stderr,
                                                      flush=True),
                 use_cache=not fresh, path=path)

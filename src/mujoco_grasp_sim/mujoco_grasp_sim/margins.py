@@ -21,15 +21,13 @@ MAX_ANGLE_RAD = float(np.radians(45.0))
 ITERATIONS = 5
 
 
-def estimate_for_hand_error(runner: Any, obj_id: int, offset_hand: Any = (0, 0, 0),
-                            rotvec_hand: Any = (0, 0, 0), grasp: Any = None) -> tuple[np.ndarray, np.ndarray]:
-    """(T_gt, T_est) whose plan is the reference grasp (``grasp``, default the runner's)
-    moved by ``offset_hand`` (m, hand axes) and turned by ``rotvec_hand`` (rad, hand axes,
-    about the grasp centre)."""
-    scene, _ = runner.scene(obj_id)
-    ref = runner.reference_grasp(obj_id) if grasp is None else grasp
+def estimate_for_hand_error(runner: Any, grasp: Any, offset_hand: Any = (0, 0, 0),
+                            rotvec_hand: Any = (0, 0, 0)) -> tuple[np.ndarray, np.ndarray]:
+    """(T_gt, T_est) whose plan is the reference grasp ``grasp`` moved by ``offset_hand``
+    (m, hand axes) and turned by ``rotvec_hand`` (rad, hand axes, about the grasp centre)."""
+    scene, _ = runner.scene(grasp.obj_id)
     C = scene.obj.canonical_pose
-    hand = ref.hand_in_sim(C)
+    hand = grasp.hand_in_sim(C)
     tcp = hand @ make_T(np.eye(3), [0.0, 0.0, scene.gripper.tcp_offset])
     R = Rotation.from_rotvec(np.asarray(rotvec_hand, float)).as_matrix()
     # delta_sim in the hand's grasp-centre frame: translate, then turn about the centre.
@@ -38,9 +36,11 @@ def estimate_for_hand_error(runner: Any, obj_id: int, offset_hand: Any = (0, 0, 
     return np.eye(4), delta_obj  # T_gt = identity: T_est = delta_obj (eq. 2)
 
 
-def succeeds(runner: Any, obj_id: int, offset: Any = (0, 0, 0), rotvec: Any = (0, 0, 0)) -> bool:
-    T_gt, T_est = estimate_for_hand_error(runner, obj_id, offset, rotvec)
-    return bool(runner.run(obj_id, T_gt, T_est).success)
+def succeeds(runner: Any, grasp: Any, offset: Any = (0, 0, 0), rotvec: Any = (0, 0, 0)) -> bool:
+    """Does the trial of ``grasp`` with the hand moved by ``offset`` and turned by ``rotvec``
+    (hand axes) succeed?"""
+    T_gt, T_est = estimate_for_hand_error(runner, grasp, offset, rotvec)
+    return bool(runner.run(grasp, T_gt, T_est).success)
 
 
 def bisect_margin(ok: Any, bound: float, iterations: int) -> float:
@@ -54,7 +54,7 @@ def bisect_margin(ok: Any, bound: float, iterations: int) -> float:
     return lo
 
 
-def grasp_margins(runner: Any, obj_id: int, max_offset: float = MAX_OFFSET_M,
+def grasp_margins(runner: Any, grasp: Any, max_offset: float = MAX_OFFSET_M,
                   max_angle: float = MAX_ANGLE_RAD, iterations: int = ITERATIONS) -> dict[str, float]:
     """Margins per hand axis and sign: offsets in m, rotations in rad."""
     out: dict[str, float] = {}
@@ -64,9 +64,9 @@ def grasp_margins(runner: Any, obj_id: int, max_offset: float = MAX_OFFSET_M,
             e[i] = sign
             tag = "+" if sign > 0 else "-"
             out[f"offset_{tag}{axis}_m"] = bisect_margin(
-                lambda d: succeeds(runner, obj_id, offset=e * d), max_offset, iterations)
+                lambda d: succeeds(runner, grasp, offset=e * d), max_offset, iterations)
             out[f"turn_{tag}{axis}_rad"] = bisect_margin(
-                lambda a: succeeds(runner, obj_id, rotvec=e * a), max_angle, iterations)
+                lambda a: succeeds(runner, grasp, rotvec=e * a), max_angle, iterations)
     return out
 
 
@@ -93,14 +93,15 @@ def _measure(task: tuple[str, int, str, str]) -> tuple[int, str, dict[str, float
     from grasp_eval_core.bop import BopDataset
     from grasp_eval_core.errors import one_line_warnings
 
-    from .trial import TrialRunner
+    from .grasp_source import runner_and_grasps
 
     one_line_warnings()
     dataset_dir, obj_id, gripper, cache_file = task
-    runner = TrialRunner(BopDataset(Path(dataset_dir), models_only=True), gripper)
+    runner, grasps = runner_and_grasps(BopDataset(Path(dataset_dir), models_only=True), gripper)
+    grasp = grasps.get(obj_id)
     margins = None
-    if not runner.reference_grasp(obj_id).infeasible and succeeds(runner, obj_id):
-        margins = grasp_margins(runner, obj_id, MAX_OFFSET_M, MAX_ANGLE_RAD, ITERATIONS)
+    if not grasp.infeasible and succeeds(runner, grasp):
+        margins = grasp_margins(runner, grasp, MAX_OFFSET_M, MAX_ANGLE_RAD, ITERATIONS)
     path = Path(cache_file)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
@@ -126,7 +127,7 @@ def run_margins(dataset_dir: Any, obj_ids: Any, grippers: Any, jobs: int = 1,
 
     from .config import cache_dir
     from .fingerprint import simulation_fingerprint
-    from .trial import TrialRunner
+    from .grasp_source import runner_and_grasps
 
     dataset = BopDataset(Path(dataset_dir), models_only=True)
     folder = cache_dir(cache) / "margins"
@@ -136,9 +137,9 @@ def run_margins(dataset_dir: Any, obj_ids: Any, grippers: Any, jobs: int = 1,
     objects = sorted({int(o) for o in obj_ids})
     meshes = {o: hashlib.sha256(dataset.model_path(o).read_bytes()).hexdigest() for o in objects}
     for gripper in grippers:
-        runner = TrialRunner(dataset, gripper)
+        _, grasps = runner_and_grasps(dataset, gripper)
         for obj_id in objects:
-            key = _cache_key(simulator, meshes[obj_id], runner.reference_grasp(obj_id), obj_id, gripper)
+            key = _cache_key(simulator, meshes[obj_id], grasps.get(obj_id), obj_id, gripper)
             path = folder / f"{key}.json"
             if path.is_file():
                 margins = json.loads(path.read_text())["margins"]

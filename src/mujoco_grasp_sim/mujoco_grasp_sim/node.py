@@ -33,6 +33,7 @@ from grasp_eval_ros.runtime import run_node, wait_until
 from grasp_eval_ros.topics import QOS_RELIABLE, TOPIC_ESTIMATES, TOPIC_TRIAL_RESULTS, TOPIC_WORKERS
 
 from .params import SimWorkerParams
+from .grasp_source import GraspSource
 from .trial import TrialOutcome, TrialRunner
 
 
@@ -50,7 +51,7 @@ class SimWorkerNode(Node):
         self.motion_hz = self.params.motion_hz  # 0 = no motion for Foxglove
         self.incarnation = uuid.uuid4().hex[:12]
         self.dataset = BopDataset(self.dataset_dir, models_only=True) if self.dataset_dir else None
-        self.runners: dict[str, TrialRunner] = {}
+        self.runners: dict[str, tuple[TrialRunner, GraspSource]] = {}
         self.jobs: queue.Queue[PoseEstimate] = queue.Queue()
         self.holding: dict[str, int] = {}  # pose-pair id -> attempt, queued or running
         self.lock = threading.Lock()
@@ -100,9 +101,10 @@ class SimWorkerNode(Node):
             msg.in_flight = sorted(self.holding)
         self.pub_status.publish(msg)
 
-    def _runner(self, gripper: str) -> TrialRunner:
+    def _runner(self, gripper: str) -> tuple[TrialRunner, GraspSource]:
         if gripper not in self.runners:
-            self.runners[gripper] = TrialRunner(self.dataset, gripper)
+            runner = TrialRunner(self.dataset, gripper)
+            self.runners[gripper] = (runner, GraspSource(runner, notify=self.get_logger().info))
         return self.runners[gripper]
 
     def _work(self) -> None:
@@ -144,8 +146,9 @@ class SimWorkerNode(Node):
                 self.get_logger().warning(
                     f"pose pairs of dataset {msg.dataset!r}, but this worker has {self.dataset.name!r} "
                     f"({self.dataset_dir}): check that it is the same dataset")
-            outcome: TrialOutcome = self._runner(gripper).run(
-                int(msg.obj_id), pose_to_T(msg.ground_truth), pose_to_T(msg.estimate),
+            runner, grasps = self._runner(gripper)
+            outcome: TrialOutcome = runner.run(
+                grasps.get(int(msg.obj_id)), pose_to_T(msg.ground_truth), pose_to_T(msg.estimate),
                 record_motion_hz=self.motion_hz)
         except Exception as exc:  # one bad trial must not stop the worker; it is reported
             out.status, out.error = GraspTrialResult.STATUS_ERROR, f"{type(exc).__name__}: {exc}"
@@ -164,7 +167,7 @@ class SimWorkerNode(Node):
         out.header.stamp = self.get_clock().now().to_msg()
         self.trials_run += 1
         if self.motion is not None:
-            self.motion.publish_trial(out, outcome, self._runner(gripper), int(msg.obj_id))
+            self.motion.publish_trial(out, outcome, self._runner(gripper)[0], int(msg.obj_id))
         return out
 
 

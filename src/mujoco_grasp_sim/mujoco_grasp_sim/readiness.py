@@ -15,7 +15,6 @@ its first minutes."""
 from __future__ import annotations
 
 import multiprocessing as mp
-import sys
 import time
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -23,6 +22,7 @@ from typing import Any, Callable
 
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
+from grasp_eval_core import errors
 from grasp_eval_core.errors import InputError
 
 from . import config
@@ -30,13 +30,16 @@ from .objects import has_object_entry
 from .plan import load_reference_grasps
 from .trial import param_set_name
 
+# The kinds of reference grasp a cell's trials use (run.json, the report, `trial`).
+HAND_MADE, SYNTHESISED = "hand-made", "synthesised"
+
 
 def grasp_kinds(dataset_name: str, obj_ids: Iterable[int], grippers: Sequence[str]) -> dict[tuple[int, str], str]:
     """(obj_id, gripper) -> "hand-made" or "synthesised": the reference grasp the trials use."""
     params = param_set_name(dataset_name)
     tcp = {g: float(config.gripper_params(g).tcp_offset_m) for g in grippers}
     grasps = load_reference_grasps(params, tcp)
-    return {(o, g): "hand-made" if (o, g) in grasps else "synthesised"
+    return {(o, g): HAND_MADE if (o, g) in grasps else SYNTHESISED
             for o in sorted({int(o) for o in obj_ids}) for g in grippers}
 
 
@@ -48,7 +51,7 @@ def check_can_simulate(dataset_name: str, obj_ids: Iterable[int], grippers: Sequ
     each object that uses default physical parameters or a synthesised grasp; with
     ``dataset_dir`` the collision parts missing from the cache are computed (``jobs``
     processes) and the synthesised grasps planned (or read from the cache) here."""
-    say = notice or (lambda msg: print(f"grasp-eval: {msg}", file=sys.stderr, flush=True))
+    say = notice or errors.notice
     for g in grippers:
         config.check_gripper(g)
     params = param_set_name(dataset_name)
@@ -81,18 +84,19 @@ def check_can_simulate(dataset_name: str, obj_ids: Iterable[int], grippers: Sequ
         prepare_collision_parts(dataset, params, objects, jobs=jobs, notice=say)
     kinds = grasp_kinds(dataset_name, objects, grippers)
     for g in grippers:
-        synth = [o for o in objects if kinds[(o, g)] == "synthesised"]
+        synth = [o for o in objects if kinds[(o, g)] == SYNTHESISED]
         if not synth:
             continue
         say(f"{_objects(synth, 'no hand-made reference grasp')} for the {g} gripper "
             f"in {grasps_file}: using grasps synthesised from the mesh"
             + ("" if dataset is None else " (planned now if not cached)"))
         if dataset is not None:
+            from .grasp_source import GraspSource
             from .grasp_synthesis import plan_objects
-            from .trial import TrialRunner
+            from .trial import TrialRunner, TrialSettings
 
-            runner = TrialRunner(dataset, g, config={"dataset": params})
-            todo = [o for o in synth if not runner.synthesis_cache_path(o).is_file()]
+            grasps = GraspSource(TrialRunner(dataset, g, TrialSettings(param_set=params)), notify=say)
+            todo = [o for o in synth if not grasps.cache_path(o).is_file()]
             if todo:  # planned in `jobs` processes, into the cache the runners read
                 say(f"planning {len(todo)} grasp(s) for the {g} gripper ({jobs} process"
                     f"{'es' if jobs > 1 else ''})")
@@ -101,7 +105,7 @@ def check_can_simulate(dataset_name: str, obj_ids: Iterable[int], grippers: Sequ
                         if out["error"] is not None:
                             raise InputError(out["error"])
             for o in synth:
-                runner.reference_grasp(o)  # from the cache; prints its own notice
+                grasps.get(o)  # from the cache; says which grasp it is
     return params
 
 
@@ -111,10 +115,10 @@ def prepare_collision_parts(dataset: Any, params: str, objects: Sequence[int], *
     """Decompose (CoACD) the objects whose convex parts are not cached, largest mesh first,
     in up to ``jobs`` processes; returns those objects. A mesh that cannot be built is an
     InputError naming the object and its file."""
-    from .trial import TrialRunner
+    from .trial import TrialRunner, TrialSettings
 
-    say = notice or (lambda msg: print(f"grasp-eval: {msg}", file=sys.stderr, flush=True))
-    runner = TrialRunner(dataset, "parallel", config={"dataset": params, "cache_dir": cache})
+    say = notice or errors.notice
+    runner = TrialRunner(dataset, "parallel", TrialSettings(param_set=params, cache_dir=cache))
     missing = [o for o in objects if not _parts_cached(runner, o)]  # reads each mesh
     if not missing:
         return []
@@ -171,13 +175,13 @@ def _decompose(dataset_dir: str, params: str, obj_id: int,
     from grasp_eval_core.bop import BopDataset
     from grasp_eval_core.errors import one_line_warnings
 
-    from .trial import TrialRunner
+    from .trial import TrialRunner, TrialSettings
 
     one_line_warnings()
     t = time.monotonic()
     try:
         runner = TrialRunner(BopDataset(dataset_dir, models_only=True), "parallel",
-                             config={"dataset": params, "cache_dir": cache})
+                             TrialSettings(param_set=params, cache_dir=cache))
         model = runner.object_model(obj_id)
     except Exception as exc:  # noqa: BLE001 - reported by the parent with the object's file
         problem = exc.problem if isinstance(exc, InputError) else f"{type(exc).__name__}: {exc}"

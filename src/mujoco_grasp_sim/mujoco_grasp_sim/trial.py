@@ -30,7 +30,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 from collections import deque
-from dataclasses import asdict, dataclass, field
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Callable
 
 import mujoco
@@ -38,16 +39,16 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from grasp_eval_core.errors import InputError
-from grasp_eval_core.se3 import make_T, rotation_angle
+from grasp_eval_core.se3 import GT_ORTHO_TOL, make_T, rotation_angle, rotation_problem
 
 from . import config as cfg
 from .config import GRIPPERS
 from .objects import (DEFAULT_PARAM_SET, ObjectModel, build_object_model, convex_parts_cached,
                       object_params)
-from .plan import GraspPlan, ReferenceGrasp, load_reference_grasps, make_plan
+from .plan import GraspPlan, ReferenceGrasp, make_plan
 from .scene import Scene, build_scene
 
-__all__ = ["GRIPPERS", "TrialOutcome", "TrialRunner", "FAIL_STAGES"]
+__all__ = ["GRIPPERS", "TrialOutcome", "TrialRunner", "TrialSettings", "FAIL_STAGES"]
 
 FAIL_STAGES = ("approach_collision", "nothing_grasped", "slipped_on_lift", "dropped_during_hold",
                "infeasible_grasp")
@@ -259,131 +260,50 @@ class _Settled:
         return self.safety * moved * remaining_windows < margin
 
 
-class TrialRunner:
-    """Runs trials for one gripper; compiled models are cached per object.
+@dataclass(frozen=True)
+class TrialSettings:
+    """What a TrialRunner simulates with besides its dataset and gripper. Each field
+    overrides the shipped parameters; the defaults are those parameters."""
 
-    ``dataset`` is a ``grasp_eval_core.bop.BopDataset`` (meshes in mm). Without one,
-    ``config["meshes"]`` maps obj_id to a trimesh in mm. Other ``config`` keys (all
-    optional): ``dataset`` (parameter set name, default the dataset's name or "ycbv"),
-    ``sim`` (overrides of sim.yaml), ``gripper`` (overrides of the gripper YAML),
-    ``objects`` ({obj_id: overrides of objects/<dataset>.yaml, ``coacd`` included}),
-    ``cache_dir``, ``reference_grasps`` ({(obj_id, gripper): ReferenceGrasp} replacing the
-    YAML ones), ``hand_made_grasps`` (default True; False: reference_grasps/<dataset>.yaml
-    is not read, so every grasp is synthesised, e.g. to compare the planner with the
-    hand-made grasps), ``plan_missing_grasps`` (default True: an object without a hand-made
-    grasp gets a synthesised one, cached; False: an error), ``synthesis`` (a
-    grasp_synthesis.SynthesisSettings).
+    # Parameter set (objects/ and reference_grasps/ YAML): default from the dataset's name.
+    param_set: str | None = None
+    sim: Mapping[str, Any] | None = None  # over sim.yaml
+    gripper: Mapping[str, Any] | None = None  # over the gripper's YAML
+    # {obj_id: over objects/<set>.yaml}, ``coacd`` and ``canonical_rpy_deg`` included.
+    objects: Mapping[int, Mapping[str, Any]] | None = None
+    meshes: Mapping[int, Any] | None = None  # {obj_id: trimesh in mm}, instead of the dataset's
+    cache_dir: Path | str | None = None  # default: config.cache_dir()
+
+
+class TrialRunner:
+    """Runs trials of given reference grasps for one gripper; compiled models are cached
+    per object. Which grasp an object gets is grasp_source.GraspSource's business.
+
+    ``dataset`` is a ``grasp_eval_core.bop.BopDataset`` (meshes in mm), or None when
+    ``settings.meshes`` holds every object's mesh.
     """
 
-    def __init__(self, dataset: Any | None, gripper: str, *, config: dict[str, Any] | None = None) -> None:
+    def __init__(self, dataset: Any | None, gripper: str,
+                 settings: TrialSettings = TrialSettings()) -> None:
         self.gripper = cfg.check_gripper(gripper)
         self.dataset = dataset
-        self.config = dict(config or {})
-        self.params_name = param_set_name(self.config.get("dataset") or getattr(dataset, "name", None))
-        self.sim = cfg.sim_config(self.config.get("sim"), "TrialRunner config['sim']")
-        gp = cfg.gripper_params(gripper, self.config.get("gripper"),
-                               "TrialRunner config['gripper']")
-        self.gripper_config = gp
-        self._refs = (load_reference_grasps(self.params_name, {gripper: float(gp.tcp_offset_m)})
-                      if self.config.get("hand_made_grasps", True) else {})
-        self._refs.update(self.config.get("reference_grasps") or {})
-        # Objects without a hand-made grasp get a synthesised one (grasp_synthesis.py),
-        # unless config["plan_missing_grasps"] is False.
-        self.plan_missing = bool(self.config.get("plan_missing_grasps", True))
-        self._synthesised: dict[int, ReferenceGrasp] = {}
-        self.notices: dict[int, str] = {}
+        self.settings = settings
+        self.params_name = param_set_name(settings.param_set or getattr(dataset, "name", None))
+        self.sim = cfg.sim_config(settings.sim, "TrialSettings.sim")
+        self.gripper_config = cfg.gripper_params(gripper, settings.gripper, "TrialSettings.gripper")
         self._scenes: dict[int, tuple[Scene, mujoco.MjData]] = {}
 
     # --- models ---------------------------------------------------------------------
-    @property
-    def reference_grasps(self) -> dict[tuple[int, str], ReferenceGrasp]:
-        """Every hand-made (or given) reference grasp of this runner, by (obj_id, gripper)."""
-        return dict(self._refs)
-
-    def has_hand_made_grasp(self, obj_id: int) -> bool:
-        return (int(obj_id), self.gripper) in self._refs
-
-    def grasp_source(self, obj_id: int) -> str:
-        """Which kind of reference grasp the trials of this object use."""
-        return "hand-made" if self.has_hand_made_grasp(obj_id) else "synthesised"
-
-    def reference_grasp(self, obj_id: int) -> ReferenceGrasp:
-        obj_id = int(obj_id)
-        ref = self._refs.get((obj_id, self.gripper))
-        if ref is not None:
-            return ref
-        if self.plan_missing:
-            if obj_id not in self._synthesised:
-                self._synthesised[obj_id] = self._load_synthesised(obj_id)
-            return self._synthesised[obj_id]
-        known = sorted(k for k, g in self._refs if g == self.gripper)
-        raise InputError(f"object {obj_id} has no reference grasp for the {self.gripper} "
-                         f"gripper in dataset {self.params_name!r} (objects with one: "
-                         f"{', '.join(map(str, known)) or 'none'}; planning missing grasps is off)")
-
-    def with_object_override(self, obj_id: int, override: dict[str, Any]) -> "TrialRunner":
+    def with_object_override(self, obj_id: int, override: Mapping[str, Any]) -> "TrialRunner":
         """A runner like this one whose object ``obj_id`` has ``override`` over its
         parameters (e.g. another resting pose); it builds its own scenes."""
-        objects = dict(self.config.get("objects") or {})
+        objects = dict(self.settings.objects or {})
         objects[int(obj_id)] = {**(objects.get(int(obj_id)) or {}), **override}
-        return TrialRunner(self.dataset, self.gripper, config={**self.config, "objects": objects})
-
-    def synthesis_cache_path(self, obj_id: int) -> Any:
-        """Where the synthesised grasp of this object and gripper is cached (keyed by the
-        mesh content and everything the plan depends on)."""
-        from .grasp_synthesis import DEFAULT_SETTINGS, cache_key
-
-        settings = self.config.get("synthesis") or DEFAULT_SETTINGS
-        context = {"sim": asdict(self.sim), "gripper": asdict(self.gripper_config),
-                   "object": asdict(self.object_params(obj_id))}
-        key = cache_key(self.mesh(obj_id), self.gripper, context, settings)
-        return cfg.cache_dir(self.config.get("cache_dir")) / "grasps" / f"{key}.json"
-
-    def synthesise_grasp(self, obj_id: int, progress: Callable[[str], None] | None = None,
-                         use_cache: bool = True, path: Path | None = None) -> Any:
-        """The SynthesisResult for this object (from the cache, or planned now and cached);
-        ``path``: its synthesis_cache_path, when the caller has it already."""
-        from .grasp_synthesis import DEFAULT_SETTINGS, load_cached, save_cached, synthesise
-
-        path = path or self.synthesis_cache_path(obj_id)
-        if use_cache:
-            cached = load_cached(path)
-            if cached is not None:
-                return cached
-        result = synthesise(self, int(obj_id), self.config.get("synthesis") or DEFAULT_SETTINGS,
-                            progress)
-        save_cached(path, result)
-        return result
-
-    def _load_synthesised(self, obj_id: int) -> ReferenceGrasp:
-        import sys
-
-        from .plan import grasp_from_entry
-
-        t0 = time.perf_counter()
-        path = self.synthesis_cache_path(obj_id)  # hashes the mesh: once
-        cached = path.is_file()
-        result = self.synthesise_grasp(obj_id, path=path)
-        how = "from the cache" if cached else f"planned in {time.perf_counter() - t0:.1f} s, cached"
-        if result.entry is None:
-            ref = ReferenceGrasp(obj_id=obj_id, gripper=self.gripper, T_obj_hand=np.eye(4),
-                                 standoff=0.0, close_ctrl=None, lift=0.0,
-                                 infeasible=str(result.infeasible))
-            what = f"none found ({result.infeasible}); its trials fail as infeasible_grasp"
-        else:
-            ref = grasp_from_entry(result.entry, obj_id, self.gripper,
-                                   float(self.gripper_config.tcp_offset_m))
-            rob = (result.chosen or {}).get("robustness")
-            what = "using a synthesised one" + ("" if rob is None else
-                                                f" (robustness {rob:.0%} of the probe)")
-        self.notices[obj_id] = (f"object {obj_id} ({self.params_name}) has no hand-made reference "
-                                f"grasp for the {self.gripper} gripper: {what} [{how}]")
-        print(f"grasp-eval: {self.notices[obj_id]}", file=sys.stderr, flush=True)
-        return ref
+        return TrialRunner(self.dataset, self.gripper, replace(self.settings, objects=objects))
 
     def mesh(self, obj_id: int) -> Any:
-        """The object's mesh (mm), from config["meshes"] or the dataset."""
-        meshes = self.config.get("meshes") or {}
+        """The object's mesh (mm), from settings.meshes or the dataset."""
+        meshes = self.settings.meshes or {}
         if int(obj_id) in meshes:
             return meshes[int(obj_id)]
         if self.dataset is not None:
@@ -394,29 +314,26 @@ class TrialRunner:
         raise InputError(f"object {obj_id}: no dataset and no mesh given")
 
     def object_params(self, obj_id: int) -> cfg.ObjectParams:
-        override = (self.config.get("objects") or {}).get(int(obj_id))
-        return object_params(self.params_name, int(obj_id), override,
-                             "TrialRunner config['objects']")
+        override = (self.settings.objects or {}).get(int(obj_id))
+        return object_params(self.params_name, int(obj_id), override, "TrialSettings.objects")
 
     def object_model(self, obj_id: int) -> ObjectModel:
-        in_dataset = self.dataset is not None and int(obj_id) not in (self.config.get("meshes") or {})
+        in_dataset = self.dataset is not None and int(obj_id) not in (self.settings.meshes or {})
         return build_object_model(self.mesh(obj_id), int(obj_id), self.object_params(obj_id),
-                                  self.config.get("cache_dir"),
+                                  self.settings.cache_dir,
                                   self.dataset.model_path(int(obj_id)) if in_dataset else None)
 
     def collision_parts_cached(self, obj_id: int) -> bool:
         """False when building the object's model would first run CoACD (tens of seconds)."""
         return convex_parts_cached(self.mesh(obj_id), self.object_params(obj_id),
-                                   self.config.get("cache_dir"))
+                                   self.settings.cache_dir)
 
     def scene(self, obj_id: int) -> tuple[Scene, mujoco.MjData]:
         """Compiled model and data for one object (built once, then cached)."""
         obj_id = int(obj_id)
         if obj_id not in self._scenes:
-            if not self.plan_missing:
-                self.reference_grasp(obj_id)  # fail fast, before the expensive build
             scene = build_scene(self.object_model(obj_id), self.gripper, self.sim,
-                                self.config.get("gripper"))
+                                self.settings.gripper)
             self._scenes[obj_id] = (scene, mujoco.MjData(scene.model))
         return self._scenes[obj_id]
 
@@ -452,20 +369,21 @@ class TrialRunner:
         return visual_geometry(self.scene(obj_id)[0])
 
     # --- a trial --------------------------------------------------------------------
-    def run(self, obj_id: int, T_gt: np.ndarray, T_est: np.ndarray, *,
-            grasp: ReferenceGrasp | None = None, record_motion_hz: float = 0.0,
+    def run(self, grasp: ReferenceGrasp, T_gt: np.ndarray, T_est: np.ndarray, *,
+            record_motion_hz: float = 0.0,
             stage_hook: Callable[[str, mujoco.MjModel, mujoco.MjData], None] | None = None) -> TrialOutcome:
-        """One trial for an estimate T_est of an object whose true pose is T_gt (camera frame, m).
-
-        ``grasp``: the reference grasp to perturb (default: the object's own, hand-made or
-        synthesised; the planner passes its candidates). ``stage_hook(stage, model, data)``,
-        if given, is called at the end of every stage (used for rendering); it must not
-        change ``data``.
+        """One trial of the reference grasp ``grasp`` (of its object, for this runner's
+        gripper) for an estimate T_est of the object whose true pose is T_gt (camera frame,
+        m). ``stage_hook(stage, model, data)``, if given, is called at the end of every
+        stage (used for rendering); it must not change ``data``.
         """
         hook = stage_hook or (lambda *_: None)
+        if grasp.gripper != self.gripper:
+            raise InputError(f"object {grasp.obj_id}: a reference grasp for the {grasp.gripper} "
+                             f"gripper given to the {self.gripper} gripper's runner")
         T_gt, T_est = check_pose(T_gt, "T_gt"), check_pose(T_est, "T_est")
         wall0 = time.perf_counter()
-        ref = self.reference_grasp(obj_id) if grasp is None else grasp
+        ref, obj_id = grasp, grasp.obj_id
         if ref.infeasible:
             return TrialOutcome(
                 success=False, fail_stage="infeasible_grasp", final_dev_m=float("nan"),
@@ -624,7 +542,8 @@ def param_set_name(name: str | None) -> str:
 
 
 def check_pose(T: Any, what: str) -> np.ndarray:
-    """A finite 4x4 transform whose rotation part is a rotation up to 2e-2, else InputError.
+    """A finite 4x4 transform whose rotation part is a rotation up to se3.GT_ORTHO_TOL, else
+    InputError.
 
     Real GT annotations are off orthonormal by that much (LM-O 9.6e-3; the dataset reader's
     limit too); the plan takes the nearest rotation (``plan.delta_world``, ``se3.rigid``).
@@ -635,9 +554,7 @@ def check_pose(T: Any, what: str) -> np.ndarray:
         raise InputError(f"{what}: not a numeric 4x4 matrix") from None
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise InputError(f"{what}: expected a finite 4x4 matrix, got shape {T.shape}")
-    R = T[:3, :3]
-    dev = float(np.abs(R @ R.T - np.eye(3)).max())
-    if dev > 2e-2 or np.linalg.det(R) < 0:
-        raise InputError(f"{what}: the rotation part is not a rotation matrix "
-                         f"(max |R R^T - I| = {dev:.3g}, det = {np.linalg.det(R):.3f})")
+    problem = rotation_problem(T[:3, :3], GT_ORTHO_TOL)
+    if problem:
+        raise InputError(f"{what}: the rotation part is not a rotation matrix ({problem})")
     return T

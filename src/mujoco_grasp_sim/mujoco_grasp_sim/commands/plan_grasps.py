@@ -61,6 +61,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from grasp_eval_core.bop import BopDataset
 
+    from ..grasp_source import GraspSource
     from ..grasp_synthesis import SynthesisResult, plan_objects
     from ..readiness import check_meshes
     from ..trial import TrialRunner
@@ -78,12 +79,13 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--obj-id: object(s) {', '.join(map(str, unknown))} not in "
                          f"models_info.json (objects: {', '.join(map(str, sorted(dataset.models_info)))})",
                          source=args.dataset)
-    runners = {g: TrialRunner(dataset, g) for g in args.gripper}
+    grasps = {g: GraspSource(TrialRunner(dataset, g)) for g in args.gripper}
+    runner = grasps[args.gripper[0]].runner
     bad: dict[int, str] = {}
-    uncached = check_meshes(runners[args.gripper[0]], objs, bad)  # reads every mesh once
+    uncached = check_meshes(runner, objs, bad)  # reads every mesh once
     for o, problem in sorted(bad.items()):
         print(f"plan-grasps: {problem}", file=sys.stderr, flush=True)
-    cells = {o: [g for g in args.gripper if args.all or not runners[g].has_hand_made_grasp(o)]
+    cells = {o: [g for g in args.gripper if args.all or not grasps[g].has_hand_made(o)]
              for o in objs if o not in bad}
     cells = {o: gs for o, gs in cells.items() if gs}
     n_cells = sum(len(gs) for gs in cells.values())
@@ -97,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
     # one task per object: its decomposition (when not cached), then its cells; the
     # decompositions first, the largest mesh first, so no process idles at the end
     first = sorted((o for o in cells if o in uncached),
-                   key=lambda o: -len(runners[args.gripper[0]].mesh(o).faces))
+                   key=lambda o: -len(runner.mesh(o).faces))
     order = first + [o for o in cells if o not in uncached]
     t_all = time.monotonic()
     results: list[tuple[Any, bool]] = []

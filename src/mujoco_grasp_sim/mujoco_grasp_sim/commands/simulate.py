@@ -70,11 +70,11 @@ def _runner(gripper: str) -> Any:
     if key not in _STATE:
         from grasp_eval_core.bop import BopDataset
 
-        from ..trial import TrialRunner
+        from ..grasp_source import runner_and_grasps
 
         if "dataset" not in _STATE:
             _STATE["dataset"] = BopDataset(Path(_STATE["dataset_dir"]), models_only=True)
-        _STATE[key] = TrialRunner(_STATE["dataset"], gripper)
+        _STATE[key] = runner_and_grasps(_STATE["dataset"], gripper)
     return _STATE[key]
 
 
@@ -83,7 +83,8 @@ def simulate_row(row: Any) -> tuple[Any, float]:
     T_gt, T_est = row.T_gt_mm.copy(), row.T_est_mm.copy()
     T_gt[:3, 3] /= 1000.0
     T_est[:3, 3] /= 1000.0
-    out = _runner(row.gripper).run(row.obj_id, T_gt, T_est)
+    runner, grasps = _runner(row.gripper)
+    out = runner.run(grasps.get(row.obj_id), T_gt, T_est)
     return row.with_outcome(success=bool(out.success), fail_stage=out.fail_stage,
                             final_dev_mm=final_dev_mm_from_m(out.final_dev_m)), out.wall_time_s
 

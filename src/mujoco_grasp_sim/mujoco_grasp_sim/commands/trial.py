@@ -51,13 +51,15 @@ def parse_pose(values: list[str], what: str) -> np.ndarray:
 def run(args: argparse.Namespace) -> int:
     from grasp_eval_core.bop import BopDataset
 
-    from ..trial import TrialRunner, check_pose
+    from ..grasp_source import runner_and_grasps
+    from ..trial import check_pose
 
     T_gt = check_pose(parse_pose(args.gt, "gt"), "--gt")
     T_est = check_pose(parse_pose(args.est, "est"), "--est")
     if not args.dataset.is_dir():
         raise InputError("dataset folder not found", source=args.dataset)
-    runner = TrialRunner(BopDataset(args.dataset, models_only=True), args.gripper)
+    runner, grasps = runner_and_grasps(BopDataset(args.dataset, models_only=True), args.gripper)
+    grasp = grasps.get(args.obj_id)
     hook = None
     render_error = None
     if args.render is not None:
@@ -65,14 +67,14 @@ def run(args: argparse.Namespace) -> int:
 
         hook = StageRenderer(args.render)
     try:
-        outcome = runner.run(args.obj_id, T_gt, T_est, record_motion_hz=args.motion_hz,
+        outcome = runner.run(grasp, T_gt, T_est, record_motion_hz=args.motion_hz,
                              stage_hook=_safe(hook))
     finally:
         if hook is not None:
             render_error = getattr(hook, "error", None)
             hook.close()
     result = outcome.to_dict()
-    result["reference_grasp"] = runner.grasp_source(args.obj_id)  # hand-made or synthesised
+    result["reference_grasp"] = grasps.kind(args.obj_id)  # hand-made or synthesised
     if not args.motion_hz:
         result.pop("motion")
     if args.render is not None:

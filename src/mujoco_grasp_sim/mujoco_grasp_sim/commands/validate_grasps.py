@@ -59,29 +59,30 @@ def _check(task: tuple[str, str, int, bool, float, float, int, str | None, bool]
 
     from ..config import gripper_params
     from ..margins import grasp_margins
+    from ..grasp_source import GraspSourceSettings, runner_and_grasps
     from ..plan import load_reference_grasps
-    from ..trial import TrialRunner
 
     dataset = BopDataset(Path(dataset_dir), models_only=True)
-    config: dict[str, Any] = {}
+    given = None
     if grasps_file:
-        config["reference_grasps"] = load_reference_grasps(
+        given = load_reference_grasps(
             dataset.name, {gripper: float(gripper_params(gripper).tcp_offset_m)}, Path(grasps_file))
-    runner = TrialRunner(dataset, gripper, config=config)
-    reason = runner.reference_grasp(obj_id).infeasible
+    runner, grasps = runner_and_grasps(dataset, gripper, grasps=GraspSourceSettings(given=given))
+    grasp = grasps.get(obj_id)
+    reason = grasp.infeasible
     if reason:
         return {"obj_id": obj_id, "gripper": gripper, "success": False,
                 "fail_stage": "infeasible_grasp", "infeasible": reason}
-    out = runner.run(obj_id, np.eye(4), np.eye(4))
+    out = runner.run(grasp, np.eye(4), np.eye(4))
     result: dict[str, Any] = {"obj_id": obj_id, "gripper": gripper, "success": out.success,
                               "fail_stage": out.fail_stage, "final_dev_mm": 1000 * out.final_dev_m}
     if margins and out.success:
-        result["margins"] = grasp_margins(runner, obj_id, max_off, max_ang, iters)
+        result["margins"] = grasp_margins(runner, grasp, max_off, max_ang, iters)
     if probe and out.success:
         from ..grasp_synthesis import PROBE
         from ..margins import succeeds
 
-        failed = [name for name, off, rot in PROBE if not succeeds(runner, obj_id, off, rot)]
+        failed = [name for name, off, rot in PROBE if not succeeds(runner, grasp, off, rot)]
         result["probe"] = 1.0 - len(failed) / len(PROBE)
         result["probe_fails"] = failed
     return result
