@@ -21,7 +21,7 @@ from pathlib import Path
 from collections.abc import Iterable
 from typing import Any
 
-from grasp_eval_core.errors import InputError
+from grasp_eval_core.errors import InputError, notice
 from grasp_eval_core.params import as_ros_params
 from grasp_eval_core.ready import BRIDGE_NODE, METRICS_NODE, MONITOR_NODE, RECORDER_NODE
 from grasp_eval_core.results import add_results_options
@@ -267,7 +267,7 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
     window = args.window or 2 * (args.workers + remote)
     graph = Graph(run_dir)
     for event in merge_segments(run_dir):  # a recorder of an earlier attempt was cut off
-        print(f"grasp-eval: bag: {event}", file=sys.stderr)
+        notice(f"bag: {event}")
 
     def recorder_args() -> list[str]:  # a restarted recorder writes a segment of its own
         return ["--bag", str(next_segment(run_dir)), "--all-grasp-eval",
@@ -368,11 +368,10 @@ def _write_margins(run_dir: Path, dataset: Path, obj_ids: Iterable[int] | None,
     objects = sorted(set(obj_ids) if obj_ids is not None else BopDataset(dataset, models_only=True).models_info)
     t0 = time.monotonic()
     margins = run_margins(dataset, objects, grippers, jobs=os.cpu_count() or 1,
-                          on_measure=lambda n: print(f"grasp-eval: measuring the margins of {n} "
-                                                     "reference grasps (cached for later runs)",
-                                                     file=sys.stderr, flush=True))
+                          on_measure=lambda n: notice(f"measuring the margins of {n} reference "
+                                                      "grasps (cached for later runs)"))
     if time.monotonic() - t0 > 1.0:
-        print(f"grasp-eval: margins measured in {time.monotonic() - t0:.0f} s", file=sys.stderr)
+        notice(f"margins measured in {time.monotonic() - t0:.0f} s")
     return write_margins(run_dir / MARGINS_FILE, margins)
 
 
@@ -473,8 +472,7 @@ def _stop_leftover_nodes(run_dir: Path, timeout_s: float = 15.0) -> None:
             continue
     if not pids:
         return
-    print(f"grasp-eval: stopping {len(pids)} node(s) left over from an earlier attempt of this run",
-          file=sys.stderr)
+    notice(f"stopping {len(pids)} node(s) left over from an earlier attempt of this run")
     for pid in pids:
         try:
             os.kill(pid, signal.SIGTERM)

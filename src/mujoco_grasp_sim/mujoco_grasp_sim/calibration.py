@@ -304,8 +304,9 @@ def _runner(gripper: str, candidate: str) -> Any:
         # the placement is an override of the grasps as written (no scene is built yet),
         # from the grasp as designed ("reference" too, where a placement was adopted)
         written = GraspSource(runner, GraspSourceSettings(hand_made=hand_made)).reference_grasps
+        # the moved grasps stand for the written ones (read once, above); the rest are planned
         moved = GraspSourceSettings(given=_moved_grasps(written, PLACEMENTS[placement]),
-                                    hand_made=hand_made)
+                                    hand_made=False)
         _RUNNERS[(gripper, candidate)] = (runner, GraspSource(runner, moved, errors.notice))
     return _RUNNERS[(gripper, candidate)]
 
