@@ -116,40 +116,102 @@ def _wait_gone(run_dir: Path, node: str, proc: subprocess.Popen, timeout: float 
         time.sleep(0.02)
 
 
-def _start_and_kill(tiny: dict, victim: str, moment: str,
-                    arm: Callable[[str], BridgeHold]) -> tuple[Path, subprocess.Popen, str]:
-    """Start a run and SIGKILL `victim` at the moment: "random" (after a random number of
-    trials) or "end" (every trial done, and the other one of bridge and metrics node has
-    exited: the last instants a fault can hit).
+def _kill_and_wait_restart(run_dir: Path, victim: str, proc: subprocess.Popen) -> None:
+    pids = _wait_pids(run_dir, victim, proc)
+    for pid in pids:
+        os.kill(pid, signal.SIGKILL)
+    # The run script has seen the death (and restarted the node) before the next fault.
+    _wait_pids(run_dir, victim, proc, exclude=pids)
 
-    The moment is made, never waited for: the bridge's test hook (BridgeHold) stops the
-    bridge at the run's end, so the run cannot end before the kill, on any machine."""
-    run_dir = tiny["bags"] / f"kill-{victim}-{moment}"
-    bridge = "grasp_eval_bridge"
-    bridge_end = (victim, moment) == (bridge, "end")
-    hold = arm(HOLD_EXIT if bridge_end else HOLD_DONE)
+
+def _kill_bridge(run_dir: Path, hold: BridgeHold, proc: subprocess.Popen) -> None:
+    pids = _wait_pids(run_dir, "grasp_eval_bridge", proc)
+    for pid in pids:  # frozen first: it cannot take the hold between here and the kill
+        os.kill(pid, signal.SIGSTOP)
+    hold.disarm()  # the restarted bridge must not hold
+    for pid in pids:
+        os.kill(pid, signal.SIGKILL)
+
+
+def _finish_run(tiny: dict, run_dir: Path, proc: subprocess.Popen, victims: Sequence[str],
+                reference: dict, where: str) -> str:
+    """The run ends by itself (every victim restarted), or stops with a clear message and
+    `--resume` finishes it; either way it equals the reference. Returns the run's stderr."""
+    _, stderr = proc.communicate(timeout=300)
+    if proc.returncode != 0:  # allowed: a clear stop, then --resume finishes the run
+        assert "grasp-eval:" in stderr, stderr[-3000:]
+        again = subprocess.run(run_cmd(tiny, run_dir.name, "--gripper", "parallel", "--resume"),
+                               capture_output=True, text=True, timeout=300)
+        assert again.returncode == 0, f"{where}\n{again.stderr[-3000:]}"
+    else:
+        for victim in victims:
+            assert f"{victim} exited with -9; restarted" in stderr, f"{where}\n{stderr[-3000:]}"
+    _same_as_reference(run_dir, reference, tiny, where)
+    # The bag survived: a killed recorder's segment was repaired (to its last complete
+    # chunk) and merged, and the run directory opens as one bag. Messages published while
+    # no recorder was up are missing from the bag, never from the table.
+    from grasp_eval_ros.bag import topic_counts
+
+    counts = topic_counts(run_dir)
+    assert counts["/grasp_eval/run_info"] >= 1 and counts["/grasp_eval/workers"] >= 1, counts
+    return stderr
+
+
+RANDOM_VICTIMS = ("grasp_eval_sim_worker_0", "grasp_eval_metrics", "grasp_eval_recorder")
+
+
+def test_nodes_killed_at_random_moments_are_restarted_and_the_run_completes(
+        tiny: dict, reference: dict, bridge_hold: Callable[[str], BridgeHold]) -> None:
+    """One run, four faults: a worker, the metrics node and the recorder (in a random order),
+    then the bridge, each SIGKILLed after a random number of finished trials plus a random
+    delay. A worker's pose pairs go to the other worker; results published while the metrics
+    node is down reach the bridge but not the table, so the bridge has exactly those run
+    again; a restarted recorder writes a new segment; a restarted bridge adopts what the
+    workers hold. The bridge comes last: its hold keeps the run from ending before every
+    kill is done, and the restarted one must not hold. Every trial ends up in the table
+    once, as in the reference."""
+    run_dir = tiny["bags"] / "kill-random"
+    hold = bridge_hold(HOLD_DONE)
     proc = subprocess.Popen(run_cmd(tiny, run_dir.name, "--gripper", "parallel", "--workers", "2"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=hold.env())
-    if moment == "random":
-        rows, delay, where = _moment(tiny, victim, last=tiny["pairs"] - 1)
+    rng = random.Random(f"{SEED}-random-kills")
+    victims = [*rng.sample(RANDOM_VICTIMS, len(RANDOM_VICTIMS)), "grasp_eval_bridge"]
+    moments = sorted(rng.randint(0, tiny["pairs"] - 1) for _ in victims)
+    where = f"(GRASP_EVAL_FAULT_SEED={SEED}: killed"
+    for victim, rows in zip(victims, moments):
+        delay = rng.uniform(0.0, 0.6)
         wait_rows(run_dir / "trials.csv", rows, proc)
         time.sleep(delay)
+        where += f" {victim} after {rows} trials + {delay:.2f} s"
         if hold.taken:  # every trial was done first: the kill comes before the end is announced
-            where += " (the bridge was holding at the end of the run)"
-        pids = _wait_pids(run_dir, victim, proc)
-        if victim == bridge:
-            for pid in pids:  # frozen first: it cannot take the hold between here and the kill
-                os.kill(pid, signal.SIGSTOP)
-            hold.disarm()  # the restarted bridge must not hold
-            for pid in pids:
-                os.kill(pid, signal.SIGKILL)
+            where += " (the bridge holding at the end of the run)"
+        where += ";"
+        if victim == "grasp_eval_bridge":
+            _kill_bridge(run_dir, hold, proc)
         else:
-            for pid in pids:
-                os.kill(pid, signal.SIGKILL)
-            # The run script has seen the death (and restarted the node) before the run may end.
-            _wait_pids(run_dir, victim, proc, exclude=pids)
-            hold.release()
-    elif bridge_end:  # the metrics node has finished, the bridge not yet
+            _kill_and_wait_restart(run_dir, victim, proc)
+    where += ")"
+    stderr = _finish_run(tiny, run_dir, proc, victims, reference, where)
+    assert len(_results_per_segment(run_dir)) >= 2, where
+    recorder_log = (run_dir / "logs" / "grasp_eval_recorder.log").read_text()[-2000:]
+    assert "repaired .segment_" in stderr, f"{where}\n{stderr[-3000:]}\n{recorder_log}"
+
+
+@pytest.mark.parametrize("victim", ["grasp_eval_bridge", "grasp_eval_metrics"])
+def test_node_killed_at_the_end_of_the_run(tiny: dict, reference: dict, victim: str,
+                                            bridge_hold: Callable[[str], BridgeHold]) -> None:
+    """The last instants a fault can hit: every trial done, and the other one of bridge and
+    metrics node has exited. A bridge killed after the run was done does not wait for a
+    metrics node that has left; a metrics node that hung at the end is killed after the
+    bridge left, and the one restarted then does not wait for the bridge: the run script
+    writes the report from the table. The moment is made with the bridge's hold, never
+    waited for."""
+    bridge = "grasp_eval_bridge"
+    run_dir = tiny["bags"] / f"kill-{victim}-end"
+    hold = bridge_hold(HOLD_EXIT if victim == bridge else HOLD_DONE)
+    proc = subprocess.Popen(run_cmd(tiny, run_dir.name, "--gripper", "parallel", "--workers", "2"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=hold.env())
+    if victim == bridge:  # the metrics node has finished, the bridge not yet
         where = "(at the end of the run, after the metrics node exited)"
         pid = hold.wait_held(proc)  # DONE is out and acknowledged: the metrics node leaves
         _wait_gone(run_dir, "grasp_eval_metrics", proc)
@@ -166,44 +228,9 @@ def _start_and_kill(tiny: dict, victim: str, moment: str,
         finally:  # killed also if the wait failed: a stopped metrics node would hang the run
             for p in pids:
                 os.kill(p, signal.SIGKILL)
-    return run_dir, proc, where
-
-
-@pytest.mark.parametrize("victim,moment", [
-    ("grasp_eval_sim_worker_0", "random"), ("grasp_eval_metrics", "random"),
-    ("grasp_eval_recorder", "random"), ("grasp_eval_bridge", "random"),
-    ("grasp_eval_bridge", "end"), ("grasp_eval_metrics", "end")])
-def test_killed_node_is_restarted_and_the_run_completes(tiny: dict, reference: dict, victim: str,
-                                                        moment: str,
-                                                        bridge_hold: Callable[[str], BridgeHold]) -> None:
-    """A worker's pose pairs go to the other worker; results published while the metrics
-    node is down reach the bridge but not the table, so the bridge has exactly those run
-    again; a restarted bridge adopts what the workers hold, and one killed after the run was
-    done does not wait for a metrics node that has left (nor does a metrics node restarted
-    after the bridge left wait for it); a restarted recorder writes a new segment. Each time every trial ends up in the table once, as in the reference."""
-    run_dir, proc, where = _start_and_kill(tiny, victim, moment, bridge_hold)
-    _, stderr = proc.communicate(timeout=300)
-    if proc.returncode != 0:  # allowed: a clear stop, then --resume finishes the run
-        assert "grasp-eval:" in stderr, stderr[-3000:]
-        again = subprocess.run(run_cmd(tiny, run_dir.name, "--gripper", "parallel", "--resume"),
-                               capture_output=True, text=True, timeout=300)
-        assert again.returncode == 0, f"{where}\n{again.stderr[-3000:]}"
-    else:
-        assert f"{victim} exited with -9; restarted" in stderr, f"{where}\n{stderr[-3000:]}"
-    if (victim, moment) == ("grasp_eval_metrics", "end"):
+    stderr = _finish_run(tiny, run_dir, proc, [victim], reference, where)
+    if victim == "grasp_eval_metrics":
         assert "report written from" in stderr, stderr[-3000:]  # by the run script, see run_graph
-    _same_as_reference(run_dir, reference, tiny, where)
-    # The bag survived: the killed recorder's segment was repaired (to its last complete
-    # chunk) and merged, and the run directory opens as one bag. Messages published while
-    # no recorder was up are missing from the bag, never from the table.
-    from grasp_eval_ros.bag import topic_counts
-
-    counts = topic_counts(run_dir)
-    assert counts["/grasp_eval/run_info"] >= 1 and counts["/grasp_eval/workers"] >= 1, counts
-    if victim == "grasp_eval_recorder":
-        assert len(_results_per_segment(run_dir)) >= 2, where
-        recorder_log = (run_dir / "logs" / "grasp_eval_recorder.log").read_text()[-2000:]
-        assert "repaired .segment_" in stderr, f"{where}\n{stderr[-3000:]}\n{recorder_log}"
 
 
 def test_killed_run_script_leaves_no_node_behind_and_resume_finishes_it(

@@ -2,7 +2,8 @@
 exists for: a ring (the Franka Hand pinches its tube through the hole's side) and an
 L-bracket, both hands, CoACD cold in a cache of the test's own. Every cell gets a grasp,
 each with its 24-perturbation probe, and each succeeds at zero error when re-run from the
-written file."""
+written file. ``--quick`` (the first success is kept: the search for the most robust one is
+the optional ycb_extra test's and the unit tests')."""
 from __future__ import annotations
 
 import json
@@ -25,7 +26,8 @@ def test_plan_and_validate_a_ring_and_an_l_bracket_for_both_hands(tmp_path: Path
     root = write_bop_models(tmp_path / "shapes", {1: ring(), 2: l_bracket()})
     env = {**os.environ, "GRASP_EVAL_CACHE": str(tmp_path / "cache")}
     grasps = tmp_path / "grasps.yaml"
-    plan = grasp_eval("plan-grasps", "--dataset", str(root), "--out", str(grasps), "--jobs", "2", env=env)
+    plan = grasp_eval("plan-grasps", "--dataset", str(root), "--out", str(grasps), "--jobs", "2", "--quick",
+                      env=env)
     assert plan.returncode == 0, plan.stderr[-3000:]
     assert "convex parts (CoACD) in" in plan.stderr  # cold: its own cache
     assert "plan-grasps: 4/4 grasps found" in plan.stderr, plan.stderr[-3000:]

@@ -23,16 +23,17 @@ from mujoco_grasp_sim.commands import plan_grasps, simulate, trial, validate_gra
 from mujoco_grasp_sim.config import gripper_params
 from grasp_eval_core.errors import notice
 from mujoco_grasp_sim.grasp_source import GraspSource, GraspSourceSettings
-from mujoco_grasp_sim.grasp_synthesis import PROBE, SynthesisSettings
+from mujoco_grasp_sim.grasp_synthesis import PROBE, QUICK_SETTINGS
 from mujoco_grasp_sim.plan import load_reference_grasps
 from mujoco_grasp_sim.shapes import freeform_shapes, write_bop_models
 from mujoco_grasp_sim.trial import TrialRunner, TrialSettings
 
-# lighter than the defaults (resolution 1000, preprocess 40: ~60 s for the mug here), fine
-# enough that the mug's handle stays a part of its own (~35 s)
-LIGHT_COACD = {"threshold": 0.05, "max_convex_hull": 12, "preprocess_resolution": 30,
+# lighter than the defaults (resolution 1000, preprocess 40: ~60 s for the mug here). The
+# shapes are watertight, so CoACD's remeshing is skipped; the mug's handle still comes out as
+# parts of its own (6 s, against 36 s remeshed at 30 and threshold 0.05).
+LIGHT_COACD = {"threshold": 0.08, "max_convex_hull": 12, "preprocess_mode": "off",
                "resolution": 500, "seed": 0, "decimate": True, "max_ch_vertex": 32}
-FAST = SynthesisSettings(max_simulated=4, probe_candidates=1)
+FAST = QUICK_SETTINGS  # plan-grasps --quick: at most 4 simulated, the first success probed
 SHAPES = freeform_shapes()
 
 

@@ -327,10 +327,16 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
         code = _wait(graph, monitor, workers, stop_requested, trials_csv, report_dir, grasps, dataset,
                      plots=not args.no_plots)
     finally:
-        graph.stop([BRIDGE_NODE])
-        graph.stop(workers + extras + ["grasp_eval_foxglove"])
-        graph.stop([METRICS_NODE], timeout_s=60)
-        graph.stop([RECORDER_NODE], timeout_s=60)
+        # The producers first, the metrics node next (it writes what it holds), the recorder
+        # last (it records what the others say while they stop). At a normal end the bridge
+        # and the metrics node are gone already: the workers and the recorder stop together.
+        producers = [BRIDGE_NODE, *workers, *extras, "grasp_eval_foxglove"]
+        if graph.procs[METRICS_NODE].alive:
+            graph.stop(producers)
+            graph.stop([METRICS_NODE], timeout_s=60)
+            graph.stop([RECORDER_NODE], timeout_s=60)
+        else:
+            graph.stop([*producers, RECORDER_NODE], timeout_s=60)
         for event in merge_segments(run_dir):
             if event.startswith("repaired"):
                 print(f"\ngrasp-eval: bag: {event}", file=sys.stderr)
@@ -408,7 +414,7 @@ def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: 
         # the table) and the report is written; a bridge killed after that point and restarted
         # would wait for a metrics node that is gone, so the run is over either way.
         if metrics.returncode == 0 and (bridge.returncode == 0 or bridge.restarts > 0):
-            monitor.spin(0.5)
+            monitor.spin_until_finished(0.5)  # the final summary (acknowledged: it is here)
             return 0
         if bridge_done_at is not None and metrics.restarts > 0:
             # Every trial is in the table, but a metrics node started after the bridge left
@@ -560,6 +566,14 @@ class Monitor:
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=max(0.0, end - time.monotonic()))
+        self._print()
+
+    def spin_until_finished(self, timeout_s: float) -> None:
+        """Spin until the metrics node's final summary is taken (at most ``timeout_s``)."""
+        from grasp_eval_ros.runtime import wait_until
+
+        wait_until(lambda: self.summary is not None and self.summary.finished, timeout_s,
+                   lambda dt: self.executor.spin_once(timeout_sec=dt))
         self._print()
 
     def _print(self) -> None:

@@ -137,6 +137,9 @@ class SynthesisSettings:
 
 
 DEFAULT_SETTINGS = SynthesisSettings()
+# plan-grasps --quick: a grasp that works, not the most robust one: at most 4 candidates
+# simulated, and only the first success probed (in full)
+QUICK_SETTINGS = SynthesisSettings(max_simulated=4, probe_candidates=1)
 
 
 # --- candidates -----------------------------------------------------------------------------
@@ -641,14 +644,15 @@ def _trial(runner: Any, obj_id: int, ref: ReferenceGrasp, offset: Any = (0, 0, 0
 
 @contextlib.contextmanager
 def plan_objects(dataset_dir: Path | str, objects: Sequence[tuple[int, Sequence[str]]], jobs: int,
-                 fresh: bool = False) -> Iterator[Iterator[dict[str, Any]]]:
+                 fresh: bool = False, synthesis: SynthesisSettings = DEFAULT_SETTINGS
+                 ) -> Iterator[Iterator[dict[str, Any]]]:
     """Plan (object, grippers) tasks in ``jobs`` spawned processes (inline for one), one
-    object per task: its collision parts (CoACD, when not cached), then its cells, each
-    from the cache unless ``fresh``. Yields an iterator of per-object results in task
+    object per task: its collision parts (CoACD, when not cached), then its cells with the
+    planner's ``synthesis`` settings, each from the cache unless ``fresh``. Yields an iterator of per-object results in task
     order: {"obj_id", "cells": [(gripper, SynthesisResult JSON, from the cache?, seconds)],
     "coacd_s": seconds or None, "error": one line naming the object and its file or None}.
     Progress lines go to stderr as the work happens."""
-    tasks = [(str(dataset_dir), int(o), tuple(gs), bool(fresh)) for o, gs in objects]
+    tasks = [(str(dataset_dir), int(o), tuple(gs), bool(fresh), synthesis) for o, gs in objects]
     if jobs > 1 and len(tasks) > 1:
         pool = ProcessPoolExecutor(min(jobs, len(tasks)), mp_context=mp.get_context("spawn"))
         try:
@@ -659,11 +663,12 @@ def plan_objects(dataset_dir: Path | str, objects: Sequence[tuple[int, Sequence[
         yield map(_plan_object, tasks)
 
 
-# per process, by (dataset folder, gripper): (TrialRunner, GraspSource); scenes built once
-_RUNNERS: dict[tuple[str, str], Any] = {}
+# per process, by (dataset folder, gripper, settings): (TrialRunner, GraspSource); scenes
+# built once
+_RUNNERS: dict[tuple[str, str, SynthesisSettings], Any] = {}
 
 
-def _plan_object(task: tuple[str, int, tuple[str, ...], bool]) -> dict[str, Any]:
+def _plan_object(task: tuple[str, int, tuple[str, ...], bool, SynthesisSettings]) -> dict[str, Any]:
     """One task of plan_objects (an InputError becomes the line naming the object and its
     file, so that it crosses the process boundary)."""
     import sys
@@ -671,18 +676,20 @@ def _plan_object(task: tuple[str, int, tuple[str, ...], bool]) -> dict[str, Any]
     from grasp_eval_core.bop import BopDataset
     from grasp_eval_core.errors import InputError, one_line_warnings
 
-    from .grasp_source import runner_and_grasps
+    from .grasp_source import GraspSourceSettings, runner_and_grasps
+    from .trial import TrialSettings
 
-    dataset_dir, obj, grippers, fresh = task
+    dataset_dir, obj, grippers, fresh, synthesis = task
     one_line_warnings()
     out: dict[str, Any] = {"obj_id": obj, "cells": [], "coacd_s": None, "error": None}
     runner = None
     try:
         for g in grippers:
-            if (dataset_dir, g) not in _RUNNERS:
-                _RUNNERS[(dataset_dir, g)] = runner_and_grasps(
-                    BopDataset(Path(dataset_dir), models_only=True), g)
-            runner, grasps = _RUNNERS[(dataset_dir, g)]
+            key = (dataset_dir, g, synthesis)
+            if key not in _RUNNERS:
+                _RUNNERS[key] = runner_and_grasps(BopDataset(Path(dataset_dir), models_only=True), g,
+                                                  TrialSettings(), GraspSourceSettings(synthesis=synthesis))
+            runner, grasps = _RUNNERS[key]
             if out["coacd_s"] is None and not runner.collision_parts_cached(obj):
                 t0 = time.monotonic()
                 n = len(runner.object_model(obj).hulls)

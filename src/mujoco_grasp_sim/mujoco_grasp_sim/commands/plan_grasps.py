@@ -18,7 +18,9 @@ cannot be used (empty, flat, far from its origin, no PLY) is one line naming it 
 file; the others are still planned and written, and the command exits 2. Results are
 cached by mesh content (.cache/grasps/): planning the same mesh again is instant
 (``--no-cache`` plans afresh). Hand-made grasps are not replaced: objects that have one are
-skipped unless ``--all``. ``--bench`` plans afresh (the CoACD parts stay cached) and prints
+skipped unless ``--all``. ``--quick`` stops at a grasp that works (4 candidates simulated at
+most, the first success probed) instead of searching on for the most robust one; its
+results are cached apart from the full search's. ``--bench`` plans afresh (the CoACD parts stay cached) and prints
 the planning time per object and gripper, their median against the 10 s goal, the wall time
 per pair, and any cold CoACD decomposition separately.
 """
@@ -54,6 +56,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--jobs", type=int, default=default_jobs(),
                         help="processes for the decomposition and the cells (default: the CPUs)")
     parser.add_argument("--no-cache", action="store_true", help="plan afresh (then cache)")
+    parser.add_argument("--quick", action="store_true",
+                        help="a grasp that works, not the most robust one: simulate at most 4 "
+                             "candidates and probe only the first that succeeds")
     parser.add_argument("--bench", action="store_true",
                         help="plan afresh and print the planning time per object and gripper")
 
@@ -62,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     from grasp_eval_core.bop import BopDataset
 
     from ..grasp_source import GraspSource
-    from ..grasp_synthesis import SynthesisResult, plan_objects
+    from ..grasp_synthesis import DEFAULT_SETTINGS, QUICK_SETTINGS, SynthesisResult, plan_objects
     from ..readiness import check_meshes
     from ..trial import TrialRunner
 
@@ -105,7 +110,9 @@ def run(args: argparse.Namespace) -> int:
     results: list[tuple[Any, bool]] = []
     times: list[tuple[int, str, float, str]] = []
     decomposed: list[tuple[int, float]] = []
-    with plan_objects(args.dataset, [(o, tuple(cells[o])) for o in order], args.jobs, fresh) as done:
+    synthesis = QUICK_SETTINGS if args.quick else DEFAULT_SETTINGS
+    with plan_objects(args.dataset, [(o, tuple(cells[o])) for o in order], args.jobs, fresh,
+                      synthesis) as done:
         for out in done:
             obj = out["obj_id"]
             if out["coacd_s"] is not None:
