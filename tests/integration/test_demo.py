@@ -16,8 +16,10 @@ pytestmark = pytest.mark.ros
 
 
 def test_demo_end_to_end_and_dataset_reused(tmp_path: Path) -> None:
+    # --no-margins: measuring the margins of the demo's seven grasps is most of a cold demo's
+    # time; test_graph measures them for one object and checks they reach the table.
     cmd = [str(REPO_ROOT / "grasp-eval"), "demo", "--out", str(tmp_path / "out"), "--scenes", "1",
-           "--bags-dir", str(tmp_path / "bags"), "--gripper", "parallel", "--quiet"]
+           "--bags-dir", str(tmp_path / "bags"), "--gripper", "parallel", "--quiet", "--no-margins"]
     first = subprocess.run(cmd + ["--bag", "d1"], capture_output=True, text=True, timeout=400)
     assert first.returncode == 0, first.stderr[-3000:]
     assert "making the demo dataset" in first.stderr
@@ -46,8 +48,8 @@ def test_demo_end_to_end_and_dataset_reused(tmp_path: Path) -> None:
 
 def _check_leaderboard_and_tolerance(report: Path, run_dir: Path, rows: list) -> None:
     """The run placed among the shipped estimators (ranks that follow the values, AR beside
-    the success rate), the same table on its topic in the bag, and the tolerance table with
-    the reference grasps' margins."""
+    the success rate), the same table on its topic in the bag, and the tolerance table (its
+    margin columns empty: not measured)."""
     from grasp_eval_ros.bag import read_messages
 
     board = list(csv.DictReader((report / "leaderboard.csv").open()))
@@ -71,7 +73,7 @@ def _check_leaderboard_and_tolerance(report: Path, run_dir: Path, rows: list) ->
 
     tolerance = list(csv.DictReader((report / "tolerance.csv").open()))
     assert {int(t["obj_id"]) for t in tolerance} == {r.obj_id for r in rows}
-    assert all(float(t["margin_x_mm"]) > 0 and float(t["margin_rz_deg"]) > 0 for t in tolerance)
+    assert all(t["margin_x_mm"] == "" and t["margin_rz_deg"] == "" for t in tolerance)
     assert all(bool(t["e90_ray_mm"]) == (int(t["n_trials"]) >= 20) for t in tolerance)
 
     [(_, msgtype, _, msg)] = list(read_messages(run_dir, ["/grasp_eval/leaderboard"]))

@@ -39,7 +39,8 @@ def tiny(tmp_path_factory: pytest.TempPathFactory) -> dict:
 @pytest.fixture(scope="module")
 def reference(tiny: dict) -> dict:
     """The uninterrupted run every faulty run must end up equal to."""
-    out = subprocess.run(run_cmd(tiny, "reference", "--gripper", "parallel", "--workers", "2"),
+    # one worker: the outcomes do not depend on how many simulate them
+    out = subprocess.run(run_cmd(tiny, "reference", "--gripper", "parallel", "--workers", "1"),
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     run_dir = tiny["bags"] / "reference"
@@ -209,7 +210,7 @@ def test_node_killed_at_the_end_of_the_run(tiny: dict, reference: dict, victim: 
     bridge = "grasp_eval_bridge"
     run_dir = tiny["bags"] / f"kill-{victim}-end"
     hold = bridge_hold(HOLD_EXIT if victim == bridge else HOLD_DONE)
-    proc = subprocess.Popen(run_cmd(tiny, run_dir.name, "--gripper", "parallel", "--workers", "2"),
+    proc = subprocess.Popen(run_cmd(tiny, run_dir.name, "--gripper", "parallel", "--workers", "1"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=hold.env())
     if victim == bridge:  # the metrics node has finished, the bridge not yet
         where = "(at the end of the run, after the metrics node exited)"
@@ -236,7 +237,7 @@ def test_node_killed_at_the_end_of_the_run(tiny: dict, reference: dict, victim: 
 def test_killed_run_script_leaves_no_node_behind_and_resume_finishes_it(
         tiny: dict, reference: dict, bridge_hold: Callable[[str], BridgeHold]) -> None:
     bags = tiny["bags"] / "own"  # --resume without --bag picks the newest matching run in here
-    cmd = run_cmd(tiny, None, "--gripper", "parallel", "--workers", "2", bags=bags)
+    cmd = run_cmd(tiny, None, "--gripper", "parallel", "--workers", "1", bags=bags)
     # The run script cannot finish before the kill: its bridge holds just before it exits.
     hold = bridge_hold(HOLD_EXIT)
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

@@ -9,6 +9,7 @@ its start), and trials that could not run are counted from the last EvalSummary.
 """
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import signal
@@ -189,7 +190,7 @@ def test_the_run_ends_on_acknowledgements_not_on_reading_the_trials_table(tiny: 
     table at its start), the run still ends at once, nothing run twice."""
     run_dir = tiny["bags"] / "acks"
     csv, moved = run_dir / "trials.csv", run_dir / "trials.moved.csv"
-    proc = subprocess.Popen(run_cmd(tiny, "acks", "--gripper", "parallel"),
+    proc = subprocess.Popen(run_cmd(tiny, "acks", "--gripper", "parallel", "--workers", "1"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 60
@@ -251,3 +252,33 @@ def test_errored_trials_are_counted_from_the_eval_summary(tiny: dict, tmp_path: 
     assert len(read_trials(run_dir / "trials.csv")) == tiny["pairs"] - n_err
     log = (run_dir / "logs" / "grasp_eval_metrics.log").read_text()
     assert log.count("trial failed to run") == 2 * n_err
+
+
+def test_the_reference_grasps_margins_reach_the_tolerance_table(tiny: dict, tmp_path: Path) -> None:
+    """Without --no-margins a run measures the margins of its reference grasps before the
+    graph starts (here of the one object in a one-object slice of the results), writes them
+    to margins.json and fills the tolerance table's margin columns with them."""
+    import csv
+    import json
+
+    header, *lines = tiny["results"].read_text().splitlines()
+    obj = int(lines[0].split(",")[2])
+    results = tmp_path / "one_ycbv-test.csv"
+    results.write_text("\n".join([header, *(x for x in lines if int(x.split(",")[2]) == obj)]) + "\n")
+    out = subprocess.run([GRASP_EVAL, "run", "--dataset", str(tiny["dataset"]), "--results", str(results),
+                          "--bag", "margins", "--bags-dir", str(tiny["bags"]), "--quiet", "--no-plots",
+                          "--gripper", "parallel", "--workers", "1"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    run_dir = tiny["bags"] / "margins"
+    margins = json.loads((run_dir / "margins.json").read_text())
+    assert list(margins) == [f"{tiny['dataset'].name} {obj} parallel"]
+    (measured,) = margins.values()
+    assert len(measured) == 12 and all(v > 0 for v in measured.values()), measured
+    (row,) = csv.DictReader((run_dir / "report" / "tolerance.csv").open())
+    assert int(row["obj_id"]) == obj
+    # the table gives the smaller sign of each axis, in mm and degrees
+    assert float(row["margin_x_mm"]) == pytest.approx(
+        1000 * min(measured["offset_+x_m"], measured["offset_-x_m"]), abs=0.051)
+    assert float(row["margin_rz_deg"]) == pytest.approx(
+        math.degrees(min(measured["turn_+z_rad"], measured["turn_-z_rad"])), abs=0.051)
