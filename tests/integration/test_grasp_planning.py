@@ -31,6 +31,10 @@ def test_plan_and_validate_a_ring_and_an_l_bracket_for_both_hands(tmp_path: Path
     assert plan.returncode == 0, plan.stderr[-3000:]
     assert "convex parts (CoACD) in" in plan.stderr  # cold: its own cache
     assert "plan-grasps: 4/4 grasps found" in plan.stderr, plan.stderr[-3000:]
+    # --quick reached the planning processes: one candidate probed per cell, the first success
+    probed = re.findall(r"object (\d) (\w+): probe: \d+/24", plan.stderr)
+    assert sorted(probed) == [("1", "parallel"), ("1", "underactuated"), ("2", "parallel"),
+                              ("2", "underactuated")], plan.stderr[-3000:]
     text = grasps.read_text()
     assert "infeasible" not in text
     probes = [int(p) for p in re.findall(r"; probe (\d+)%", text)]

@@ -332,4 +332,6 @@ def test_the_cache_key_follows_the_mesh_and_the_settings() -> None:
     moved.apply_translation([0, 0, 1])
     assert len({k, gs.cache_key(moved, "parallel", {"a": 1}), gs.cache_key(box, "underactuated", {"a": 1}),
                 gs.cache_key(box, "parallel", {"a": 2}),
-                gs.cache_key(box, "parallel", {"a": 1}, gs.SynthesisSettings(max_simulated=3))}) == 5
+                gs.cache_key(box, "parallel", {"a": 1}, gs.SynthesisSettings(max_simulated=3)),
+                # plan-grasps --quick is cached apart: a full search never gets a quick result
+                gs.cache_key(box, "parallel", {"a": 1}, gs.QUICK_SETTINGS)}) == 6
