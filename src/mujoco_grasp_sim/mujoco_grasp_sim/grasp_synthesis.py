@@ -648,9 +648,10 @@ def plan_objects(dataset_dir: Path | str, objects: Sequence[tuple[int, Sequence[
                  ) -> Iterator[Iterator[dict[str, Any]]]:
     """Plan (object, grippers) tasks in ``jobs`` spawned processes (inline for one), one
     object per task: its collision parts (CoACD, when not cached), then its cells with the
-    planner's ``synthesis`` settings, each from the cache unless ``fresh``. Yields an iterator of per-object results in task
-    order: {"obj_id", "cells": [(gripper, SynthesisResult JSON, from the cache?, seconds)],
-    "coacd_s": seconds or None, "error": one line naming the object and its file or None}.
+    planner's ``synthesis`` settings, each from the cache unless ``fresh``. Yields an
+    iterator of per-object results in task order: {"obj_id", "cells": [(gripper,
+    SynthesisResult JSON, from the cache?, seconds)], "coacd_s": seconds or None, "error":
+    one line naming the object and its file or None}.
     Progress lines go to stderr as the work happens."""
     tasks = [(str(dataset_dir), int(o), tuple(gs), bool(fresh), synthesis) for o, gs in objects]
     if jobs > 1 and len(tasks) > 1:

@@ -20,9 +20,9 @@ cached by mesh content (.cache/grasps/): planning the same mesh again is instant
 (``--no-cache`` plans afresh). Hand-made grasps are not replaced: objects that have one are
 skipped unless ``--all``. ``--quick`` stops at a grasp that works (4 candidates simulated at
 most, the first success probed) instead of searching on for the most robust one; its
-results are cached apart from the full search's. ``--bench`` plans afresh (the CoACD parts stay cached) and prints
-the planning time per object and gripper, their median against the 10 s goal, the wall time
-per pair, and any cold CoACD decomposition separately.
+results are cached apart from the full search's. ``--bench`` plans afresh (the CoACD parts
+stay cached) and prints the planning time per object and gripper, their median against the
+10 s goal, the wall time per pair, and any cold CoACD decomposition separately.
 """
 from __future__ import annotations
 
