@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+# tools/run-tests looks in the same place to choose its number of processes
 SHARED_DATA = Path(os.environ.get("GRASP_EVAL_SHARED", REPO_ROOT.parent / "shared")) / "data"
 
 

@@ -45,13 +45,13 @@ def make_tiny(root: Path) -> dict:
 
 
 def run_cmd(tiny: dict, bag: str | None, *extra: str, bags: Path | None = None,
-            plots: bool = False) -> list[str]:
+            plots: bool = False, margins: bool = False) -> list[str]:
     """`grasp-eval run` on the tiny inputs; without the report's PNGs unless ``plots`` and
-    without the reference grasps' margins (the trials and tables are what these tests
-    compare; test_graph draws the plots, test_demo measures the margins too)."""
+    without the reference grasps' margins unless ``margins`` (the trials and tables are what
+    these tests compare; test_graph draws the plots and measures one object's margins)."""
     return [GRASP_EVAL, "run", "--dataset", str(tiny["dataset"]), "--results", str(tiny["results"]),
             *(["--bag", bag] if bag else []), "--bags-dir", str(bags or tiny["bags"]), "--quiet",
-            "--no-margins", *([] if plots else ["--no-plots"]), *extra]
+            *([] if margins else ["--no-margins"]), *([] if plots else ["--no-plots"]), *extra]
 
 
 def exactly_once(rows: list, pairs: int, grippers: tuple[str, ...]) -> None:

@@ -7,6 +7,8 @@ again, none is in the table twice, and the final tables equal those of an uninte
 of the same inputs. The moment is drawn from GRASP_EVAL_FAULT_SEED (default: the clock) and
 printed with every failure, so a failing moment can be replayed. No moment is raced for: the
 bridge's test hook (graph_run.BridgeHold) holds the run's end until the kill is done.
+The random kills of a worker, the metrics node, the recorder and the bridge share one run
+(one graph start-up instead of four); each node's restart is seen before the next kill.
 """
 from __future__ import annotations
 

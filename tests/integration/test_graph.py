@@ -265,9 +265,8 @@ def test_the_reference_grasps_margins_reach_the_tolerance_table(tiny: dict, tmp_
     obj = int(lines[0].split(",")[2])
     results = tmp_path / "one_ycbv-test.csv"
     results.write_text("\n".join([header, *(x for x in lines if int(x.split(",")[2]) == obj)]) + "\n")
-    out = subprocess.run([GRASP_EVAL, "run", "--dataset", str(tiny["dataset"]), "--results", str(results),
-                          "--bag", "margins", "--bags-dir", str(tiny["bags"]), "--quiet", "--no-plots",
-                          "--gripper", "parallel", "--workers", "1"],
+    out = subprocess.run(run_cmd({**tiny, "results": results}, "margins", "--gripper", "parallel",
+                                 "--workers", "1", margins=True),
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     run_dir = tiny["bags"] / "margins"

@@ -33,7 +33,6 @@ from mujoco_grasp_sim.trial import TrialRunner, TrialSettings
 # parts of its own (6 s, against 36 s remeshed at 30 and threshold 0.05).
 LIGHT_COACD = {"threshold": 0.08, "max_convex_hull": 12, "preprocess_mode": "off",
                "resolution": 500, "seed": 0, "decimate": True, "max_ch_vertex": 32}
-FAST = QUICK_SETTINGS  # plan-grasps --quick: at most 4 simulated, the first success probed
 SHAPES = freeform_shapes()
 
 
@@ -57,7 +56,7 @@ def test_synthesised_grasps_pick_up_free_form_shapes_at_zero_error(freeform, cac
                                                                    tmp_path, capsys) -> None:
     dataset = BopDataset(freeform, models_only=True)
     runner = TrialRunner(dataset, gripper, light(cache))
-    planner = GraspSource(runner, GraspSourceSettings(synthesis=FAST))
+    planner = GraspSource(runner, GraspSourceSettings(synthesis=QUICK_SETTINGS))
     results = []
     for obj, (name, _) in SHAPES.items():
         res = planner.synthesise(obj)
@@ -82,7 +81,7 @@ def test_synthesised_grasps_pick_up_free_form_shapes_at_zero_error(freeform, cac
     # the default path: no hand-made grasp, so the source takes the cached synthesised one
     # and says so once per object
     capsys.readouterr()
-    auto = GraspSource(runner, GraspSourceSettings(synthesis=FAST), notify=notice)
+    auto = GraspSource(runner, GraspSourceSettings(synthesis=QUICK_SETTINGS), notify=notice)
     assert runner.run(auto.get(3), pose, pose).success and auto.kind(3) == "synthesised"
     runner.run(auto.get(3), pose, pose)
     assert list(auto.notices) == [3]
