@@ -15,6 +15,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from conftest import REPO_ROOT
+from grasp_eval.node_launcher import running
 from grasp_eval_core.bop import BopDataset
 from grasp_eval_core.demo_dataset import make_demo_dataset
 from pose_estimate_bridge.node import HOLD_DONE, HOLD_EXIT, TEST_HOLD_ENV
@@ -64,14 +65,30 @@ def exactly_once(rows: list, pairs: int, grippers: tuple[str, ...]) -> None:
 
 
 def node_pids(run_dir: Path, node: str = "") -> list[int]:
-    """Pids of the run's node processes (all of them, or the one named `node`)."""
-    pattern = f"{run_dir}/params.yaml -r __node:={node}" if node else f"{run_dir}/params.yaml"
-    out = subprocess.run(["pgrep", "-f", pattern], capture_output=True, text=True)
-    return [int(p) for p in out.stdout.split()]
+    """Pids of the run's running node processes (all of them, or the one named `node`), from
+    the pid files the graph writes (logs/<node>.pid) at each (re)start."""
+    files = [run_dir / "logs" / f"{node}.pid"] if node else sorted((run_dir / "logs").glob("*.pid"))
+    pids = []
+    for f in files:
+        try:
+            pid = int(f.read_text())
+        except (OSError, ValueError):
+            continue
+        if running(pid) and str(run_dir).encode() in _cmdline(pid):  # not a reused pid
+            pids.append(pid)
+    return pids
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
 
 
 def run_pids(run_dir: Path) -> list[int]:
-    """Every process of a run: its nodes and its recorder (which has no params file)."""
+    """Every process of a run: its node launcher and the nodes it forked (which share its
+    command line), and any node started as a process of its own."""
     out = subprocess.run(["pgrep", "-f", str(run_dir)], capture_output=True, text=True)
     return [int(p) for p in out.stdout.split()]
 
@@ -119,24 +136,16 @@ class BridgeHold:
     def disarm(self) -> bool:
         """No bridge holds from now on; False if one has taken the hold already."""
         try:
-            self.path.unlink()  # the bridge claims the hold by the same unlink: one of us wins
+            self.path.unlink()  # the bridge claims the hold by renaming the file: one of us wins
             return True
         except FileNotFoundError:
             return False
 
     def bridges(self) -> list[int]:
-        """Pids of the bridges started with this hook in their environment (any run, and in
-        any of test_multihost's host namespaces: their processes are visible here)."""
-        marker = f"{TEST_HOLD_ENV}={self.path}".encode()
-        pids = []
-        for entry in Path("/proc").glob("[0-9]*"):
-            try:
-                if (b"__node:=grasp_eval_bridge" in (entry / "cmdline").read_bytes()
-                        and marker in (entry / "environ").read_bytes().split(b"\0")):
-                    pids.append(int(entry.name))
-            except (OSError, ValueError):
-                continue  # gone meanwhile
-        return pids
+        """Pids of the bridges that have claimed this hold (the bridge renames the file to
+        <file>.<pid>; in any of test_multihost's host namespaces too: they share the files)."""
+        return [int(p.suffix[1:]) for p in self.path.parent.glob(f"{self.path.name}.*")
+                if p.suffix[1:].isdigit()]
 
     def wait_held(self, proc: subprocess.Popen | None = None, timeout: float = 120) -> int:
         """The pid of the bridge once it has stopped itself at the point; fails at once if

@@ -85,25 +85,12 @@ def _results_per_segment(run_dir: Path) -> list[Counter]:
     return out
 
 
-def _victim_pids(run_dir: Path, victim: str) -> list[int]:
-    if victim == "grasp_eval_recorder":  # the recorder has its own options, no params file
-        return [p for p in run_pids(run_dir) if _cmdline(p).find(b"grasp_eval.recorder") >= 0]
-    return node_pids(run_dir, victim)
-
-
-def _cmdline(pid: int) -> bytes:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes()
-    except OSError:
-        return b""
-
-
 def _wait_pids(run_dir: Path, victim: str, proc: subprocess.Popen, exclude: Sequence[int] = (),
                timeout: float = 120) -> list[int]:
     """The victim's pids (but `exclude`): waits for it to be started, or restarted."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        pids = [p for p in _victim_pids(run_dir, victim) if p not in exclude]
+        pids = [p for p in node_pids(run_dir, victim) if p not in exclude]
         if pids:
             return pids
         assert proc.poll() is None, f"the run ended while {victim} was not running"

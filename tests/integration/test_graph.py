@@ -151,7 +151,8 @@ def test_foxglove_client_sees_a_running_graph(tiny: dict, bridge_hold: Callable[
     # The run cannot end before the client has looked around: its bridge holds at the end
     # until released.
     hold = bridge_hold(HOLD_DONE)
-    proc = subprocess.Popen(run_cmd(tiny, "foxglove", "--workers", "1",
+    # one gripper: the client looks at topics, not at outcomes
+    proc = subprocess.Popen(run_cmd(tiny, "foxglove", "--workers", "1", "--gripper", "parallel",
                                      "--foxglove", "--foxglove-port", str(port)),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=hold.env())
     topics: set[str] = set()

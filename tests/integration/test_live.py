@@ -148,6 +148,7 @@ def test_live_run_evaluates_each_frame_once_and_counts_rejections(tmp_path: Path
             assert graph.procs[name].popen.wait(timeout=15) == 0, graph.procs[name].tail()
     finally:
         graph.stop(list(graph.procs), timeout_s=10)
+        graph.close()
         listener.close()
     print(f"live run: {len(frames)} frames at {FPS} fps, finished in {elapsed:.1f} s")
 

@@ -29,11 +29,11 @@ from grasp_eval_core.trials import TRIAL_COLUMNS, TrialRow, read_trials, write_t
 HEAD = ",".join(HEADER)
 SCENE, IM = 48, 1  # the demo dataset's first scene and image
 MAX_MESSAGE = 500  # a user-facing error must fit on a screen line or two
-# The streamed big file: 1 GB as the issue asks (~60 s here); GRASP_EVAL_BIG_RESULTS_MB sets another size.
-# 128 MB is enough to tell streaming from accumulating: a reader that kept the rows would
-# grow by about 3x the file (the control test below), 380 MB against the 50 MB bound. A
-# 1 GB file (4.7 million rows, ~0 MB growth measured) takes minutes: GRASP_EVAL_BIG_RESULTS_MB=1024.
-SIZE_MB = float(os.environ.get("GRASP_EVAL_BIG_RESULTS_MB", 128))
+# The streamed big file. 64 MB is enough to tell streaming from accumulating: a reader that
+# kept the rows would grow by about 3x the file (the control test below), ~190 MB against
+# the 50 MB bound. A 1 GB file (4.7 million rows, ~0 MB growth measured) takes minutes:
+# GRASP_EVAL_BIG_RESULTS_MB=1024.
+SIZE_MB = float(os.environ.get("GRASP_EVAL_BIG_RESULTS_MB", 64))
 
 
 # ---------------------------------------------------------------------------- fixtures
@@ -284,7 +284,7 @@ def _stream(path: Path, keep: bool = False) -> tuple[int, float, float]:
 
 
 def test_results_big_file_streams_with_bounded_memory(tmp_path, gt0):
-    """A big file (SIZE_MB: 128 MB, 590 000 rows; 1 GB with the variable set) streams
+    """A big file (SIZE_MB: 64 MB, about 295 000 rows; 1 GB with the variable set) streams
     through iter_bop_results in a fresh process with a peak RSS growth under 50 MB
     (measured: ~0 MB at 1 GB)."""
     p = tmp_path / "big.csv"

@@ -216,15 +216,22 @@ def test_add_s_le_mssd_for_a_symmetric_point_set(rv, sh):
             pe.mssd(R_e, t_e, R_G, T_GT, pts, symmetry_transformations(model)) + 1e-6
 
 
+# The ring about the origin, read-only: the metrics prepare it (its nearest-site graph) once
+# for all examples, as they do a model's points in the metrics node.
+PTS_CYL_AT_ORIGIN = PTS_CYL - OFFSET
+PTS_CYL_AT_ORIGIN.flags.writeable = False
+MODEL_207 = info(207, disc=[np.diag([1.0, -1.0, -1.0, 1.0])], cont=[((0, 0, 1), (0, 0, 0))])
+
+
 @settings(max_examples=25, deadline=None)
 @given(rotvecs, shifts, st.integers(0, 629))
 def test_errors_invariant_under_a_symmetry_applied_to_the_estimate(rv, sh, k):
-    model = info(207, disc=[np.diag([1.0, -1.0, -1.0, 1.0])], cont=[((0, 0, 1), (0, 0, 0))])
+    model = MODEL_207
     syms = symmetry_transformations(model)
     R_s, t_s = syms[0][k], syms[1][k]
     R_e, t_e = _pose(rv, sh, R_G)
-    base = pe.pose_errors(R_e, t_e, R_G, T_GT, model, PTS_CYL - OFFSET, K, syms)
-    moved = pe.pose_errors(R_e @ R_s, R_e @ t_s + t_e, R_G, T_GT, model, PTS_CYL - OFFSET, K, syms)
+    base = pe.pose_errors(R_e, t_e, R_G, T_GT, model, PTS_CYL_AT_ORIGIN, K, syms)
+    moved = pe.pose_errors(R_e @ R_s, R_e @ t_s + t_e, R_G, T_GT, model, PTS_CYL_AT_ORIGIN, K, syms)
     for key in base:
         assert moved[key] == pytest.approx(base[key], rel=1e-6, abs=1e-6), key
 

@@ -1,7 +1,10 @@
 """Starting the node graph as processes (there is no `ros2 launch` in the wheels).
 
 A `Graph` owns the child processes of one run: each node is `python -m <module> --ros-args
---params-file <run>/params.yaml -r __node:=<name>`, its output goes to `<run>/logs/<name>.log`.
+--params-file <run>/params.yaml -r __node:=<name>`, its output goes to `<run>/logs/<name>.log`
+and its pid to `<run>/logs/<name>.pid`. The nodes are forked by the run's node launcher
+(node_launcher.py), which has imported their modules once; without it (`fork_nodes=False`,
+GRASP_EVAL_FORK_NODES=0, or a launcher that has ended) each is started with that command.
 Nodes that die are restarted under the same name: simulator workers and the metrics node on
 any failure, the bridge and the recorder when a signal killed them (a bad input is not
 retried). Stopping sends SIGINT in dependency order (producers first, the recorder last) so
@@ -10,7 +13,6 @@ even by SIGKILL, so no orphaned node of a dead run keeps publishing into the nex
 """
 from __future__ import annotations
 
-import ctypes
 import os
 import signal
 import subprocess
@@ -21,6 +23,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 import yaml
+
+from .node_launcher import LaunchedProcess, LauncherGone, NodeLauncher, set_parent_death_signal
 
 
 class _NoAliasDumper(yaml.SafeDumper):
@@ -39,7 +43,7 @@ class Proc:
     params: dict[str, Any]
     restart: bool | str = False   # True: on any failure; "signal": only when killed by a signal
     max_restarts: int = 5
-    popen: subprocess.Popen | None = None
+    popen: subprocess.Popen | LaunchedProcess | None = None
     restarts: int = 0
     log_path: Path | None = None
     extra_args: list[str] = field(default_factory=list)
@@ -64,11 +68,34 @@ class Proc:
 class Graph:
     """The processes of one run, started and stopped together."""
 
-    def __init__(self, run_dir: Path) -> None:
+    def __init__(self, run_dir: Path, fork_nodes: bool | None = None) -> None:
+        """`fork_nodes`: start the nodes from a node launcher (default: unless
+        GRASP_EVAL_FORK_NODES=0). The launcher starts here, so that its imports overlap
+        with what the run script does before the first node starts."""
         self.run_dir = run_dir
         self.procs: dict[str, Proc] = {}
         (run_dir / "logs").mkdir(parents=True, exist_ok=True)
         self.params_file = run_dir / "params.yaml"
+        if fork_nodes is None:
+            fork_nodes = os.environ.get("GRASP_EVAL_FORK_NODES", "1") != "0"
+        # The launcher's command line names the run's params file, as the nodes' do: its
+        # children share it, so a later attempt finds them all (run_graph._stop_leftover_nodes).
+        self.launcher = NodeLauncher(run_dir / "logs" / "node_launcher.log",
+                                     ["--params-file", str(self.params_file)], _node_env(),
+                                     preexec_fn=_die_with_parent(os.getpid())) if fork_nodes else None
+
+    def __enter__(self) -> "Graph":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop every node still running, then the launcher."""
+        self.stop(list(self.procs))
+        if self.launcher is not None:
+            self.launcher.close()
+            self.launcher = None
 
     def add(self, proc: Proc) -> Proc:
         self.procs[proc.name] = proc
@@ -83,24 +110,30 @@ class Graph:
     def start(self, name: str) -> Proc:
         proc = self.procs[name]
         proc.log_path = self.run_dir / "logs" / f"{name}.log"
-        log = open(proc.log_path, "ab")
         if proc.args_fn is not None:
             proc.extra_args = proc.args_fn()
-        cmd = [sys.executable, "-u", "-m", proc.module, *proc.extra_args]
+        args = list(proc.extra_args)
         if proc.ros_args:
-            cmd += ["--ros-args", "--params-file", str(self.params_file), "-r", f"__node:={name}"]
-        # Each node in its own process group: a Ctrl-C in the terminal reaches the run
-        # script only, which then stops the nodes in order.
-        env = os.environ.copy()
-        # The graph's parallelism is its processes: one BLAS thread each, so N nodes on N
-        # cores do not fight over them (measured: MSPD 4.4 ms single-threaded vs 20 ms).
-        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-            env.setdefault(var, "1")
-        proc.popen = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
-                                      stdin=subprocess.DEVNULL, start_new_session=True, env=env,
-                                      preexec_fn=_die_with_parent(os.getpid()))
+            args += ["--ros-args", "--params-file", str(self.params_file), "-r", f"__node:={name}"]
+        env = _node_env()
+        proc.popen = None
+        if self.launcher is not None:
+            try:
+                proc.popen = self.launcher.spawn(proc.module, args, env, proc.log_path)
+            except LauncherGone as exc:
+                print(f"grasp-eval: {exc}; starting the nodes as processes of their own",
+                      file=sys.stderr)
+                self.launcher = None
+        if proc.popen is None:
+            # Each node in its own process group: a Ctrl-C in the terminal reaches the run
+            # script only, which then stops the nodes in order.
+            with open(proc.log_path, "ab") as log:
+                proc.popen = subprocess.Popen([sys.executable, "-u", "-m", proc.module, *args],
+                                              stdout=log, stderr=subprocess.STDOUT,
+                                              stdin=subprocess.DEVNULL, start_new_session=True,
+                                              env=env, preexec_fn=_die_with_parent(os.getpid()))
         proc.started_at = time.monotonic()
-        log.close()
+        (self.run_dir / "logs" / f"{name}.pid").write_text(f"{proc.popen.pid}\n")
         return proc
 
     def supervise(self) -> list[str]:
@@ -138,14 +171,16 @@ class Graph:
                 proc.popen.wait()
 
 
+def _node_env() -> dict[str, str]:
+    """The nodes' environment: this one, with one BLAS thread per process, since the graph's
+    parallelism is its processes (N nodes on N cores do not fight over threads; measured:
+    MSPD 4.4 ms single-threaded vs 20 ms)."""
+    env = os.environ.copy()
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        env.setdefault(var, "1")
+    return env
+
+
 def _die_with_parent(parent_pid: int) -> Callable[[], None]:
     """preexec_fn: have the kernel send SIGTERM to the child when the run script dies."""
-    def preexec() -> None:
-        try:
-            libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            return  # not Linux: Ctrl-C still stops the graph in order
-        if os.getppid() != parent_pid:  # the parent died before prctl took effect
-            os.kill(os.getpid(), signal.SIGTERM)
-    return preexec
+    return lambda: set_parent_death_signal(parent_pid)

@@ -32,6 +32,7 @@ from pose_estimate_bridge.params import (BridgeParams, DatasetSourceParams, Live
                                          source_name)
 
 from .graph import Graph, Proc
+from .node_launcher import running as _running
 from .run_bag import merge_segments, next_segment
 
 METRICS_GRACE_S = 15.0  # a metrics node still running this long after the bridge's end gets replaced
@@ -337,6 +338,7 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
             graph.stop([RECORDER_NODE], timeout_s=60)
         else:
             graph.stop([*producers, RECORDER_NODE], timeout_s=60)
+        graph.close()
         for event in merge_segments(run_dir):
             if event.startswith("repaired"):
                 print(f"\ngrasp-eval: bag: {event}", file=sys.stderr)
@@ -493,13 +495,6 @@ def _stop_leftover_nodes(run_dir: Path, timeout_s: float = 15.0) -> None:
             os.kill(pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
-
-
-def _running(pid: int) -> bool:
-    try:  # the state letter follows the ")" closing the command name; Z: exited, not reaped
-        return Path(f"/proc/{pid}/stat").read_bytes().rpartition(b")")[2].split()[0] != b"Z"
-    except (OSError, IndexError):
-        return False
 
 
 def _finish(code: int, run_dir: Path, report_dir: Path, trials_csv: Path, errors: int,

@@ -50,10 +50,10 @@ from .sources import PairSource, make_source
 
 # Test hook, for the integration tests only (tests/integration/graph_run.py, BridgeHold).
 # When this variable names a file that holds one of the points below, the bridge that
-# reaches that point removes the file and stops itself with SIGSTOP: the run cannot end
-# until the test sends SIGCONT, so a test acts at that exact moment instead of racing for
-# it. Removing the file is what claims it: it holds once (a restarted bridge finds nothing),
-# and a test that removes it first has disarmed it.
+# reaches that point renames the file to <file>.<its pid> and stops itself with SIGSTOP: the
+# run cannot end until the test sends SIGCONT, so a test acts at that exact moment instead of
+# racing for it. The rename is what claims it and names the holder: it holds once (a
+# restarted bridge finds nothing), and a test that removes the file first has disarmed it.
 TEST_HOLD_ENV = "GRASP_EVAL_TEST_HOLD_BRIDGE"
 HOLD_DONE = "done"   # every trial is acknowledged as in the table; RunStatus DONE is not published yet
 HOLD_EXIT = "exit"   # DONE was published and acknowledged; the bridge is about to exit
@@ -68,7 +68,7 @@ def hold_for_test(point: str) -> None:
     try:
         if Path(path).read_text().strip() != point:
             return
-        os.unlink(path)
+        os.rename(path, f"{path}.{os.getpid()}")
     except OSError:  # not armed, or the test disarmed it first
         return
     os.kill(os.getpid(), signal.SIGSTOP)
