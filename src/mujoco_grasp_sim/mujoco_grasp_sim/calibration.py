@@ -77,6 +77,9 @@ PLACEMENTS: dict[str, tuple[float, float, float]] = {
     "reference": (0.0, 0.0, 0.0), "deeper_5mm": (0.0, 0.0, 5.0), "shallower_5mm": (0.0, 0.0, -5.0),
     "shallower_15mm": (0.0, 0.0, -15.0), "closing_+5mm": (0.0, 5.0, 0.0),
     "closing_-5mm": (0.0, -5.0, 0.0)}
+# Not a candidate: the grasps as shipped (with any placement an earlier calibration adopted),
+# as `grasp-eval run` uses them; for checks of the simulator as it is (large_error.py).
+AS_WRITTEN = "as_written"
 
 
 def candidate_name(setting: str, placement: str) -> str:
@@ -305,8 +308,8 @@ def _runner(gripper: str, candidate: str) -> Any:
         # from the grasp as designed ("reference" too, where a placement was adopted)
         written = GraspSource(runner, GraspSourceSettings(hand_made=hand_made)).reference_grasps
         # the moved grasps stand for the written ones (read once, above); the rest are planned
-        moved = GraspSourceSettings(given=_moved_grasps(written, PLACEMENTS[placement]),
-                                    hand_made=False)
+        given = written if placement == AS_WRITTEN else _moved_grasps(written, PLACEMENTS[placement])
+        moved = GraspSourceSettings(given=given, hand_made=False)
         _RUNNERS[(gripper, candidate)] = (runner, GraspSource(runner, moved, errors.notice))
     return _RUNNERS[(gripper, candidate)]
 
