@@ -15,15 +15,14 @@ Simulated trials go to FILE.json.trials.jsonl as they finish (an interrupted run
 """
 from __future__ import annotations
 
-import argparse
-import json
 import sys
-from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
 from grasp_eval_core.errors import InputError
+
+from . import check_cli
 
 ROTATION_BINS_DEG = (0.0, 2.0, 4.0, 8.0, 16.0, 180.0)
 TRANSLATION_BINS_MM = (0.0, 5.0, 10.0, 20.0, 40.0, 1e9)
@@ -80,23 +79,13 @@ def markdown(rep: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m grasp_eval.error_bins", description=__doc__.split("\n")[0])
-    p.add_argument("--published", type=Path)
-    p.add_argument("--dataset", default="ycbv", choices=("ycbv", "lmo"))
-    p.add_argument("--dataset-dir", type=Path)
-    p.add_argument("--out", type=Path)
+    p = check_cli.parser("grasp_eval.error_bins", __doc__)
     p.add_argument("--gripper", default="parallel", choices=("parallel", "underactuated"))
     p.add_argument("--objects", default="", help="comma-separated object ids (default: all)")
-    p.add_argument("--jobs", type=int, default=2)
-    p.add_argument("--markdown", type=Path, help="print the tables of an earlier --out file")
     args = p.parse_args(argv)
-    try:
-        if args.markdown:
-            print(markdown(json.loads(args.markdown.read_text())), end="")
-            return 0
-        if not (args.published and args.dataset_dir and args.out):
-            p.error("--published, --dataset-dir and --out are required (or --markdown FILE)")
-        from mujoco_grasp_sim.calibration import AS_WRITTEN, published_trials, run_trials
+
+    def compute() -> dict[str, Any]:
+        from mujoco_grasp_sim.calibration import published_trials, run_as_written
 
         try:
             objects = {int(o) for o in args.objects.split(",") if o}
@@ -107,15 +96,9 @@ def main(argv: list[str] | None = None) -> int:
         if not trials:
             raise InputError(f"no published pairs for {args.gripper} and objects {sorted(objects)}",
                              source=args.published)
-        rows = run_trials([(t, f"as_configured/{AS_WRITTEN}") for t in trials], args.dataset_dir,
-                          args.jobs, Path(f"{args.out}.trials.jsonl"))
-        rep = report(rows)
-        args.out.write_text(json.dumps(rep, indent=1))
-        print(markdown(rep), end="")
-        return 0
-    except InputError as exc:
-        print(f"error_bins: error: {exc}", file=sys.stderr)
-        return 2
+        return report(run_as_written(trials, args.dataset_dir, args.jobs, args.out))
+
+    return check_cli.run(p, args, "error_bins", compute, markdown)
 
 
 if __name__ == "__main__":

@@ -34,8 +34,6 @@ interrupted run resumes without redoing any.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import sys
 from dataclasses import dataclass
@@ -47,6 +45,8 @@ import yaml
 from scipy.spatial.transform import Rotation
 
 from grasp_eval_core.errors import InputError
+
+from . import check_cli
 
 ROWS_FILE = Path(__file__).with_name("paper_rows.yaml")
 Z90 = 1.2815515655446004  # the standard normal's 90th percentile
@@ -273,39 +273,24 @@ def markdown(report: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m grasp_eval.large_error", description=__doc__.split("\n")[0])
-    p.add_argument("--published", type=Path, help="the authors' published data (joyce2025)")
-    p.add_argument("--dataset", default="ycbv", choices=("ycbv", "lmo"))
-    p.add_argument("--dataset-dir", type=Path, help="a BOP folder with the dataset's real models")
-    p.add_argument("--out", type=Path)
+    p = check_cli.parser("grasp_eval.large_error", __doc__)
     p.add_argument("--per-cell", type=int, default=60)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--roles", default="target,check")
-    p.add_argument("--markdown", type=Path, help="print the tables of an earlier --out file")
     args = p.parse_args(argv)
-    try:
-        if args.markdown:
-            print(markdown(json.loads(args.markdown.read_text())), end="")
-            return 0
-        if not (args.published and args.dataset_dir and args.out):
-            p.error("--published, --dataset-dir and --out are required (or --markdown FILE)")
-        from mujoco_grasp_sim.calibration import AS_WRITTEN, published_trials, run_trials
+
+    def compute() -> dict[str, Any]:
+        from mujoco_grasp_sim.calibration import published_trials, run_as_written
 
         roles = set(args.roles.split(","))
         rows = [r for r in load_rows() if r.dataset == args.dataset and r.role in roles]
         published = published_trials(args.published, args.dataset)
         trials = synthetic_trials(rows, published, args.dataset_dir, args.per_cell, args.seed)
-        sim = run_trials([(t, f"as_configured/{AS_WRITTEN}") for t in trials], args.dataset_dir,
-                         args.jobs, Path(f"{args.out}.trials.jsonl"))
-        report = {"dataset": args.dataset, "per_cell": args.per_cell, "seed": args.seed,
-                  "cells": cell_report(rows, sim, trials, baselines(published, trials, seed=args.seed))}
-        args.out.write_text(json.dumps(report, indent=1))
-        print(markdown(report), end="")
-        return 0
-    except InputError as exc:
-        print(f"large_error: error: {exc}", file=sys.stderr)
-        return 2
+        sim = run_as_written(trials, args.dataset_dir, args.jobs, args.out)
+        cells = cell_report(rows, sim, trials, baselines(published, trials, seed=args.seed))
+        return {"dataset": args.dataset, "per_cell": args.per_cell, "seed": args.seed, "cells": cells}
+
+    return check_cli.run(p, args, "large_error", compute, markdown)
 
 
 if __name__ == "__main__":

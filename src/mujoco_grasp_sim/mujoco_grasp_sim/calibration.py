@@ -391,6 +391,14 @@ def run_trials(tasks: list[tuple[PublishedTrial, str]], dataset_dir: Path, jobs:
     return [done[trial_key(*task)] for task in tasks]
 
 
+def run_as_written(trials: list[PublishedTrial], dataset_dir: Path, jobs: int,
+                   out: Path) -> list[dict[str, Any]]:
+    """Every trial simulated as shipped (the grasps as written, nothing tuned), checkpointed
+    in ``out``.trials.jsonl: the checks of grasp_eval.large_error and grasp_eval.error_bins."""
+    return run_trials([(t, f"as_configured/{AS_WRITTEN}") for t in trials], dataset_dir, jobs,
+                      Path(f"{out}.trials.jsonl"))
+
+
 # --- report -------------------------------------------------------------------------------
 
 def _fmt(x: float) -> str:

@@ -1,0 +1,44 @@
+"""The command line shared by the simulator's checks against published data
+(large_error.py, error_bins.py): the same inputs, a JSON report, its tables in Markdown."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, Callable
+
+from grasp_eval_core.errors import InputError
+
+
+def parser(prog: str, doc: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=f"python -m {prog}", description=doc.split("\n")[0])
+    p.add_argument("--published", type=Path, help="the authors' published data (joyce2025)")
+    p.add_argument("--dataset", default="ycbv", choices=("ycbv", "lmo"))
+    p.add_argument("--dataset-dir", type=Path, help="a BOP folder with the dataset's real models")
+    p.add_argument("--out", type=Path, help="the JSON report (trials beside it: OUT.trials.jsonl)")
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--markdown", type=Path, help="print the tables of an earlier --out file")
+    return p
+
+
+def run(p: argparse.ArgumentParser, args: argparse.Namespace, name: str,
+        compute: Callable[[], dict[str, Any]], markdown: Callable[[dict[str, Any]], str]) -> int:
+    """--markdown FILE: print an earlier report's tables; otherwise compute the report, write
+    it to --out and print its tables. Bad input: one line, exit 2."""
+    try:
+        if args.markdown:
+            report = json.loads(args.markdown.read_text())
+        else:
+            if not (args.published and args.dataset_dir and args.out):
+                p.error("--published, --dataset-dir and --out are required (or --markdown FILE)")
+            report = compute()
+            args.out.write_text(json.dumps(report, indent=1))
+    except InputError as exc:
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        return 2
+    except (OSError, json.JSONDecodeError) as exc:
+        print(f"{name}: error: {args.markdown}: not a report: {exc}", file=sys.stderr)
+        return 2
+    print(markdown(report), end="")
+    return 0
