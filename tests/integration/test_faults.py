@@ -108,10 +108,24 @@ def _wait_gone(run_dir: Path, node: str, proc: subprocess.Popen, timeout: float 
 
 def _kill_and_wait_restart(run_dir: Path, victim: str, proc: subprocess.Popen) -> None:
     pids = _wait_pids(run_dir, victim, proc)
+    if victim == "grasp_eval_recorder":
+        # A recorder killed while it starts has written nothing: the moment this test makes
+        # is a recorder writing its segment, which the restarted one must repair.
+        _wait_recorder_writing(run_dir, proc)
     for pid in pids:
         os.kill(pid, signal.SIGKILL)
     # The run script has seen the death (and restarted the node) before the next fault.
     _wait_pids(run_dir, victim, proc, exclude=pids)
+
+
+def _wait_recorder_writing(run_dir: Path, proc: subprocess.Popen, timeout: float = 120) -> None:
+    """Until the recorder has opened its segment (its "recorder: writing" line)."""
+    log = run_dir / "logs" / "grasp_eval_recorder.log"
+    deadline = time.monotonic() + timeout
+    while not (log.exists() and "recorder: writing " in log.read_text(errors="replace")):
+        assert proc.poll() is None, "the run ended before the recorder wrote its segment"
+        assert time.monotonic() < deadline, f"the recorder did not open its segment in {timeout:.0f} s"
+        time.sleep(0.02)
 
 
 def _kill_bridge(run_dir: Path, hold: BridgeHold, proc: subprocess.Popen) -> None:
