@@ -64,12 +64,13 @@ if [[ ! -d ros2_ws/install || "$(cat "$STAMPS/msgs" 2>/dev/null)" != "$msg_hash"
   echo "$msg_hash" > "$STAMPS/msgs"
 fi
 # --- 3. the metric kernels, compiled once (numba, cached in .cache/numba) -------------------
+# The stamp lives in the numba cache itself: removing .cache removes it too.
+# shellcheck source=env.sh
+source "$ROOT/tools/env.sh"
 kernel_hash="$(hash_of src/metrics_node/metrics_node/kernels.py src/metrics_node/metrics_node/pose_error.py)$(cat "$STAMPS/deps")"
-if [[ "$(cat "$STAMPS/kernels" 2>/dev/null)" != "$kernel_hash" ]]; then
+if [[ "$(cat "$NUMBA_CACHE_DIR/.grasp_eval_kernels" 2>/dev/null)" != "$kernel_hash" ]]; then
   echo "setup: compiling the metric kernels (numba), once"
-  # shellcheck source=env.sh
-  source "$ROOT/tools/env.sh"
   .venv/bin/python -m metrics_node.warmup || die "compiling the metric kernels failed"
-  echo "$kernel_hash" > "$STAMPS/kernels"
+  mkdir -p "$NUMBA_CACHE_DIR" && echo "$kernel_hash" > "$NUMBA_CACHE_DIR/.grasp_eval_kernels"
 fi
 echo "setup: ready ($(cd "$ROOT" && ./grasp-eval --version 2>/dev/null || echo grasp-eval))"

@@ -30,6 +30,10 @@ def test_large_error_target_runs_on_the_real_meshes(shared_data, tmp_path, monke
     for c in cells:  # the drawn errors follow the row (12 draws: loose)
         assert c["drawn_te_median_mm"] == pytest.approx(c["row_te_median_mm"], rel=0.6)
         assert c["drawn_re_median_deg"] == pytest.approx(c["row_re_median_deg"], rel=0.5)
-    # a second run resumes from the trials file: nothing is simulated again
+    # a second run resumes from the trials file: nothing is simulated again; another seed
+    # draws other poses, which are simulated, not taken from the file
+    checkpoint = tmp_path / "le.json.trials.jsonl"
     assert large_error.main(argv) == 0
-    assert len((tmp_path / "le.json.trials.jsonl").read_text().splitlines()) == 48
+    assert len(checkpoint.read_text().splitlines()) == 48
+    assert large_error.main([*argv, "--seed", "1"]) == 0
+    assert len(checkpoint.read_text().splitlines()) == 96

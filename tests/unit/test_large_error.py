@@ -105,6 +105,6 @@ def test_baselines_predict_from_the_accurate_estimators_outcomes() -> None:
     drawn = [SimpleNamespace(estimator="dope~synthetic", obj_id=5, gripper="parallel",
                              te_mm=float(te), re_deg=2.0) for te in (5, 8, 30, 40)]
     (key, base), = baselines(published, drawn).items()
-    assert key == ("dope~synthetic", 5, "parallel")
+    assert key == ("dope", 5, "parallel")  # the paper row's cell
     assert base["constant"] == pytest.approx(0.5) and base["threshold"] == pytest.approx(0.5)
     assert 10.0 <= base["threshold_te_mm"] < 11.0

@@ -34,6 +34,7 @@ interrupted run resumes without redoing any.
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import sys
 from dataclasses import dataclass
@@ -136,7 +137,8 @@ def rotation_errors(gt_R: np.ndarray, median_deg: float, log_sd: float, info: An
 def synthetic_trials(rows: list[PaperRow], published: list[Any], dataset_dir: Path,
                      per_cell: int, seed: int) -> list[Any]:
     """For each row and gripper with a published rate, `per_cell` trials (PublishedTrial,
-    estimator "<name>~synthetic", success -1: unknown) on GT poses of that object."""
+    estimator "<name>~synthetic~<digest of the drawn poses>", success -1: unknown) on GT
+    poses of that object."""
     from grasp_eval_core.bop import BopDataset
     from metrics_node.pose_error import rotation_error_deg
     from mujoco_grasp_sim.calibration import PublishedTrial
@@ -162,15 +164,22 @@ def synthetic_trials(rows: list[PaperRow], published: list[Any], dataset_dir: Pa
             gt_R = np.array([T[:3, :3] for T in gts])
             dt = translation_errors(gt_t_mm, row.te_median_mm, row.te_p90_mm, shares, rng)
             dR = rotation_errors(gt_R, row.re_median_deg, rot_sd, infos[row.obj_id], rng)
+            T_est = np.tile(np.eye(4), (per_cell, 1, 1))
+            T_est[:, :3, :3] = dR @ gt_R
+            T_est[:, :3, 3] = np.array([T[:3, 3] for T in gts]) + dt / 1000.0
+            # The draw is part of the trials' name, so a checkpointed outcome is reused only
+            # for the very same poses (another seed, row or draw runs afresh).
+            name = f"{row.estimator}~synthetic~{hashlib.sha1(T_est.round(9).tobytes()).hexdigest()[:10]}"
             for k, T_gt in enumerate(gts):
-                T_est = np.eye(4)
-                T_est[:3, :3] = dR[k] @ T_gt[:3, :3]
-                T_est[:3, 3] = T_gt[:3, 3] + dt[k] / 1000.0
                 out.append(PublishedTrial(
-                    f"{row.estimator}~synthetic", row.obj_id, gripper, k, T_gt, T_est, -1,
-                    float(np.linalg.norm(dt[k])),
-                    rotation_error_deg(T_est[:3, :3], T_gt[:3, :3], infos[row.obj_id])))
+                    name, row.obj_id, gripper, k, T_gt, T_est[k], -1, float(np.linalg.norm(dt[k])),
+                    rotation_error_deg(T_est[k, :3, :3], T_gt[:3, :3], infos[row.obj_id])))
     return out
+
+
+def row_estimator(trial_estimator: str) -> str:
+    """The paper row's estimator of a synthetic trial ("dope~synthetic~<draw>" -> "dope")."""
+    return trial_estimator.split("~", 1)[0]
 
 
 def baselines(published: list[Any], trials: list[Any], fit_size: int = 150,
@@ -183,7 +192,7 @@ def baselines(published: list[Any], trials: list[Any], fit_size: int = 150,
 
     rng = np.random.default_rng(seed)
     out: dict[tuple[str, int, str], dict[str, float]] = {}
-    for key in sorted({(t.estimator, t.obj_id, t.gripper) for t in trials}):
+    for key in sorted({(row_estimator(t.estimator), t.obj_id, t.gripper) for t in trials}):
         _, obj, gripper = key
         pool = [t for t in published if t.estimator in ACCURATE and t.obj_id == obj
                 and t.gripper == gripper]
@@ -191,7 +200,7 @@ def baselines(published: list[Any], trials: list[Any], fit_size: int = 150,
             continue
         fit = [pool[i] for i in rng.choice(len(pool), size=min(fit_size, len(pool)), replace=False)]
         a, b = fit_threshold_rule([t.te_mm for t in fit], [t.re_deg for t in fit], [t.success for t in fit])
-        drawn = [t for t in trials if (t.estimator, t.obj_id, t.gripper) == key]
+        drawn = [t for t in trials if (row_estimator(t.estimator), t.obj_id, t.gripper) == key]
         out[key] = {"constant": float(np.mean([t.success for t in pool])),
                     "threshold": float(np.mean([t.te_mm <= a and t.re_deg <= b for t in drawn])),
                     "threshold_te_mm": a, "threshold_re_deg": b}
@@ -214,14 +223,14 @@ def cell_report(rows: list[PaperRow], sim: list[dict[str, Any]], trials: list[An
     `baselines`), the drawn errors' statistics."""
     by_cell: dict[tuple[str, int, str], list[dict[str, Any]]] = {}
     for r in sim:
-        by_cell.setdefault((r["estimator"], r["obj_id"], r["gripper"]), []).append(r)
+        by_cell.setdefault((row_estimator(r["estimator"]), r["obj_id"], r["gripper"]), []).append(r)
     drawn: dict[tuple[str, int, str], list[Any]] = {}
     for t in trials:
-        drawn.setdefault((t.estimator, t.obj_id, t.gripper), []).append(t)
+        drawn.setdefault((row_estimator(t.estimator), t.obj_id, t.gripper), []).append(t)
     out = []
     for row in rows:
         for gripper, rate in row.success.items():
-            key = (f"{row.estimator}~synthetic", row.obj_id, gripper)
+            key = (row.estimator, row.obj_id, gripper)
             if rate is None or key not in by_cell:
                 continue
             cell = by_cell[key]

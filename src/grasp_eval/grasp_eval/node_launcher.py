@@ -86,6 +86,10 @@ class _TracerForkHooks:
             self._ust = hooks
             return
 
+    @property
+    def active(self) -> bool:
+        return self._ust is not None
+
     def fork(self) -> int:
         if self._ust is None:
             return os.fork()
@@ -184,7 +188,7 @@ def serve(preload: tuple[str, ...] = PRELOAD) -> int:
             print(f"node_launcher: could not preload {name}: {exc}", file=sys.stderr)
     hooks = _TracerForkHooks()
     print(f"node_launcher: ready, {len(sys.modules)} modules imported; tracer fork hooks: "
-          f"{'yes' if hooks._ust else 'none'}", file=sys.stderr)
+          f"{'yes' if hooks.active else 'none'}", file=sys.stderr)
     wake_r, wake_w = os.pipe()
     os.set_blocking(wake_w, False)
     signal.signal(signal.SIGCHLD, lambda *_: None)
