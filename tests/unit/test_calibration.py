@@ -3,10 +3,12 @@ the baselines, and a resumable run (pure parts; the simulator runs in the option
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from grasp_eval_core.errors import InputError
 from mujoco_grasp_sim import calibration
 from mujoco_grasp_sim.calibration import (PublishedTrial, cohen_kappa, fit_threshold_rule,
                                           holdout, run_trials)
@@ -113,6 +115,23 @@ def test_an_interrupted_run_resumes_without_redoing_a_trial(tmp_path, monkeypatc
     assert len(ran) == 3 and again == rows
 
 
+def test_a_checkpoint_is_reused_only_with_the_same_overrides(tmp_path, monkeypatch) -> None:
+    tasks = [(t, "as_configured/reference") for t in _published("zebrapose", 1, "underactuated", 2, 0.5)]
+    checkpoint = tmp_path / "report.json.trials.jsonl"
+    monkeypatch.setattr(calibration, "_run_one", _fake_run_one)
+    monkeypatch.setattr(calibration.mp, "get_context", lambda *_: _SerialContext())
+    soft = {"gripper": {"actuator": {"kp": 150.0}}}
+    rows = run_trials(tasks, tmp_path, 1, checkpoint, soft)
+    assert run_trials(tasks, tmp_path, 1, checkpoint, soft) == rows
+    # outcomes of one configuration are never mixed into a report of another
+    with pytest.raises(InputError, match="other --config overrides.*another --out"):
+        run_trials(tasks, tmp_path, 1, checkpoint, {})
+    Path(f"{checkpoint}.config.json").unlink()  # a checkpoint from before the overrides were kept
+    with pytest.raises(InputError, match="without --config"):
+        run_trials(tasks, tmp_path, 1, checkpoint, soft)
+    assert run_trials(tasks, tmp_path, 1, checkpoint) == rows
+
+
 class _SerialContext:
     """multiprocessing context stand-in that runs the pool's map in this process."""
 
@@ -169,8 +188,6 @@ def test_candidates_start_from_the_grasp_as_designed() -> None:
 
 
 def test_a_config_file_is_typed_settings_and_a_bad_key_is_named() -> None:
-    from grasp_eval_core.errors import InputError
-
     settings, hand_made = calibration.config_settings(
         {"sim": {"trial": {"hold_s": 5.0}}, "hand_made_grasps": False}, "synth.yaml")
     assert settings.sim == {"trial": {"hold_s": 5.0}} and settings.gripper is None
@@ -181,3 +198,42 @@ def test_a_config_file_is_typed_settings_and_a_bad_key_is_named() -> None:
         calibration.config_settings({"hand_made": False}, "synth.yaml")
     with pytest.raises(InputError, match="hand_made_grasps: expected true or false, got 'no'"):
         calibration.config_settings({"hand_made_grasps": "no"}, "synth.yaml")
+
+
+def test_a_missing_config_file_is_one_line_naming_it(tmp_path, capsys) -> None:
+    missing = tmp_path / "candidate.yaml"
+    assert calibration.main(["--published", str(tmp_path), "--out", str(tmp_path / "r.json"),
+                             "--config", str(missing)]) == 2
+    err = capsys.readouterr().err
+    assert err.strip() == f"calibration: error: {missing}: file not found"
+
+
+def test_a_second_target_moves_a_choice_by_its_gap_and_never_sees_the_held_out_part() -> None:
+    zebra = _published("zebrapose", 5, "parallel", 20, 0.5)
+    gdr = _published("gdrnpp", 5, "parallel", 20, 0.5)
+    ref, deeper = "as_configured/reference", "as_configured/deeper_5mm"
+    # on the tuning part the reference placement agrees on 19 of 20, the deeper one on 18
+    rows = (_rows(zebra, ref, lambda t: t.success if t.index else 1 - t.success)
+            + _rows(zebra, deeper, lambda t: t.success if t.index > 1 else 1 - t.success)
+            + _rows(gdr, ref, lambda t: 1) + _rows(gdr, deeper, lambda t: t.success))
+    assert holdout(rows, zebra + gdr, "zebrapose")["cells"][0]["chosen"] == ref
+    # the large-error target's rate is off by 0.30 with the reference and by 0.05 deeper:
+    # 0.95 - 0.30 < 0.90 - 0.05, so the deeper placement is chosen
+    seen = []
+
+    def gap(candidate: str, cells) -> float | None:
+        seen.append((candidate, tuple(cells)))
+        return {ref: 0.30, deeper: 0.05}.get(candidate)
+
+    fold = holdout(rows, zebra + gdr, "zebrapose", gap)
+    assert fold["cells"][0]["chosen"] == deeper and fold["cells"][0]["tune_agreement"] == 0.9
+    assert fold["cells"][0]["sim"]["agreement"] == 1.0  # scored on GDRNPP, as before
+    assert all(cells == ((5, "parallel"),) for _, cells in seen)
+    # a gap the target cannot tell (None: no row of the cell) leaves the agreement alone
+    assert holdout(rows, zebra + gdr, "zebrapose", lambda c, cells: None)["cells"][0]["chosen"] == ref
+    # the global setting, pooled over the gripper's cells, is scored the same way
+    weak = "grip_25N/reference"
+    rows += _rows(zebra, weak, lambda t: t.success if t.index > 2 else 1 - t.success)
+    assert calibration.chosen_settings(rows, "zebrapose") == {"parallel": "as_configured"}
+    assert calibration.chosen_settings(rows, "zebrapose", lambda c, cells: 0.0 if c == weak else 0.5) \
+        == {"parallel": "grip_25N"}

@@ -18,8 +18,24 @@ def parser(prog: str, doc: str) -> argparse.ArgumentParser:
     p.add_argument("--dataset-dir", type=Path, help="a BOP folder with the dataset's real models")
     p.add_argument("--out", type=Path, help="the JSON report (trials beside it: OUT.trials.jsonl)")
     p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--config", type=Path, help="YAML overrides of the simulator (keys sim, gripper, "
+                   "objects, as in the calibration's --config): a candidate configuration checked "
+                   "instead of the shipped one")
     p.add_argument("--markdown", type=Path, help="print the tables of an earlier --out file")
     return p
+
+
+def overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The --config file's overrides ({} without one); a bad file or key raises InputError
+    naming it."""
+    if args.config is None:
+        return {}
+    from mujoco_grasp_sim import config as cfg
+    from mujoco_grasp_sim.calibration import config_settings
+
+    over = cfg.load_yaml(args.config)
+    config_settings(over, str(args.config))
+    return over
 
 
 def run(p: argparse.ArgumentParser, args: argparse.Namespace, name: str,

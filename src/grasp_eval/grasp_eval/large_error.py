@@ -27,6 +27,7 @@ Nothing here is fitted on a row.
 
     python -m grasp_eval.large_error --published DIR --dataset ycbv --dataset-dir BOP_DIR
         --out FILE.json [--per-cell N] [--seed S] [--jobs J] [--roles target,check]
+        [--gripper parallel,underactuated] [--config OVERRIDES.yaml]
     python -m grasp_eval.large_error --markdown FILE.json
 
 Simulated trials go to FILE.json.trials.jsonl as they finish (calibration.run_trials): an
@@ -37,7 +38,7 @@ from __future__ import annotations
 import hashlib
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -286,18 +287,27 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--per-cell", type=int, default=60)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--roles", default="target,check")
+    p.add_argument("--gripper", default="parallel,underactuated",
+                   help="comma-separated grippers whose cells are simulated")
     args = p.parse_args(argv)
 
     def compute() -> dict[str, Any]:
         from mujoco_grasp_sim.calibration import published_trials, run_as_written
 
         roles = set(args.roles.split(","))
-        rows = [r for r in load_rows() if r.dataset == args.dataset and r.role in roles]
+        grippers = {g.strip() for g in args.gripper.split(",") if g.strip()}
+        unknown = sorted(grippers - {"parallel", "underactuated"})
+        if unknown:
+            raise InputError(f"--gripper: unknown gripper {unknown[0]!r} (parallel, underactuated)")
+        rows = [replace(r, success={g: v for g, v in r.success.items() if g in grippers})
+                for r in load_rows() if r.dataset == args.dataset and r.role in roles]
         published = published_trials(args.published, args.dataset)
         trials = synthetic_trials(rows, published, args.dataset_dir, args.per_cell, args.seed)
-        sim = run_as_written(trials, args.dataset_dir, args.jobs, args.out)
+        over = check_cli.overrides(args)
+        sim = run_as_written(trials, args.dataset_dir, args.jobs, args.out, over)
         cells = cell_report(rows, sim, trials, baselines(published, trials, seed=args.seed))
-        return {"dataset": args.dataset, "per_cell": args.per_cell, "seed": args.seed, "cells": cells}
+        return {"dataset": args.dataset, "per_cell": args.per_cell, "seed": args.seed,
+                "overrides": over, "cells": cells}
 
     return check_cli.run(p, args, "large_error", compute, markdown)
 

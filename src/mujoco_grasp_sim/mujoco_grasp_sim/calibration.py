@@ -45,7 +45,7 @@ import time
 from collections import defaultdict
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -92,16 +92,36 @@ def _agreement(rows: Iterable[dict[str, Any]]) -> float:
     return float(np.mean([r["sim"] == r["published"] for r in rows])) if rows else -1.0
 
 
-def chosen_settings(rows: list[dict[str, Any]], tune_on: str) -> dict[str, str]:
+# A second target a choice may be scored on besides the tuning part's agreement: for a
+# candidate and some (obj_id, gripper) cells, the mean |simulated - published| success rate
+# of rows whose trials are not the calibration's (grasp_eval.joint_calibration: the paper's
+# large-error rows); None where it has no row of those cells.
+TargetGap = Callable[[str, Sequence[tuple[int, str]]], "float | None"]
+
+
+def _score(agreement: float, candidate: str, cells: Sequence[tuple[int, str]],
+           target_gap: TargetGap | None) -> float:
+    """What a choice maximises: the tuning part's agreement, less the target's mean |gap|
+    (one unit of gap costs one unit of agreement) where there is a target."""
+    gap = target_gap(candidate, cells) if target_gap is not None and agreement >= 0 else None
+    return agreement if gap is None else agreement - gap
+
+
+def chosen_settings(rows: list[dict[str, Any]], tune_on: str,
+                    target_gap: TargetGap | None = None) -> dict[str, str]:
     """Per gripper, the global setting whose reference placement agrees best with the
-    tuning part, pooled over the gripper's cells (ties: GLOBAL_CANDIDATES order)."""
+    tuning part, pooled over the gripper's cells (less ``target_gap``'s mean |gap| of those
+    cells, if given; ties: GLOBAL_CANDIDATES order)."""
     out = {}
     for grip in sorted({r["gripper"] for r in rows}):
         tune = [r for r in rows if r["gripper"] == grip and r["estimator"] == tune_on]
+        cells = sorted({(r["obj_id"], grip) for r in tune})
         agree = {g: _agreement(r for r in tune if r["candidate"] == candidate_name(g, "reference"))
                  for g in GLOBAL_CANDIDATES}
+        score = {g: _score(a, candidate_name(g, "reference"), cells, target_gap)
+                 for g, a in agree.items()}
         out[grip] = max((g for g in agree if agree[g] >= 0),
-                        key=lambda g: (agree[g], -list(GLOBAL_CANDIDATES).index(g)))
+                        key=lambda g: (score[g], -list(GLOBAL_CANDIDATES).index(g)))
     return out
 
 
@@ -199,22 +219,29 @@ def _scores(pred: np.ndarray, truth: np.ndarray) -> dict[str, float]:
             "kappa": cohen_kappa(pred, truth), "rate": float(np.mean(pred)) if len(pred) else float("nan")}
 
 
-def _best_placement(rows: list[dict[str, Any]], names: dict[str, str]) -> tuple[str, float]:
-    """The placement whose candidate (``names[placement]``) agrees best with ``rows``, and
-    its agreement (ties: PLACEMENTS order; placements not simulated on them are skipped)."""
+def _best_placement(rows: list[dict[str, Any]], names: dict[str, str],
+                    cell: tuple[int, str] | None = None,
+                    target_gap: TargetGap | None = None) -> tuple[str, float]:
+    """The placement whose candidate (``names[placement]``) agrees best with ``rows`` (less
+    ``target_gap`` of ``cell``, if given), and its agreement (ties: PLACEMENTS order;
+    placements not simulated on them are skipped)."""
     agree = {p: _agreement(r for r in rows if r["candidate"] == c) for p, c in names.items()}
+    score = {p: _score(a, names[p], [cell] if cell else [], target_gap if cell else None)
+             for p, a in agree.items()}
     best = max((p for p in agree if agree[p] >= 0),
-               key=lambda p: (agree[p], -list(PLACEMENTS).index(p)))
+               key=lambda p: (score[p], -list(PLACEMENTS).index(p)))
     return best, agree[best]
 
 
-def holdout(rows: list[dict[str, Any]], published: list[PublishedTrial], tune_on: str) -> dict[str, Any]:
+def holdout(rows: list[dict[str, Any]], published: list[PublishedTrial], tune_on: str,
+            target_gap: TargetGap | None = None) -> dict[str, Any]:
     """One fold: tune on estimator ``tune_on``, score every other estimator's sampled trials.
 
     ``rows``: simulated trials (estimator, obj_id, gripper, index, candidate, sim,
-    published, te_mm, re_deg); ``published``: every published trial (the baselines' fit).
+    published, te_mm, re_deg); ``published``: every published trial (the baselines' fit);
+    ``target_gap``: a second target the choices are scored on (never the held-out part).
     """
-    settings = chosen_settings(rows, tune_on)
+    settings = chosen_settings(rows, tune_on, target_gap)
     by_cell: dict[tuple[int, str], list[dict]] = defaultdict(list)
     for r in rows:
         by_cell[(r["obj_id"], r["gripper"])].append(r)
@@ -229,7 +256,7 @@ def holdout(rows: list[dict[str, Any]], published: list[PublishedTrial], tune_on
         if not tune or not test:
             continue
         names = {p: candidate_name(settings[grip], p) for p in PLACEMENTS}
-        placement, tune_agreement = _best_placement(tune, names)
+        placement, tune_agreement = _best_placement(tune, names, (obj, grip), target_gap)
         chosen = names[placement]
         # The ceiling: the placement that agrees best on the held-out trials themselves, what
         # no choice made on the tuning part can beat (an upper bound, not a result).
@@ -358,11 +385,33 @@ def demo_dataset_dir(cache: Path | None = None) -> Path:
     return Path(make_demo_dataset(root, seed=0))
 
 
+def _check_same_overrides(checkpoint: Path, overrides: dict[str, Any]) -> None:
+    """A checkpoint holds the outcomes of one configuration: its overrides are kept beside
+    it (``.config.json``), and a run with other overrides is refused rather than mixing in
+    outcomes of another configuration."""
+    side = Path(f"{checkpoint}.config.json")
+    if side.is_file():
+        try:
+            kept = json.loads(side.read_text(encoding="utf-8"))
+        except json.JSONDecodeError:
+            raise InputError("not a JSON file (the overrides of its checkpoint)", source=side) from None
+        if kept != json.loads(json.dumps(overrides)):
+            raise InputError(f"the trials in {checkpoint.name} were simulated with other --config "
+                             f"overrides ({json.dumps(kept)}); give another --out", source=side)
+    elif checkpoint.is_file() and overrides:
+        raise InputError(f"the trials in {checkpoint.name} were simulated without --config; "
+                         "give another --out", source=checkpoint)
+    else:
+        side.parent.mkdir(parents=True, exist_ok=True)
+        side.write_text(json.dumps(overrides), encoding="utf-8")
+
+
 def run_trials(tasks: list[tuple[PublishedTrial, str]], dataset_dir: Path, jobs: int,
                checkpoint: Path, overrides: dict[str, Any] | None = None) -> list[dict[str, Any]]:
     """Every task's simulated row; rows already in ``checkpoint`` (JSON lines) are reused,
     new ones appended as they finish, so an interrupted run resumes where it stopped."""
     done: dict[str, dict[str, Any]] = {}
+    _check_same_overrides(checkpoint, overrides or {})
     if checkpoint.is_file():
         kept = []
         for line in checkpoint.read_text(encoding="utf-8").splitlines():
@@ -392,11 +441,12 @@ def run_trials(tasks: list[tuple[PublishedTrial, str]], dataset_dir: Path, jobs:
 
 
 def run_as_written(trials: list[PublishedTrial], dataset_dir: Path, jobs: int,
-                   out: Path) -> list[dict[str, Any]]:
-    """Every trial simulated as shipped (the grasps as written, nothing tuned), checkpointed
-    in ``out``.trials.jsonl: the checks of grasp_eval.large_error and grasp_eval.error_bins."""
+                   out: Path, overrides: dict[str, Any] | None = None) -> list[dict[str, Any]]:
+    """Every trial simulated as shipped (the grasps as written, nothing tuned; or with a
+    ``--config`` file's overrides), checkpointed in ``out``.trials.jsonl: the checks of
+    grasp_eval.large_error and grasp_eval.error_bins."""
     return run_trials([(t, f"as_configured/{AS_WRITTEN}") for t in trials], dataset_dir, jobs,
-                      Path(f"{out}.trials.jsonl"))
+                      Path(f"{out}.trials.jsonl"), overrides)
 
 
 # --- report -------------------------------------------------------------------------------
@@ -441,6 +491,14 @@ def markdown(report: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except InputError as exc:  # bad input: one line naming it, never a traceback
+        print(f"calibration: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _main(argv: list[str] | None) -> int:
     ap = argparse.ArgumentParser(prog="python -m mujoco_grasp_sim.calibration", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--markdown", type=Path, nargs="+", metavar="REPORT.json",
