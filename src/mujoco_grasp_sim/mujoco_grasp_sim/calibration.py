@@ -396,8 +396,9 @@ def _check_same_overrides(checkpoint: Path, overrides: dict[str, Any]) -> None:
         except json.JSONDecodeError:
             raise InputError("not a JSON file (the overrides of its checkpoint)", source=side) from None
         if kept != json.loads(json.dumps(overrides)):
-            raise InputError(f"the trials in {checkpoint.name} were simulated with other --config "
-                             f"overrides ({json.dumps(kept)}); give another --out", source=side)
+            made = f"with other --config overrides ({json.dumps(kept)})" if kept else "without --config"
+            raise InputError(f"the trials in {checkpoint.name} were simulated {made}; give another --out",
+                             source=side)
     elif checkpoint.is_file() and overrides:
         raise InputError(f"the trials in {checkpoint.name} were simulated without --config; "
                          "give another --out", source=checkpoint)
