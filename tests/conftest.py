@@ -104,3 +104,12 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip(f"optional: real data not found at {SHARED_DATA} (a fresh clone has none)")
     return SHARED_DATA
+
+
+@pytest.fixture
+def real_ycbv_dir(shared_data: Path, tmp_path: Path) -> Path:
+    """A BOP dataset folder named ycbv whose models/ are the real YCB-V meshes of ../shared."""
+    ds = tmp_path / "bop" / "ycbv"
+    ds.mkdir(parents=True)
+    (ds / "models").symlink_to(shared_data / "ycbv_models")
+    return ds

@@ -14,13 +14,10 @@ from grasp_eval import error_bins
 
 
 @pytest.mark.shared_data
-def test_error_bins_and_axis_tolerances_on_the_real_meshes(shared_data, tmp_path, capsys) -> None:
-    ds = tmp_path / "bop"
-    (ds / "ycbv").mkdir(parents=True)
-    (ds / "ycbv" / "models").symlink_to(shared_data / "ycbv_models")
+def test_error_bins_and_axis_tolerances_on_the_real_meshes(shared_data, real_ycbv_dir, tmp_path, capsys) -> None:
     out = tmp_path / "bins.json"
     argv = ["--published", str(shared_data / "joyce2025"), "--dataset", "ycbv", "--dataset-dir",
-            str(ds / "ycbv"), "--out", str(out), "--gripper", "parallel", "--objects", "8", "--jobs", "2"]
+            str(real_ycbv_dir), "--out", str(out), "--gripper", "parallel", "--objects", "8", "--jobs", "2"]
     assert error_bins.main(argv) == 0
     (cell,) = json.loads(out.read_text())["cells"]
     assert cell["obj_id"] == 8 and cell["pairs"] >= 100  # every published pair of the gelatin box

@@ -13,13 +13,10 @@ from grasp_eval import joint_calibration
 
 
 @pytest.mark.shared_data
-def test_joint_calibration_runs_on_the_real_meshes_and_resumes(shared_data, tmp_path) -> None:
-    ds = tmp_path / "bop"
-    (ds / "ycbv").mkdir(parents=True)
-    (ds / "ycbv" / "models").symlink_to(shared_data / "ycbv_models")
+def test_joint_calibration_runs_on_the_real_meshes_and_resumes(shared_data, real_ycbv_dir, tmp_path) -> None:
     out = tmp_path / "joint.json"
     argv = ["--published", str(shared_data / "joyce2025"), "--dataset", "ycbv", "--dataset-dir",
-            str(ds / "ycbv"), "--out", str(out), "--objects", "5", "--per-cell", "2",
+            str(real_ycbv_dir), "--out", str(out), "--objects", "5", "--per-cell", "2",
             "--target-per-cell", "3", "--jobs", "2"]
     assert joint_calibration.main(argv) == 0
     report = json.loads(out.read_text())

@@ -13,15 +13,12 @@ from grasp_eval import large_error
 
 
 @pytest.mark.shared_data
-def test_large_error_target_runs_on_the_real_meshes(shared_data, tmp_path, monkeypatch) -> None:
-    ds = tmp_path / "bop"
-    (ds / "ycbv").mkdir(parents=True)
-    (ds / "ycbv" / "models").symlink_to(shared_data / "ycbv_models")
+def test_large_error_target_runs_on_the_real_meshes(shared_data, real_ycbv_dir, tmp_path, monkeypatch) -> None:
     rows = [r for r in large_error.load_rows() if (r.estimator, r.obj_id) in {("dope", 5), ("ncf", 3)}]
     monkeypatch.setattr(large_error, "load_rows", lambda: rows)
     out = tmp_path / "le.json"
     argv = ["--published", str(shared_data / "joyce2025"), "--dataset", "ycbv", "--dataset-dir",
-            str(ds / "ycbv"), "--out", str(out), "--per-cell", "12", "--jobs", "2"]
+            str(real_ycbv_dir), "--out", str(out), "--per-cell", "12", "--jobs", "2"]
     assert large_error.main(argv) == 0
     cells = json.loads(out.read_text())["cells"]
     assert {(c["estimator"], c["gripper"]) for c in cells} == {

@@ -23,6 +23,9 @@ The protocol cannot flatter itself:
   constant predictor (the tuning part's majority outcome in the cell) and a threshold rule
   (success iff translation error <= a and rotation error <= b, the (a, b) that agrees best
   with the tuning part). The simulator is worth running only where it beats them;
+- a choice may also be scored against a second target (``TargetGap``: the mean gap of
+  success rates the calibration's trials are not part of; grasp_eval.joint_calibration
+  uses the paper's large-error rows), never against the held-out part;
 - and, as an upper bound and not a result, the ceiling of the per-cell choice: the
   placement that agrees best with the held-out trials themselves. Where even that misses
   a goal, no tuning of the placements can reach it.
