@@ -28,8 +28,11 @@ def test_joint_calibration_runs_on_the_real_meshes_and_resumes(shared_data, real
             assert {(c["estimator"], c["gripper"]) for c in v["targets"]} == {
                 (e, g) for e in ("dope", "ncf") for g in ("parallel", "underactuated")}
             assert {c["estimator"] for c in v["checks"]} == {"epos"}
+            # the target rows again, on errors drawn afresh, under the same choices
+            assert [(c["estimator"], c["gripper"], c["candidate"]) for c in v["targets_fresh"]] == \
+                [(c["estimator"], c["gripper"], c["candidate"]) for c in v["targets"]]
             assert all(c["chosen"] is not None and 0.0 <= c["chosen"] <= 1.0
-                       for c in v["targets"] + v["checks"])
+                       for c in v["targets"] + v["targets_fresh"] + v["checks"])
             assert v["fold"]["n_trials"] == 4  # 2 held-out pairs x 2 grippers
     trials = (tmp_path / "joint.json.trials.jsonl").read_text().splitlines()
     assert joint_calibration.main(argv) == 0  # resumed: nothing simulated again

@@ -8,13 +8,14 @@ mean |simulated - published| success rate of the large-error target rows of the 
 cells, under the same candidate (calibration.TargetGap). Neither target is the held-out
 part: that is the other accurate estimator's trials, scored per trial beside the constant
 and the threshold rule; and the EPOS rows (role "check", errors drawn the same way) are
-simulated under each fold's choices and compared with their published rates, never fitted.
-The same rows are scored with the choices of the calibration alone (accurate trials only),
+simulated under each fold's choices and compared with their published rates, never fitted,
+and so are the target rows drawn afresh (the next seed): the fitted rows' figures are
+in-sample, the fresh ones say what the choices are worth. The same rows are scored with the choices of the calibration alone (accurate trials only),
 so the report says what the large-error target changed.
 
     python -m grasp_eval.joint_calibration --published DIR --dataset ycbv --dataset-dir BOP_DIR
         --out FILE.json [--per-cell 25] [--target-per-cell 30] [--seed S] [--jobs J]
-        [--objects 5,12] [--config OVERRIDES.yaml]
+        [--objects 5,12] [--gripper parallel,underactuated] [--config OVERRIDES.yaml]
     python -m grasp_eval.joint_calibration --markdown FILE.json
 
 Trials go to FILE.json.trials.jsonl as they finish; an interrupted run resumes from it.
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -78,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--target-per-cell", type=int, default=30, help="drawn trials per large-error row")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--objects", default="", help="comma-separated object ids (default: all study objects)")
+    p.add_argument("--gripper", default="parallel,underactuated", help="comma-separated grippers")
     args = p.parse_args(argv)
 
     def compute() -> dict[str, Any]:
@@ -88,7 +91,11 @@ def main(argv: list[str] | None = None) -> int:
             objects = {int(o) for o in args.objects.split(",") if o.strip()}
         except ValueError:
             raise InputError(f"--objects: expected comma-separated ids, got {args.objects!r}") from None
-        paper = [r for r in large_error.load_rows() if r.dataset == args.dataset
+        grippers = {g.strip() for g in args.gripper.split(",") if g.strip()}
+        if not grippers or grippers - {"parallel", "underactuated"}:
+            raise InputError(f"--gripper: expected parallel and/or underactuated, got {args.gripper!r}")
+        paper = [replace(r, success={g: v for g, v in r.success.items() if g in grippers})
+                 for r in large_error.load_rows() if r.dataset == args.dataset
                  and (not objects or r.obj_id in objects)]
         targets = [r for r in paper if r.role == "target"]
         checks = [r for r in paper if r.role == "check"]
@@ -96,13 +103,18 @@ def main(argv: list[str] | None = None) -> int:
             raise InputError(f"no large-error target rows for {args.dataset} in {large_error.ROWS_FILE.name}; "
                              "the calibration alone applies (python -m mujoco_grasp_sim.calibration)")
         t0 = time.perf_counter()
-        published = [t for t in cal.published_trials(args.published, args.dataset)
+        published = [t for t in cal.published_trials(args.published, args.dataset, tuple(sorted(grippers)))
                      if not objects or t.obj_id in objects]
         sample = cal.subsample(published, args.per_cell, args.seed)
         drawn_t = large_error.synthetic_trials(targets, published, args.dataset_dir,
                                                args.target_per_cell, args.seed)
         drawn_c = large_error.synthetic_trials(checks, published, args.dataset_dir,
                                                args.target_per_cell, args.seed)
+        # the target rows drawn again (another seed): the fitted rows' figures are in-sample,
+        # these say what the choices are worth on errors they were not chosen on
+        drawn_f = large_error.synthetic_trials(targets, published, args.dataset_dir,
+                                               args.target_per_cell, args.seed + 1)
+        fit_names, fresh_names = {t.estimator for t in drawn_t}, {t.estimator for t in drawn_f}
         estimators = sorted({t.estimator for t in sample})
         checkpoint = Path(f"{args.out}.trials.jsonl")
 
@@ -118,8 +130,9 @@ def main(argv: list[str] | None = None) -> int:
         names = {r.obj_id: r.name for r in paper}
 
         def split(rs: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-            synth = [r for r in rs if "~synthetic~" in r["estimator"]]
-            return [r for r in rs if "~synthetic~" not in r["estimator"]], synth
+            """The accurate estimators' rows, and the drawn rows the choices are made on."""
+            return ([r for r in rs if "~synthetic~" not in r["estimator"]],
+                    [r for r in rs if r["estimator"] in fit_names])
 
         # Phase 2: the placements under every setting some fold chose, with or without the target.
         accurate, synth = split(rows)
@@ -132,13 +145,17 @@ def main(argv: list[str] | None = None) -> int:
         gap = target_gap_of(synth, rates_t)
         folds = {"joint": [cal.holdout(accurate, published, est, gap) for est in estimators],
                  "accurate_only": [cal.holdout(accurate, published, est) for est in estimators]}
-        # Phase 3: the EPOS check rows under each fold's choices (and the start), never fitted.
+        # Phase 3: the EPOS check rows and the target rows drawn afresh, under each fold's
+        # choices (and the start), never fitted.
         chosen_all = {(variant, f["tune_on"]): {(c["obj_id"], c["gripper"]): c["chosen"] for c in f["cells"]}
                       for variant, fs in folds.items() for f in fs}
-        tasks += [(t, c) for t in drawn_c for c in {"as_configured/reference",
-                                                    *(ch.get((t.obj_id, t.gripper)) for ch in chosen_all.values())}
+        tasks += [(t, c) for t in drawn_c + drawn_f for c in sorted(
+            {"as_configured/reference", *(ch.get((t.obj_id, t.gripper)) or "" for ch in chosen_all.values())})
                   if c]
-        accurate, synth = split(run(tasks))
+        final = run(tasks)
+        accurate, synth = split(final)
+        fresh = [r for r in final if r["estimator"] in fresh_names]
+        check_rows = [r for r in final if large_error.row_estimator(r["estimator"]) in {x.estimator for x in checks}]
         report: dict[str, Any] = {"dataset": args.dataset, "per_cell": args.per_cell,
                                   "target_per_cell": args.target_per_cell, "seed": args.seed,
                                   "overrides": over, "estimators": estimators, "variants": {}}
@@ -148,7 +165,8 @@ def main(argv: list[str] | None = None) -> int:
                 chosen = chosen_all[(variant, f["tune_on"])]
                 report["variants"][variant].append({
                     "fold": f, "targets": _cell_rates(synth, rates_t, chosen, names),
-                    "checks": _cell_rates(synth, rates_c, chosen, names)})
+                    "targets_fresh": _cell_rates(fresh, rates_t, chosen, names),
+                    "checks": _cell_rates(check_rows, rates_c, chosen, names)})
         report["wall_s"] = time.perf_counter() - t0
         return report
 
@@ -167,8 +185,9 @@ def _gap_summary(cells: list[dict[str, Any]], key: str) -> str:
 def markdown(report: dict[str, Any]) -> str:
     lines = [f"### {report['dataset']}: choices on both targets against the accurate trials alone",
              "", "| choices made on | tuned on → scored on | simulator | constant | threshold rule "
-             "| target rows (fitted) start → chosen | EPOS check rows start → chosen |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
+             "| target rows (fitted) start → chosen | target rows drawn afresh start → chosen "
+             "| EPOS check rows start → chosen |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     labels = {"joint": "accurate trials + large-error target", "accurate_only": "accurate trials only"}
     for variant, folds in report["variants"].items():
         for v in folds:
@@ -180,6 +199,8 @@ def markdown(report: dict[str, Any]) -> str:
                 + " | ".join(f"{pooled[k]['agreement']:.2f} / {pooled[k]['kappa']:.2f}"
                              for k in ("sim", "constant", "threshold"))
                 + f" | {_gap_summary(v['targets'], 'start')} → {_gap_summary(v['targets'], 'chosen')}"
+                + f" | {_gap_summary(v.get('targets_fresh', []), 'start')} → "
+                  f"{_gap_summary(v.get('targets_fresh', []), 'chosen')}"
                 + f" | {_gap_summary(v['checks'], 'start')} → {_gap_summary(v['checks'], 'chosen')} |")
     joint = report["variants"].get("joint", [])
     for v in joint:
@@ -187,7 +208,8 @@ def markdown(report: dict[str, Any]) -> str:
                   "candidate chosen for the cell):", "",
                   "| estimator | role | object | gripper | published | start | chosen | candidate |",
                   "| --- | --- | --- | --- | ---: | ---: | ---: | --- |"]
-        for role, cells in (("target", v["targets"]), ("check", v["checks"])):
+        for role, cells in (("target", v["targets"]), ("target, drawn afresh", v.get("targets_fresh", [])),
+                            ("check", v["checks"])):
             for c in cells:
                 fmt = lambda x: "–" if x is None else f"{x:.3f}"  # noqa: E731
                 lines.append(f"| {c['estimator']} | {role} | {c.get('object', c['obj_id'])} | {c['gripper']} | "
