@@ -35,3 +35,16 @@ def test_the_row_report_gives_the_start_and_the_cells_chosen_candidate() -> None
     (five, three) = sorted(jc._cell_rates(rows, rates, {(5, "parallel"): deeper}), key=lambda c: -c["obj_id"])
     assert (five["start"], five["chosen"], five["candidate"]) == (0.75, 0.5, deeper)
     assert (three["start"], three["chosen"], three["candidate"]) == (None, None, None)
+
+
+def test_a_dataset_without_large_error_rows_or_a_bad_option_is_one_line(tmp_path, capsys) -> None:
+    base = ["--published", str(tmp_path), "--dataset-dir", str(tmp_path), "--out", str(tmp_path / "j.json")]
+    assert jc.main([*base, "--dataset", "lmo"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("joint_calibration: error: no large-error target rows for lmo in paper_rows.yaml")
+    assert "python -m mujoco_grasp_sim.calibration" in err
+    assert jc.main([*base, "--gripper", "tendon"]) == 2
+    assert "--gripper: expected parallel and/or underactuated, got 'tendon'" in capsys.readouterr().err
+    assert jc.main([*base, "--objects", "5,x"]) == 2
+    assert "--objects: expected comma-separated ids" in capsys.readouterr().err
+    assert not (tmp_path / "j.json").exists()  # nothing written for bad input
