@@ -44,7 +44,7 @@ def test_a_dataset_without_large_error_rows_or_a_bad_option_is_one_line(tmp_path
     assert err.startswith("joint_calibration: error: no large-error target rows for lmo in paper_rows.yaml")
     assert "python -m mujoco_grasp_sim.calibration" in err
     assert jc.main([*base, "--gripper", "tendon"]) == 2
-    assert "--gripper: expected parallel and/or underactuated, got 'tendon'" in capsys.readouterr().err
+    assert "unknown gripper 'tendon'; known grippers: parallel, underactuated" in capsys.readouterr().err
     assert jc.main([*base, "--objects", "5,x"]) == 2
     assert "--objects: expected comma-separated ids" in capsys.readouterr().err
     assert not (tmp_path / "j.json").exists()  # nothing written for bad input

@@ -38,6 +38,26 @@ def overrides(args: argparse.Namespace) -> dict[str, Any]:
     return over
 
 
+def grippers(text: str) -> tuple[str, ...]:
+    """A comma-separated --gripper list; InputError naming an unknown one."""
+    from mujoco_grasp_sim import config as cfg
+
+    names = tuple(dict.fromkeys(g.strip() for g in text.split(",") if g.strip()))
+    if not names:
+        raise InputError(f"--gripper: expected {' and/or '.join(cfg.GRIPPERS)}, got {text!r}")
+    for g in names:
+        cfg.check_gripper(g)
+    return names
+
+
+def object_ids(text: str) -> set[int]:
+    """A comma-separated --objects list of ids ({}: every object); InputError if not ids."""
+    try:
+        return {int(o) for o in text.split(",") if o.strip()}
+    except ValueError:
+        raise InputError(f"--objects: expected comma-separated ids, got {text!r}") from None
+
+
 def run(p: argparse.ArgumentParser, args: argparse.Namespace, name: str,
         compute: Callable[[], dict[str, Any]], markdown: Callable[[dict[str, Any]], str]) -> int:
     """--markdown FILE: print an earlier report's tables; otherwise compute the report, write

@@ -112,6 +112,10 @@ def axis_sensitivity(errors: np.ndarray, published: Sequence[int], simulated: Se
     return out
 
 
+def _binned_rows(rows: list[dict[str, Any]], error: str, edges: Sequence[float]) -> list[dict[str, Any]]:
+    return binned([r[error] for r in rows], [r["published"] for r in rows], [r["sim"] for r in rows], edges)
+
+
 def report(rows: list[dict[str, Any]],
            errors: dict[tuple[str, int, str, int], np.ndarray] | None = None) -> dict[str, Any]:
     """Per (object, gripper): the rotation and translation bins of its simulated rows, and
@@ -122,19 +126,15 @@ def report(rows: list[dict[str, Any]],
         cells.setdefault((r["obj_id"], r["gripper"]), []).append(r)
     out = []
     for (obj, gripper), rs in sorted(cells.items()):
-        pub, sim = [r["published"] for r in rs], [r["sim"] for r in rs]
-        cell = {"obj_id": obj, "gripper": gripper, "pairs": len(rs),
-                "published": float(np.mean(pub)), "simulated": float(np.mean(sim)),
-                "rotation": binned([r["re_deg"] for r in rs], pub, sim, ROTATION_BINS_DEG),
-                "translation": binned([r["te_mm"] for r in rs], pub, sim, TRANSLATION_BINS_MM)}
         small_re = [r for r in rs if r["re_deg"] < SMALL_ROTATION_DEG]
         small_te = [r for r in rs if r["te_mm"] < SMALL_TRANSLATION_MM]
-        cell["translation_given_small_rotation"] = binned(
-            [r["te_mm"] for r in small_re], [r["published"] for r in small_re], [r["sim"] for r in small_re],
-            TRANSLATION_BINS_MM)
-        cell["rotation_given_small_translation"] = binned(
-            [r["re_deg"] for r in small_te], [r["published"] for r in small_te], [r["sim"] for r in small_te],
-            ROTATION_BINS_DEG)
+        cell = {"obj_id": obj, "gripper": gripper, "pairs": len(rs),
+                "published": float(np.mean([r["published"] for r in rs])),
+                "simulated": float(np.mean([r["sim"] for r in rs])),
+                "rotation": _binned_rows(rs, "re_deg", ROTATION_BINS_DEG),
+                "translation": _binned_rows(rs, "te_mm", TRANSLATION_BINS_MM),
+                "translation_given_small_rotation": _binned_rows(small_re, "te_mm", TRANSLATION_BINS_MM),
+                "rotation_given_small_translation": _binned_rows(small_te, "re_deg", ROTATION_BINS_DEG)}
         keyed = [r for r in rs if errors and (r["estimator"], obj, gripper, r["index"]) in errors]
         if len(keyed) >= MIN_AXIS_PAIRS:
             E = np.array([errors[(r["estimator"], obj, gripper, r["index"])] for r in keyed])
@@ -199,17 +199,18 @@ def main(argv: list[str] | None = None) -> int:
     def compute() -> dict[str, Any]:
         from mujoco_grasp_sim.calibration import published_trials, run_as_written
 
-        try:
-            objects = {int(o) for o in args.objects.split(",") if o}
-        except ValueError:
-            raise InputError(f"--objects: expected comma-separated ids, got {args.objects!r}") from None
+        objects = check_cli.object_ids(args.objects)
         trials = [t for t in published_trials(args.published, args.dataset, grippers=(args.gripper,))
                   if not objects or t.obj_id in objects]
         if not trials:
             raise InputError(f"no published pairs for {args.gripper} and objects {sorted(objects)}",
                              source=args.published)
-        rows = run_as_written(trials, args.dataset_dir, args.jobs, args.out, check_cli.overrides(args))
-        return report(rows, _hand_errors_of(trials, args.dataset, args.gripper))
+        over = check_cli.overrides(args)
+        rows = run_as_written(trials, args.dataset_dir, args.jobs, args.out, over)
+        # the axes are those of the hand-made grasps as written; with synthesised grasps
+        # (--config hand_made_grasps: false) the simulated grasps are others: no axis model
+        hand_made = over.get("hand_made_grasps", True)
+        return report(rows, _hand_errors_of(trials, args.dataset, args.gripper) if hand_made else None)
 
     return check_cli.run(p, args, "error_bins", compute, markdown)
 

@@ -10,8 +10,9 @@ part: that is the other accurate estimator's trials, scored per trial beside the
 and the threshold rule; and the EPOS rows (role "check", errors drawn the same way) are
 simulated under each fold's choices and compared with their published rates, never fitted,
 and so are the target rows drawn afresh (the next seed): the fitted rows' figures are
-in-sample, the fresh ones say what the choices are worth. The same rows are scored with the choices of the calibration alone (accurate trials only),
-so the report says what the large-error target changed.
+in-sample, the fresh ones say what the choices are worth. The same rows are scored with the
+choices of the calibration alone (accurate trials only), so the report says what the
+large-error target changed.
 
     python -m grasp_eval.joint_calibration --published DIR --dataset ycbv --dataset-dir BOP_DIR
         --out FILE.json [--per-cell 25] [--target-per-cell 30] [--seed S] [--jobs J]
@@ -24,7 +25,6 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -35,19 +35,29 @@ from grasp_eval_core.errors import InputError
 from . import check_cli, large_error
 
 
-def target_gap_of(rows: list[dict[str, Any]], rates: dict[tuple[str, int, str], float]):
-    """calibration.TargetGap over simulated large-error rows: for a candidate and cells, the
-    mean over the paper rows of those cells of |simulated rate - published rate| (None: no
-    row of those cells was simulated under the candidate)."""
+START = "as_configured/reference"  # calibration.candidate_name: the designed grasps as configured
+
+
+def simulated_rates(rows: list[dict[str, Any]]) -> dict[tuple[str, str, int, str], float]:
+    """(candidate, paper row's estimator, obj_id, gripper) -> simulated success rate of
+    drawn large-error rows."""
     by: dict[tuple[str, str, int, str], list[int]] = {}
     for r in rows:
         key = (r["candidate"], large_error.row_estimator(r["estimator"]), r["obj_id"], r["gripper"])
         by.setdefault(key, []).append(r["sim"])
+    return {k: float(np.mean(v)) for k, v in by.items()}
+
+
+def target_gap_of(rows: list[dict[str, Any]], rates: dict[tuple[str, int, str], float]):
+    """calibration.TargetGap over simulated large-error rows: for a candidate and cells, the
+    mean over the paper rows of those cells of |simulated rate - published rate| (None: no
+    row of those cells was simulated under the candidate)."""
+    sim = simulated_rates(rows)
 
     def gap(candidate: str, cells: Sequence[tuple[int, str]]) -> float | None:
-        gaps = [abs(float(np.mean(by[(candidate, est, obj, grip)])) - rate)
-                for (est, obj, grip), rate in rates.items()
-                if (obj, grip) in set(cells) and (candidate, est, obj, grip) in by]
+        wanted = set(cells)
+        gaps = [abs(sim[(candidate, est, obj, grip)] - rate) for (est, obj, grip), rate in rates.items()
+                if (obj, grip) in wanted and (candidate, est, obj, grip) in sim]
         return float(np.mean(gaps)) if gaps else None
 
     return gap
@@ -61,17 +71,12 @@ def _cell_rates(rows: list[dict[str, Any]], rates: dict[tuple[str, int, str], fl
                 chosen: dict[tuple[int, str], str], names: dict[int, str] | None = None) -> list[dict[str, Any]]:
     """Per large-error row and gripper: published rate, simulated under ``chosen`` (the
     candidate per cell) and under the designed grasp as configured (the start)."""
-    out = []
-    for (est, obj, grip), rate in sorted(rates.items()):
-        sims = {}
-        for label, cand in (("start", "as_configured/reference"), ("chosen", chosen.get((obj, grip)))):
-            got = [r["sim"] for r in rows if r["candidate"] == cand and r["obj_id"] == obj
-                   and r["gripper"] == grip and large_error.row_estimator(r["estimator"]) == est]
-            sims[label] = float(np.mean(got)) if got else None
-        out.append({"estimator": est, "obj_id": obj, "object": (names or {}).get(obj, str(obj)),
-                    "gripper": grip, "published": rate,
-                    "candidate": chosen.get((obj, grip)), **sims})
-    return out
+    sim = simulated_rates(rows)
+    return [{"estimator": est, "obj_id": obj, "object": (names or {}).get(obj, str(obj)),
+             "gripper": grip, "published": rate, "candidate": chosen.get((obj, grip)),
+             "start": sim.get((START, est, obj, grip)),
+             "chosen": sim.get((chosen.get((obj, grip)), est, obj, grip))}
+            for (est, obj, grip), rate in sorted(rates.items())]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -87,23 +92,16 @@ def main(argv: list[str] | None = None) -> int:
         from mujoco_grasp_sim import calibration as cal
 
         over = check_cli.overrides(args)
-        try:
-            objects = {int(o) for o in args.objects.split(",") if o.strip()}
-        except ValueError:
-            raise InputError(f"--objects: expected comma-separated ids, got {args.objects!r}") from None
-        grippers = {g.strip() for g in args.gripper.split(",") if g.strip()}
-        if not grippers or grippers - {"parallel", "underactuated"}:
-            raise InputError(f"--gripper: expected parallel and/or underactuated, got {args.gripper!r}")
-        paper = [replace(r, success={g: v for g, v in r.success.items() if g in grippers})
-                 for r in large_error.load_rows() if r.dataset == args.dataset
-                 and (not objects or r.obj_id in objects)]
+        objects = check_cli.object_ids(args.objects)
+        grippers = check_cli.grippers(args.gripper)
+        paper = large_error.paper_rows(args.dataset, grippers=grippers, objects=objects)
         targets = [r for r in paper if r.role == "target"]
         checks = [r for r in paper if r.role == "check"]
         if not targets:
             raise InputError(f"no large-error target rows for {args.dataset} in {large_error.ROWS_FILE.name}; "
                              "the calibration alone applies (python -m mujoco_grasp_sim.calibration)")
         t0 = time.perf_counter()
-        published = [t for t in cal.published_trials(args.published, args.dataset, tuple(sorted(grippers)))
+        published = [t for t in cal.published_trials(args.published, args.dataset, grippers)
                      if not objects or t.obj_id in objects]
         sample = cal.subsample(published, args.per_cell, args.seed)
         drawn_t = large_error.synthetic_trials(targets, published, args.dataset_dir,
@@ -115,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
         drawn_f = large_error.synthetic_trials(targets, published, args.dataset_dir,
                                                args.target_per_cell, args.seed + 1)
         fit_names, fresh_names = {t.estimator for t in drawn_t}, {t.estimator for t in drawn_f}
+        check_names = {t.estimator for t in drawn_c}
         estimators = sorted({t.estimator for t in sample})
         checkpoint = Path(f"{args.out}.trials.jsonl")
 
@@ -149,13 +148,13 @@ def main(argv: list[str] | None = None) -> int:
         # choices (and the start), never fitted.
         chosen_all = {(variant, f["tune_on"]): {(c["obj_id"], c["gripper"]): c["chosen"] for c in f["cells"]}
                       for variant, fs in folds.items() for f in fs}
-        tasks += [(t, c) for t in drawn_c + drawn_f for c in sorted(
-            {"as_configured/reference", *(ch.get((t.obj_id, t.gripper)) or "" for ch in chosen_all.values())})
-                  if c]
+        for t in drawn_c + drawn_f:
+            chosen_here = {ch[(t.obj_id, t.gripper)] for ch in chosen_all.values() if (t.obj_id, t.gripper) in ch}
+            tasks += [(t, c) for c in sorted({START} | chosen_here)]
         final = run(tasks)
         accurate, synth = split(final)
         fresh = [r for r in final if r["estimator"] in fresh_names]
-        check_rows = [r for r in final if large_error.row_estimator(r["estimator"]) in {x.estimator for x in checks}]
+        check_rows = [r for r in final if r["estimator"] in check_names]
         report: dict[str, Any] = {"dataset": args.dataset, "per_cell": args.per_cell,
                                   "target_per_cell": args.target_per_cell, "seed": args.seed,
                                   "overrides": over, "estimators": estimators, "variants": {}}

@@ -82,6 +82,15 @@ def load_rows(path: Path = ROWS_FILE) -> list[PaperRow]:
 
 # --- drawing the errors ---------------------------------------------------------------------
 
+def paper_rows(dataset: str, roles: set[str] | None = None, grippers: Sequence[str] | None = None,
+               objects: set[int] | None = None) -> list[PaperRow]:
+    """The shipped rows of a dataset, of the given roles and objects (all if None or empty),
+    each keeping the success rates of the given grippers only."""
+    return [replace(r, success={g: v for g, v in r.success.items() if grippers is None or g in grippers})
+            for r in load_rows() if r.dataset == dataset and (not roles or r.role in roles)
+            and (not objects or r.obj_id in objects)]
+
+
 def ray_shares(T_gt: Sequence[np.ndarray], T_est: Sequence[np.ndarray]) -> np.ndarray:
     """Per pose pair, the share of the translation error along the camera ray (|cos|)."""
     out = []
@@ -294,13 +303,7 @@ def main(argv: list[str] | None = None) -> int:
     def compute() -> dict[str, Any]:
         from mujoco_grasp_sim.calibration import published_trials, run_as_written
 
-        roles = set(args.roles.split(","))
-        grippers = {g.strip() for g in args.gripper.split(",") if g.strip()}
-        unknown = sorted(grippers - {"parallel", "underactuated"})
-        if unknown:
-            raise InputError(f"--gripper: unknown gripper {unknown[0]!r} (parallel, underactuated)")
-        rows = [replace(r, success={g: v for g, v in r.success.items() if g in grippers})
-                for r in load_rows() if r.dataset == args.dataset and r.role in roles]
+        rows = paper_rows(args.dataset, set(args.roles.split(",")), check_cli.grippers(args.gripper))
         published = published_trials(args.published, args.dataset)
         trials = synthetic_trials(rows, published, args.dataset_dir, args.per_cell, args.seed)
         over = check_cli.overrides(args)
