@@ -4,8 +4,8 @@ through the real commands (`plan-grasps`, then `validate-grasps` on the written 
 
 Needs ../shared/data/ycb_extra (skips otherwise). Prints the coverage (cells with a grasp)
 and the share of the grasps that survive at least 75% of the 24-perturbation probe; asserts
-that the planner does at least as well as the one before it (33 of 44 cells) and that
-every written grasp succeeds at zero error. The CoACD parts are cached in the checkout's
+that the planner does at least as well as the one before it (37 of 44 cells, 26 of them
+at probe >= 75%) and that every written grasp succeeds at zero error. The CoACD parts are cached in the checkout's
 .cache (a cold first run decomposes 22 scans: several minutes).
 """
 from __future__ import annotations
@@ -38,7 +38,7 @@ def test_synthesis_covers_the_ycb_extra_scans(shared_data: Path, tmp_path: Path)
     print(f"\nycb_extra: {len(found)} of {len(cells)} cells with a grasp, {robust} of them "
           f"({robust / max(1, len(found)):.0%}) surviving >= 75% of the probe")
     assert len(cells) == 44 and len(probes) == len(found)
-    assert len(found) >= 33
+    assert len(found) >= 37 and robust >= 26
     result = tmp_path / "validate.json"
     check = subprocess.run([str(ROOT / "grasp-eval"), "validate-grasps", "--dataset", str(folder),
                             "--grasps", str(grasps), "--no-margins", "--json", str(result),

@@ -254,6 +254,21 @@ def test_ranking_success_first_then_robustness_then_geometry() -> None:
     assert [r["score"] for r in gs.rank(results)] == [0.5, 2.0, 1.0, 9.0]
 
 
+def test_the_search_spends_more_only_while_its_best_grasp_is_fragile() -> None:
+    s = gs.DEFAULT_SETTINGS
+    good = s.probe_good
+    # nothing has succeeded yet: the none-yet budget of zero-error trials
+    assert gs.simulation_budget(s, 0, -1) == (s.max_simulated_none_yet, s.probe_candidates_weak)
+    # the best survives 75% of the probe: the small budget ends the search early
+    assert gs.simulation_budget(s, 1, good) == (s.max_simulated, s.probe_candidates)
+    # a fragile best: more candidates simulated and probed
+    trials, probes = gs.simulation_budget(s, 2, good - 1)
+    assert trials > s.max_simulated and probes > s.probe_candidates
+    # --quick stays quick whatever it finds
+    q = gs.QUICK_SETTINGS
+    assert gs.simulation_budget(q, 1, 0) == (4, 1) == gs.simulation_budget(q, 1, len(gs.PROBE))
+
+
 def test_diverse_skips_near_duplicates() -> None:
     R = hand_frame([0, 0, -1], [1, 0, 0])
     a = gs.Candidate("top", np.eye(4), score=2.0)

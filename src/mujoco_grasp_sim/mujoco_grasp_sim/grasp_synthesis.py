@@ -25,8 +25,9 @@ all at the object's resting pose C and zero pose error:
    with a gentler pull, as the hand-made grasps of the light toys do).
 5. Robustness first: each success is simulated under PROBE (24 perturbations: 5 and 10 mm
    along each hand axis, 7 and 14 deg about each, both signs); a candidate stops as soon as
-   it can no longer beat the best so far. The grasp that survives the most wins (ties: the
-   score).
+   it can no longer beat the best so far. While the best survives less than 75% of PROBE,
+   more candidates are simulated and probed (a cell whose first grasps are fragile is where
+   the search pays). The grasp that survives the most wins (ties: the score).
 
 A cell without a grasp is ``infeasible`` with the measured reason: no antipodal pair fits
 the hand, every candidate's open hand meets the table or the object, or every simulated
@@ -62,7 +63,7 @@ from .plan import ReferenceGrasp, grasp_from_entry
 __all__ = ["DEFAULT_SETTINGS", "HandBoxes", "PROBE", "SynthesisResult", "SynthesisSettings",
            "cache_key", "load_cached", "plan_objects", "save_cached", "synthesise", "to_grasp_entry"]
 
-PLANNER_VERSION = 4  # part of the cache key: bump when the planner's choices change
+PLANNER_VERSION = 5  # part of the cache key: bump when the planner's choices change
 
 
 def _probe() -> tuple[tuple[str, tuple[float, float, float], tuple[float, float, float]], ...]:
@@ -123,7 +124,11 @@ class SynthesisSettings:
     geometric_probe_max: int = 160  # candidates given the geometric probe
     max_simulated: int = 12  # zero-error trials at most ...
     max_simulated_none_yet: int = 20  # ... or this many while none has succeeded
-    probe_candidates: int = 3  # successes simulated under PROBE at most
+    probe_candidates: int = 3  # successes simulated under PROBE at most ...
+    probe_good: int = 18  # ... once one survives this many of PROBE (75%); until then
+    probe_candidates_weak: int = 8  # ... this many, among at most
+    max_simulated_weak: int = 24  # ... this many zero-error trials (measured on ycb_extra:
+    # the weak cells' 4th-8th successes were the more robust in 7 of 11)
     probe_enough: int = 19  # a candidate surviving this many of PROBE ends the search
     standoff_m: float = 0.06  # as every hand-made grasp
     lift_m: float = 0.10
@@ -139,7 +144,8 @@ class SynthesisSettings:
 DEFAULT_SETTINGS = SynthesisSettings()
 # plan-grasps --quick: a grasp that works, not the most robust one: at most 4 candidates
 # simulated, and only the first success probed (in full)
-QUICK_SETTINGS = SynthesisSettings(max_simulated=4, probe_candidates=1)
+QUICK_SETTINGS = SynthesisSettings(max_simulated=4, probe_candidates=1, max_simulated_weak=4,
+                                   probe_candidates_weak=1)
 
 
 # --- candidates -----------------------------------------------------------------------------
@@ -508,6 +514,19 @@ def _why_not(gripper: str, g: Geometry, tried: list[dict[str, Any]]) -> str:
             + ", ".join(f"{n} {st}" for st, n in sorted(stages.items())) + ")")
 
 
+def simulation_budget(s: SynthesisSettings, probed: int, best_n: int) -> tuple[int, int]:
+    """(zero-error trials, successes probed) the search may spend so far, given how many
+    successes were probed and how many of PROBE the best survived: the least once one
+    survives ``probe_good``, more while the best is weak, and the none-yet budget of
+    zero-error trials while nothing has succeeded."""
+    if probed and best_n >= s.probe_good:
+        return s.max_simulated, s.probe_candidates
+    probes = max(s.probe_candidates, s.probe_candidates_weak)
+    if probed:
+        return max(s.max_simulated, s.max_simulated_weak), probes
+    return max(s.max_simulated, s.max_simulated_none_yet), probes
+
+
 def _plan_at_rest(runner: Any, obj_id: int, s: SynthesisSettings, say: Callable[[str], None]
                   ) -> tuple[dict[str, Any] | None, list[dict[str, Any]], Geometry, int]:
     """Steps 1-5 at the runner's resting pose: (best or None, simulated records, geometry,
@@ -524,16 +543,18 @@ def _plan_at_rest(runner: Any, obj_id: int, s: SynthesisSettings, say: Callable[
     say(f"{geom.n_pairs} contact pairs, {len(geom.candidates)} collision-free candidates of "
         f"{geom.n_poses} hand poses ({geom.seconds:.1f} s)")
     light = obj.mass < s.gentle_below_kg and runner.gripper == "underactuated"
-    picks = interleave_families(diverse(geom.candidates, max(s.max_simulated, s.max_simulated_none_yet),
-                                        min_depth_m=0.002))
+    n_first = max(s.max_simulated, s.max_simulated_none_yet)
+    picks = diverse(geom.candidates, max(n_first, s.max_simulated_weak), min_depth_m=0.002)
+    # the weak budget's extra candidates come after the others, so that a cell whose best
+    # is robust early is searched in the same order whatever that budget is
+    picks = interleave_families(picks[:n_first]) + interleave_families(picks[n_first:])
     queue: list[tuple[Candidate, float | None]] = [(c, None) for c in picks]
     tried: list[dict[str, Any]] = []
     n_trials, best_n, probed = 0, -1, 0
     best_fails: list[int] = []
     # best first: a zero-error trial, and a success straight into the probe; until one
     # survives probe_enough perturbations or the budgets are spent
-    while queue and best_n < s.probe_enough and len(tried) < (
-            s.max_simulated if probed else max(s.max_simulated, s.max_simulated_none_yet)):
+    while queue and best_n < s.probe_enough and len(tried) < simulation_budget(s, probed, best_n)[0]:
         cand, close = queue.pop(0)
         entry = to_grasp_entry(cand.T_hand, C, boxes.tcp_offset, s.standoff_m, s.lift_m, close)
         ref = _ref_from_entry(obj_id, runner.gripper, entry, boxes.tcp_offset)
@@ -553,7 +574,7 @@ def _plan_at_rest(runner: Any, obj_id: int, s: SynthesisSettings, say: Callable[
             if light and close is None and stage in ("slipped_on_lift", "dropped_during_hold"):
                 queue.insert(0, (cand, s.gentle_close))  # the hand-made toys use a gentler pull
             continue
-        if probed >= s.probe_candidates:
+        if probed >= simulation_budget(s, probed, best_n)[1]:
             break  # a success that is not probed (another resting pose is only asked if any)
         passed, n = _simulated_probe(runner, obj_id, ref, cand, best_n, best_fails)
         n_trials += n
@@ -615,7 +636,8 @@ def _other_poses(runner: Any, obj_id: int, s: SynthesisSettings, say: Callable[[
         rpy = [round(float(a), 2) for a in rest_rpy_deg(np.block([[R, np.zeros((3, 1))], [np.zeros((1, 3)), 1.0]]))]
         alt = runner.with_object_override(obj_id, {"canonical_rpy_deg": rpy})
         best, tried_alt, geom, _ = _plan_at_rest(alt, obj_id, SynthesisSettings(
-            **{**s.key(), "probe_candidates": 0, "max_simulated": 3, "max_simulated_none_yet": 4}),
+            **{**s.key(), "probe_candidates": 0, "probe_candidates_weak": 0, "max_simulated": 3,
+               "max_simulated_weak": 3, "max_simulated_none_yet": 4}),
             lambda m: None)
         ok = [r for r in tried_alt if r["success"]]
         say(f"resting on another side (rest [{', '.join(f'{a:.0f}' for a in rpy)}], {share:.0%} of "

@@ -66,6 +66,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from grasp_eval_core.bop import BopDataset
 
+    from .. import config as cfg
     from ..grasp_source import GraspSource
     from ..grasp_synthesis import DEFAULT_SETTINGS, QUICK_SETTINGS, SynthesisResult, plan_objects
     from ..readiness import check_meshes
@@ -98,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"plan-grasps: {n_cells} (object, gripper) pairs of {dataset.name}, {args.jobs} job(s)"
           + (f", {skipped} skipped (hand-made grasp; --all plans them too)" if skipped else "")
           + (f"; {len(set(uncached) & set(cells))} object(s) first decomposed into convex parts "
-             "with CoACD (cached in .cache/coacd)" if set(uncached) & set(cells) else ""),
+             f"with CoACD (cached in {cfg.cache_dir(runner.settings.cache_dir) / 'coacd'})" if set(uncached) & set(cells) else ""),
           file=sys.stderr, flush=True)
     fresh = args.no_cache or args.bench
     # one task per object: its decomposition (when not cached), then its cells; the
