@@ -39,6 +39,9 @@ def test_plan_and_validate_a_ring_and_an_l_bracket_for_both_hands(tmp_path: Path
     assert "infeasible" not in text
     probes = [int(p) for p in re.findall(r"; probe (\d+)%", text)]
     assert len(probes) == 4 and all(0 <= p <= 100 for p in probes)
+    # the summary counts the robust ones as the file's comments say
+    robust = re.search(r"4/4 grasps found \((\d) of them survive >= 75% of the probe\)", plan.stderr)
+    assert robust and int(robust.group(1)) == sum(p >= 75 for p in probes), plan.stderr[-3000:]
     result = tmp_path / "validate.json"
     check = grasp_eval("validate-grasps", "--dataset", str(root), "--grasps", str(grasps),
                        "--no-margins", "--json", str(result), env=env)

@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
 
     from .. import config as cfg
     from ..grasp_source import GraspSource
-    from ..grasp_synthesis import DEFAULT_SETTINGS, QUICK_SETTINGS, SynthesisResult, plan_objects
+    from ..grasp_synthesis import DEFAULT_SETTINGS, PROBE, QUICK_SETTINGS, SynthesisResult, plan_objects
     from ..readiness import check_meshes
     from ..trial import TrialRunner
 
@@ -131,8 +131,11 @@ def run(args: argparse.Namespace) -> int:
     results.sort(key=lambda rc: (rc[0].obj_id, args.gripper.index(rc[0].gripper)))
     write_grasps_yaml(args.out, dataset.name, results, bad)
     n_ok = sum(r.entry is not None for r, _ in results)
+    good = synthesis.probe_good / len(PROBE)  # the share the search calls robust enough
+    robust = sum(r.entry is not None and r.chosen["robustness"] >= good - 1e-9 for r, _ in results)
     none = [f"object {r.obj_id} {r.gripper}" for r, _ in results if r.entry is None]
-    print(f"plan-grasps: {n_ok}/{len(results)} grasps found, written to {args.out}"
+    print(f"plan-grasps: {n_ok}/{len(results)} grasps found ({robust} of them survive >= "
+          f"{good:.0%} of the probe), written to {args.out}"
           + (f"; none for {', '.join(none)} (written as infeasible: their trials fail as "
              "infeasible_grasp)" if none else ""), file=sys.stderr)
     if args.bench:
