@@ -2,6 +2,7 @@
 simulation here)."""
 from __future__ import annotations
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -285,6 +286,24 @@ def test_interleave_families_alternates_the_kinds_of_approach() -> None:
              (("side", 3.0), ("side", 2.9), ("side", 2.8), ("top", 1.0), ("top", 0.5))]
     assert [(c.family, c.score) for c in gs.interleave_families(cands)] == [
         ("side", 3.0), ("top", 1.0), ("side", 2.9), ("top", 0.5), ("side", 2.8)]
+
+
+def test_the_weak_budget_only_appends_candidates_to_the_search_order() -> None:
+    # 30 candidates 5 cm apart, alternating kinds in blocks: the first 20 simulated are the
+    # order a search without the weak budget would use, whatever that budget is
+    cands = []
+    for k in range(30):
+        T = np.eye(4)
+        T[:3, :3] = hand_frame([0, 0, -1], [1, 0, 0])
+        T[0, 3] = 0.05 * k
+        cands.append(gs.Candidate("top" if k % 7 < 4 else "side", T, score=30.0 - k))
+    s = gs.DEFAULT_SETTINGS
+    n_first = max(s.max_simulated, s.max_simulated_none_yet)
+    without = replace(s, max_simulated_weak=0)
+    order, order_without = gs.simulation_order(cands, s), gs.simulation_order(cands, without)
+    assert len(order_without) == n_first and len(order) == s.max_simulated_weak > n_first
+    assert order[:n_first] == order_without
+    assert {id(c) for c in order[n_first:]} == {id(c) for c in cands[n_first:s.max_simulated_weak]}
 
 
 def test_candidates_of_a_box_clear_the_object_and_the_table_and_fit_the_stroke() -> None:

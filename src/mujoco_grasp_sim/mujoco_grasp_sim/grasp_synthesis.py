@@ -527,6 +527,15 @@ def simulation_budget(s: SynthesisSettings, probed: int, best_n: int) -> tuple[i
     return max(s.max_simulated, s.max_simulated_none_yet), probes
 
 
+def simulation_order(cands: list[Candidate], s: SynthesisSettings) -> list[Candidate]:
+    """The candidates to simulate, in order: the best, kept diverse and alternating the
+    kinds of approach; the weak budget's extra ones after all the others, so that a cell
+    whose best grasp is robust early is searched in the same order whatever that budget."""
+    n_first = max(s.max_simulated, s.max_simulated_none_yet)
+    picks = diverse(cands, max(n_first, s.max_simulated_weak), min_depth_m=0.002)
+    return interleave_families(picks[:n_first]) + interleave_families(picks[n_first:])
+
+
 def _plan_at_rest(runner: Any, obj_id: int, s: SynthesisSettings, say: Callable[[str], None]
                   ) -> tuple[dict[str, Any] | None, list[dict[str, Any]], Geometry, int]:
     """Steps 1-5 at the runner's resting pose: (best or None, simulated records, geometry,
@@ -543,12 +552,7 @@ def _plan_at_rest(runner: Any, obj_id: int, s: SynthesisSettings, say: Callable[
     say(f"{geom.n_pairs} contact pairs, {len(geom.candidates)} collision-free candidates of "
         f"{geom.n_poses} hand poses ({geom.seconds:.1f} s)")
     light = obj.mass < s.gentle_below_kg and runner.gripper == "underactuated"
-    n_first = max(s.max_simulated, s.max_simulated_none_yet)
-    picks = diverse(geom.candidates, max(n_first, s.max_simulated_weak), min_depth_m=0.002)
-    # the weak budget's extra candidates come after the others, so that a cell whose best
-    # is robust early is searched in the same order whatever that budget is
-    picks = interleave_families(picks[:n_first]) + interleave_families(picks[n_first:])
-    queue: list[tuple[Candidate, float | None]] = [(c, None) for c in picks]
+    queue: list[tuple[Candidate, float | None]] = [(c, None) for c in simulation_order(geom.candidates, s)]
     tried: list[dict[str, Any]] = []
     n_trials, best_n, probed = 0, -1, 0
     best_fails: list[int] = []
