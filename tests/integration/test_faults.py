@@ -12,6 +12,7 @@ The random kills of a worker, the metrics node, the recorder and the bridge shar
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import random
 import signal
@@ -137,11 +138,31 @@ def _kill_bridge(run_dir: Path, hold: BridgeHold, proc: subprocess.Popen) -> Non
         os.kill(pid, signal.SIGKILL)
 
 
+def _stop_stuck_run(run_dir: Path, proc: subprocess.Popen) -> str:
+    """Stop a run that hangs (as Ctrl-C does, then for good), so no node outlives the test;
+    returns its stderr and the tail of each node's log, to say where it hung."""
+    proc.send_signal(signal.SIGINT)
+    try:
+        _, stderr = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, stderr = proc.communicate()
+        for pid_file in (run_dir / "logs").glob("*.pid"):
+            with contextlib.suppress(OSError, ValueError):
+                os.kill(int(pid_file.read_text().strip()), signal.SIGKILL)
+    logs = "".join(f"--- {log.name}:\n{log.read_text(errors='replace')[-1500:]}\n"
+                   for log in sorted((run_dir / "logs").glob("*.log")))
+    return f"{logs}--- run stderr:\n{stderr[-3000:]}"
+
+
 def _finish_run(tiny: dict, run_dir: Path, proc: subprocess.Popen, victims: Sequence[str],
                 reference: dict, where: str) -> str:
     """The run ends by itself (every victim restarted), or stops with a clear message and
     `--resume` finishes it; either way it equals the reference. Returns the run's stderr."""
-    _, stderr = proc.communicate(timeout=300)
+    try:
+        _, stderr = proc.communicate(timeout=300)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"{where}: the run did not end in 300 s\n{_stop_stuck_run(run_dir, proc)}")
     if proc.returncode != 0:  # allowed: a clear stop, then --resume finishes the run
         assert "grasp-eval:" in stderr, stderr[-3000:]
         again = subprocess.run(run_cmd(tiny, run_dir.name, "--gripper", "parallel", "--resume"),

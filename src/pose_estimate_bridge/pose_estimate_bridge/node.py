@@ -58,6 +58,7 @@ TEST_HOLD_ENV = "GRASP_EVAL_TEST_HOLD_BRIDGE"
 HOLD_DONE = "done"   # every trial is acknowledged as in the table; RunStatus DONE is not published yet
 HOLD_EXIT = "exit"   # DONE was published and acknowledged; the bridge is about to exit
 WAITING_NOTICE_S = 3.0  # a worker not usable this long after its first heartbeat is logged
+STARTING_NOTICE_S = 30.0  # a start that waits this long says what for in the log, this often
 
 
 def hold_for_test(point: str) -> None:
@@ -106,6 +107,8 @@ class BridgeNode(Node):
         self.dispatcher = Dispatcher(self.params.window, self.params.worker_timeout)
         self.messages: dict[str, PoseEstimate] = {}
         self.state = RunStatus.STATE_STARTING
+        self._starting_since = time.monotonic()
+        self._starting_said = self._starting_since  # when the log last said what it waits for
         # (pose pair, gripper) accounted for by the metrics node: in the table when this
         # bridge started, or acknowledged since (recorded, or counted as errored).
         self.recorded: set[tuple[str, str]] = set()
@@ -220,7 +223,13 @@ class BridgeNode(Node):
     def _tick(self) -> None:
         now = time.monotonic()
         if self.state == RunStatus.STATE_STARTING:
-            if self._waiting_for():
+            waiting = self._waiting_for()
+            if waiting:
+                if now - self._starting_said >= STARTING_NOTICE_S:
+                    # RunStatus says it too, but only the log outlives a run that never starts
+                    self._starting_said = now
+                    self.get_logger().info(f"still starting after {now - self._starting_since:.0f} s: "
+                                           f"waiting for {waiting}")
                 return
             self.state = RunStatus.STATE_RUNNING
             self._publish_status("running")
