@@ -149,7 +149,10 @@ def _stop_stuck_run(run_dir: Path, proc: subprocess.Popen) -> str:
         _, stderr = proc.communicate()
         for pid_file in (run_dir / "logs").glob("*.pid"):
             with contextlib.suppress(OSError, ValueError):
-                os.kill(int(pid_file.read_text().strip()), signal.SIGKILL)
+                pid = int(pid_file.read_text().strip())
+                # only a node of this run: a pid left in a file may have been reused
+                if str(run_dir).encode() in Path(f"/proc/{pid}/cmdline").read_bytes():
+                    os.kill(pid, signal.SIGKILL)
     logs = "".join(f"--- {log.name}:\n{log.read_text(errors='replace')[-1500:]}\n"
                    for log in sorted((run_dir / "logs").glob("*.log")))
     return f"{logs}--- run stderr:\n{stderr[-3000:]}"
