@@ -5,8 +5,8 @@ through the real commands (`plan-grasps`, then `validate-grasps` on the written 
 Needs ../shared/data/ycb_extra (skips otherwise). Prints the coverage (cells with a grasp)
 and the share of the grasps that survive at least 75% of the 24-perturbation probe; asserts
 that the planner does at least as well as the one before it (37 of 44 cells, 26 of them
-at probe >= 75%) and that every written grasp succeeds at zero error. The CoACD parts are cached in the checkout's
-.cache (a cold first run decomposes 22 scans: several minutes).
+at probe >= 75%) and that every written grasp succeeds at zero error. The CoACD parts are
+cached in the checkout's .cache (a cold first run decomposes 22 scans: several minutes).
 """
 from __future__ import annotations
 

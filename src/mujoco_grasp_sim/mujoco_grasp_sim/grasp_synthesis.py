@@ -128,7 +128,8 @@ class SynthesisSettings:
     probe_good: int = 18  # ... once one survives this many of PROBE (75%); until then
     probe_candidates_weak: int = 8  # ... this many, among at most
     max_simulated_weak: int = 24  # ... this many zero-error trials (measured on ycb_extra:
-    # the weak cells' 4th-8th successes were the more robust in 7 of 11)
+    # the weak cells' 4th-8th successes were the more robust in 7 of 11); 0 for both: no
+    # more search than the budgets above
     probe_enough: int = 19  # a candidate surviving this many of PROBE ends the search
     standoff_m: float = 0.06  # as every hand-made grasp
     lift_m: float = 0.10
@@ -144,8 +145,8 @@ class SynthesisSettings:
 DEFAULT_SETTINGS = SynthesisSettings()
 # plan-grasps --quick: a grasp that works, not the most robust one: at most 4 candidates
 # simulated, and only the first success probed (in full)
-QUICK_SETTINGS = SynthesisSettings(max_simulated=4, probe_candidates=1, max_simulated_weak=4,
-                                   probe_candidates_weak=1)
+QUICK_SETTINGS = SynthesisSettings(max_simulated=4, probe_candidates=1, max_simulated_weak=0,
+                                   probe_candidates_weak=0)
 
 
 # --- candidates -----------------------------------------------------------------------------
@@ -641,7 +642,7 @@ def _other_poses(runner: Any, obj_id: int, s: SynthesisSettings, say: Callable[[
         alt = runner.with_object_override(obj_id, {"canonical_rpy_deg": rpy})
         best, tried_alt, geom, _ = _plan_at_rest(alt, obj_id, SynthesisSettings(
             **{**s.key(), "probe_candidates": 0, "probe_candidates_weak": 0, "max_simulated": 3,
-               "max_simulated_weak": 3, "max_simulated_none_yet": 4}),
+               "max_simulated_weak": 0, "max_simulated_none_yet": 4}),
             lambda m: None)
         ok = [r for r in tried_alt if r["success"]]
         say(f"resting on another side (rest [{', '.join(f'{a:.0f}' for a in rpy)}], {share:.0%} of "

@@ -96,10 +96,11 @@ def run(args: argparse.Namespace) -> int:
     cells = {o: gs for o, gs in cells.items() if gs}
     n_cells = sum(len(gs) for gs in cells.values())
     skipped = (len(objs) - len(bad)) * len(args.gripper) - n_cells
+    to_decompose = set(uncached) & set(cells)
     print(f"plan-grasps: {n_cells} (object, gripper) pairs of {dataset.name}, {args.jobs} job(s)"
           + (f", {skipped} skipped (hand-made grasp; --all plans them too)" if skipped else "")
-          + (f"; {len(set(uncached) & set(cells))} object(s) first decomposed into convex parts "
-             f"with CoACD (cached in {cfg.cache_dir(runner.settings.cache_dir) / 'coacd'})" if set(uncached) & set(cells) else ""),
+          + (f"; {len(to_decompose)} object(s) first decomposed into convex parts with CoACD "
+             f"(cached in {cfg.cache_dir(runner.settings.cache_dir) / 'coacd'})" if to_decompose else ""),
           file=sys.stderr, flush=True)
     fresh = args.no_cache or args.bench
     # one task per object: its decomposition (when not cached), then its cells; the
