@@ -107,7 +107,6 @@ def test_an_interrupted_run_resumes_without_redoing_a_trial(tmp_path, monkeypatc
     checkpoint.write_text("".join(json.dumps(r) + "\n" for r in done) + '{"key": "zebr')
     ran = []
     monkeypatch.setattr(calibration, "_run_one", lambda task: ran.append(task) or _fake_run_one(task))
-    monkeypatch.setattr(calibration.mp, "get_context", lambda *_: _SerialContext())
     rows = run_trials(tasks, tmp_path, 1, checkpoint)
     assert [t.index for t, _ in ran] == [3, 4, 5]
     assert [r["index"] for r in rows] == list(range(6)) and rows[1]["sim"] == 0
@@ -119,7 +118,6 @@ def test_a_checkpoint_is_reused_only_with_the_same_overrides(tmp_path, monkeypat
     tasks = [(t, "as_configured/reference") for t in _published("zebrapose", 1, "underactuated", 2, 0.5)]
     checkpoint = tmp_path / "report.json.trials.jsonl"
     monkeypatch.setattr(calibration, "_run_one", _fake_run_one)
-    monkeypatch.setattr(calibration.mp, "get_context", lambda *_: _SerialContext())
     soft = {"gripper": {"actuator": {"kp": 150.0}}}
     rows = run_trials(tasks, tmp_path, 1, checkpoint, soft)
     assert run_trials(tasks, tmp_path, 1, checkpoint, soft) == rows
@@ -130,24 +128,6 @@ def test_a_checkpoint_is_reused_only_with_the_same_overrides(tmp_path, monkeypat
     with pytest.raises(InputError, match="without --config"):
         run_trials(tasks, tmp_path, 1, checkpoint, soft)
     assert run_trials(tasks, tmp_path, 1, checkpoint) == rows
-
-
-class _SerialContext:
-    """multiprocessing context stand-in that runs the pool's map in this process."""
-
-    def Pool(self, jobs, initializer=None, initargs=()):  # noqa: N802 (multiprocessing's name)
-        return _SerialPool()
-
-
-class _SerialPool:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
-
-    def imap_unordered(self, fn, items, chunksize=1):
-        return map(lambda item: calibration._run_one(item), items)
 
 
 def test_a_placement_moves_the_hand_in_its_own_frame_and_leaves_infeasible_cells() -> None:

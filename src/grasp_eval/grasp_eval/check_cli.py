@@ -61,20 +61,27 @@ def object_ids(text: str) -> set[int]:
 def run(p: argparse.ArgumentParser, args: argparse.Namespace, name: str,
         compute: Callable[[], dict[str, Any]], markdown: Callable[[dict[str, Any]], str]) -> int:
     """--markdown FILE: print an earlier report's tables; otherwise compute the report, write
-    it to --out and print its tables. Bad input: one line, exit 2."""
-    try:
-        if args.markdown:
+    it to --out and print its tables. Bad input: one line, exit 2; a simulator process
+    that died: one line, exit 1 (the finished trials are kept for the next run)."""
+    from mujoco_grasp_sim.calibration import SimulatorProcessDied
+
+    if args.markdown:
+        try:
             report = json.loads(args.markdown.read_text())
-        else:
-            if not (args.published and args.dataset_dir and args.out):
-                p.error("--published, --dataset-dir and --out are required (or --markdown FILE)")
+        except (OSError, json.JSONDecodeError) as exc:
+            print(f"{name}: error: {args.markdown}: not a report: {exc}", file=sys.stderr)
+            return 2
+    else:
+        if not (args.published and args.dataset_dir and args.out):
+            p.error("--published, --dataset-dir and --out are required (or --markdown FILE)")
+        try:
             report = compute()
             args.out.write_text(json.dumps(report, indent=1))
-    except InputError as exc:
-        print(f"{name}: error: {exc}", file=sys.stderr)
-        return 2
-    except (OSError, json.JSONDecodeError) as exc:
-        print(f"{name}: error: {args.markdown}: not a report: {exc}", file=sys.stderr)
-        return 2
+        except (InputError, OSError) as exc:  # OSError: --out cannot be written, say
+            print(f"{name}: error: {exc}", file=sys.stderr)
+            return 2
+        except SimulatorProcessDied as exc:
+            print(f"{name}: error: {exc}", file=sys.stderr)
+            return 1
     print(markdown(report), end="")
     return 0

@@ -48,7 +48,7 @@ import time
 from collections import defaultdict
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -306,6 +306,8 @@ _WORKER_CFG: dict[str, Any] = {}
 
 
 def _init_worker(dataset_dir: str, overrides: dict[str, Any]) -> None:
+    if _WORKER_CFG != {"dataset_dir": dataset_dir, "overrides": overrides}:
+        _RUNNERS.clear()  # built for another dataset or configuration (jobs 1: this process)
     _WORKER_CFG.update(dataset_dir=dataset_dir, overrides=overrides)
 
 
@@ -410,6 +412,49 @@ def _check_same_overrides(checkpoint: Path, overrides: dict[str, Any]) -> None:
         side.write_text(json.dumps(overrides), encoding="utf-8")
 
 
+class SimulatorProcessDied(RuntimeError):
+    """A simulator process ended without a result (killed, out of memory, a crash)."""
+
+
+def _simulated(todo: list[tuple[PublishedTrial, str]], dataset_dir: Path, jobs: int,
+               overrides: dict[str, Any]) -> Iterator[dict[str, Any]]:
+    """Each task's row as it finishes: in this process for one job, else in ``jobs`` spawned
+    processes. Spawned, not forked: a child forked from a process whose OpenMP threads
+    have run (CoACD, in any earlier step of that process) hangs in its first decomposition
+    (a pytest process that had decomposed a mesh waited out its 600 s timeout). The
+    collision parts and synthesised grasps are made first, once, in readiness (two workers
+    would otherwise decompose one object both at once). A process that dies ends the run
+    with SimulatorProcessDied instead of a pool that waits for it forever."""
+    if jobs <= 1 or len(todo) <= 1:
+        _init_worker(str(dataset_dir), overrides)
+        yield from map(_run_one, todo)
+        return
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    from grasp_eval_core.bop import BopDataset
+
+    from .readiness import check_can_simulate
+
+    _, hand_made = config_settings(overrides, "--config")
+    check_can_simulate(BopDataset(dataset_dir, models_only=True).name, {t.obj_id for t, _ in todo},
+                       sorted({t.gripper for t, _ in todo}), dataset_dir=dataset_dir, jobs=jobs,
+                       hand_made=hand_made)
+    with ProcessPoolExecutor(min(jobs, len(todo)), mp_context=mp.get_context("spawn"),
+                             initializer=_init_worker, initargs=(str(dataset_dir), overrides)) as pool:
+        futures = [pool.submit(_run_one, task) for task in todo]
+        try:
+            for future in as_completed(futures):
+                yield future.result()
+        except BrokenProcessPool:
+            raise SimulatorProcessDied(
+                "a simulator process ended without a result (killed or out of memory?); the "
+                "trials finished so far are kept and the same command resumes after them") from None
+        finally:
+            for future in futures:
+                future.cancel()
+
+
 def run_trials(tasks: list[tuple[PublishedTrial, str]], dataset_dir: Path, jobs: int,
                checkpoint: Path, overrides: dict[str, Any] | None = None) -> list[dict[str, Any]]:
     """Every task's simulated row; rows already in ``checkpoint`` (JSON lines) are reused,
@@ -429,13 +474,11 @@ def run_trials(tasks: list[tuple[PublishedTrial, str]], dataset_dir: Path, jobs:
     todo = [task for task in tasks if trial_key(*task) not in done]
     print(f"calibration: {len(tasks)} trials, {len(tasks) - len(todo)} already done "
           f"({checkpoint.name}), {len(todo)} to run on {jobs} process(es)", file=sys.stderr)
-    t0 = time.perf_counter()
     if todo:
         checkpoint.parent.mkdir(parents=True, exist_ok=True)
-        ctx = mp.get_context("fork" if sys.platform != "win32" else "spawn")
-        with open(checkpoint, "a", encoding="utf-8") as fh, ctx.Pool(
-                jobs, initializer=_init_worker, initargs=(str(dataset_dir), overrides or {})) as pool:
-            for i, row in enumerate(pool.imap_unordered(_run_one, todo, chunksize=4), 1):
+        with open(checkpoint, "a", encoding="utf-8") as fh:
+            t0 = time.perf_counter()
+            for i, row in enumerate(_simulated(todo, dataset_dir, jobs, overrides or {}), 1):
                 done[row["key"]] = row
                 fh.write(json.dumps(row) + "\n")
                 fh.flush()

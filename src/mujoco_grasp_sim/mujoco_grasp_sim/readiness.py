@@ -34,23 +34,27 @@ from .trial import param_set_name
 HAND_MADE, SYNTHESISED = "hand-made", "synthesised"
 
 
-def grasp_kinds(dataset_name: str, obj_ids: Iterable[int], grippers: Sequence[str]) -> dict[tuple[int, str], str]:
-    """(obj_id, gripper) -> "hand-made" or "synthesised": the reference grasp the trials use."""
+def grasp_kinds(dataset_name: str, obj_ids: Iterable[int], grippers: Sequence[str],
+                hand_made: bool = True) -> dict[tuple[int, str], str]:
+    """(obj_id, gripper) -> "hand-made" or "synthesised": the reference grasp the trials use
+    (every one synthesised when the hand-made grasps are not used)."""
     params = param_set_name(dataset_name)
     tcp = {g: float(config.gripper_params(g).tcp_offset_m) for g in grippers}
-    grasps = load_reference_grasps(params, tcp)
+    grasps = load_reference_grasps(params, tcp) if hand_made else {}
     return {(o, g): HAND_MADE if (o, g) in grasps else SYNTHESISED
             for o in sorted({int(o) for o in obj_ids}) for g in grippers}
 
 
 def check_can_simulate(dataset_name: str, obj_ids: Iterable[int], grippers: Sequence[str], *,
                        dataset_dir: Path | None = None,
-                       notice: Callable[[str], None] | None = None, jobs: int = 1) -> str:
+                       notice: Callable[[str], None] | None = None, jobs: int = 1,
+                       hand_made: bool = True) -> str:
     """The parameter set the simulator will use. InputError for an unknown gripper or, with
     ``dataset_dir``, an object the dataset has no model of. Notices (stderr by default) name
     each object that uses default physical parameters or a synthesised grasp; with
     ``dataset_dir`` the collision parts missing from the cache are computed (``jobs``
-    processes) and the synthesised grasps planned (or read from the cache) here."""
+    processes) and the synthesised grasps planned (or read from the cache) here.
+    ``hand_made`` false: the trials use no hand-made grasp (every cell is synthesised)."""
     say = notice or errors.notice
     for g in grippers:
         config.check_gripper(g)
@@ -82,7 +86,7 @@ def check_can_simulate(dataset_name: str, obj_ids: Iterable[int], grippers: Sequ
             f"{d['friction'][0]}, the mesh's most stable resting pose)")
     if dataset is not None:
         prepare_collision_parts(dataset, params, objects, jobs=jobs, notice=say)
-    kinds = grasp_kinds(dataset_name, objects, grippers)
+    kinds = grasp_kinds(dataset_name, objects, grippers, hand_made)
     for g in grippers:
         synth = [o for o in objects if kinds[(o, g)] == SYNTHESISED]
         if not synth:
@@ -91,11 +95,12 @@ def check_can_simulate(dataset_name: str, obj_ids: Iterable[int], grippers: Sequ
             f"in {grasps_file}: using grasps synthesised from the mesh"
             + ("" if dataset is None else " (planned now if not cached)"))
         if dataset is not None:
-            from .grasp_source import GraspSource
+            from .grasp_source import GraspSource, GraspSourceSettings
             from .grasp_synthesis import plan_objects
             from .trial import TrialRunner, TrialSettings
 
-            grasps = GraspSource(TrialRunner(dataset, g, TrialSettings(param_set=params)), notify=say)
+            grasps = GraspSource(TrialRunner(dataset, g, TrialSettings(param_set=params)),
+                                 GraspSourceSettings(hand_made=hand_made), notify=say)
             todo = [o for o in synth if not grasps.cache_path(o).is_file()]
             if todo:  # planned in `jobs` processes, into the cache the runners read
                 say(f"planning {len(todo)} grasp(s) for the {g} gripper ({jobs} process"
