@@ -18,7 +18,7 @@ from conftest import REPO_ROOT
 from grasp_eval.node_launcher import running
 from grasp_eval_core.bop import BopDataset
 from grasp_eval_core.demo_dataset import make_demo_dataset
-from pose_estimate_bridge.node import HOLD_DONE, HOLD_EXIT, TEST_HOLD_ENV
+from pose_estimate_bridge.node import HOLD_DONE, HOLD_EXIT, HOLD_START, TEST_HOLD_ENV
 
 GRASP_EVAL = str(REPO_ROOT / "grasp-eval")
 
@@ -113,14 +113,15 @@ def proc_state(pid: int) -> str:
 
 class BridgeHold:
     """The bridge's one-shot test hook (pose_estimate_bridge.node.hold_for_test), armed at
-    `point`: HOLD_DONE (every trial is in the table, the end not announced yet) or HOLD_EXIT
-    (the end announced and acknowledged, the bridge about to exit). The bridge that gets
+    `point`: HOLD_START (loaded, before it announces itself or says anything), HOLD_DONE
+    (every trial is in the table, the end not announced yet) or HOLD_EXIT (the end
+    announced and acknowledged, the bridge about to exit). The bridge that gets
     there stops itself with SIGSTOP, so the run cannot end before `release()`: a test makes
     its moment instead of racing for it. Start the run script with `env()`; arm holds
     through the `bridge_hold` fixture, which releases any left holding when the test ends."""
 
     def __init__(self, path: Path, point: str) -> None:
-        assert point in (HOLD_DONE, HOLD_EXIT), point
+        assert point in (HOLD_START, HOLD_DONE, HOLD_EXIT), point
         self.path, self.point = path, point
         path.write_text(point)
 

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pytest
 
-from graph_run import (HOLD_DONE, HOLD_EXIT, BridgeHold, exactly_once, make_tiny, node_pids,
+from graph_run import (HOLD_DONE, HOLD_EXIT, HOLD_START, BridgeHold, exactly_once, make_tiny, node_pids,
                        run_cmd, run_pids, wait_rows)
 from graph_run import bridge_hold  # noqa: F401 - a fixture, used by its name
 from grasp_eval_core.trials import read_trials
@@ -223,6 +223,21 @@ def test_nodes_killed_at_random_moments_are_restarted_and_the_run_completes(
     assert len(_results_per_segment(run_dir)) >= 2, where
     recorder_log = (run_dir / "logs" / "grasp_eval_recorder.log").read_text()[-2000:]
     assert "repaired .segment_" in stderr, f"{where}\n{stderr[-3000:]}\n{recorder_log}"
+
+
+def test_a_bridge_cut_off_from_the_graph_at_its_start_is_restarted(
+        tiny: dict, reference: dict, bridge_hold: Callable[[str], BridgeHold]) -> None:
+    """A bridge that says nothing after its start (here: stopped there by its hold, as one
+    that hears none of the other nodes and is heard by none) is killed by the run script
+    once the start limit has passed, and the restarted one runs the whole run."""
+    run_dir = tiny["bags"] / "bridge-cut-off"
+    hold = bridge_hold(HOLD_START)
+    proc = subprocess.Popen(run_cmd(tiny, run_dir.name, "--gripper", "parallel", "--workers", "1",
+                                    "--bridge-start-limit", "10"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=hold.env())
+    hold.wait_held(proc)
+    stderr = _finish_run(tiny, run_dir, proc, ["grasp_eval_bridge"], reference, "(bridge held at its start)")
+    assert "the bridge looks cut off from the graph (nothing heard from it in the" in stderr, stderr[-3000:]
 
 
 @pytest.mark.parametrize("victim", ["grasp_eval_bridge", "grasp_eval_metrics"])

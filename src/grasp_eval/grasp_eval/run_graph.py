@@ -36,6 +36,8 @@ from .node_launcher import running as _running
 from .run_bag import merge_segments, next_segment
 
 METRICS_GRACE_S = 15.0  # a metrics node still running this long after the bridge's end gets replaced
+# A bridge cut off from the graph this long after its (re)start is restarted (bridge_cut_off).
+BRIDGE_START_LIMIT_S = 90.0
 REPO_ROOT = Path(__file__).resolve().parents[3]
 
 
@@ -69,6 +71,8 @@ def add_graph_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-margins", action="store_true",
                         help="do not measure the reference grasps' margins for the tolerance table "
                              "(a minute or more per dataset the first time; cached after)")
+    parser.add_argument("--bridge-start-limit", type=float, default=BRIDGE_START_LIMIT_S,
+                        help=argparse.SUPPRESS)  # tests: seconds before bridge_cut_off judges
     parser.add_argument("--no-plots", action="store_true",
                         help="write the report's tables, not its PNGs (grasp-eval report draws them later)")
 
@@ -326,7 +330,8 @@ def run_graph(args: argparse.Namespace, run_id: str, run_dir: Path, grippers: li
                   "(Open connection > Foxglove WebSocket)", file=sys.stderr)
         graph.start(BRIDGE_NODE)
         code = _wait(graph, monitor, workers, stop_requested, trials_csv, report_dir, grasps, dataset,
-                     plots=not args.no_plots)
+                     plots=not args.no_plots,
+                     start_limit_s=getattr(args, "bridge_start_limit", BRIDGE_START_LIMIT_S))
     finally:
         # The producers first, the metrics node next (it writes what it holds), the recorder
         # last (it records what the others say while they stop). At a normal end the bridge
@@ -385,7 +390,7 @@ def _write_margins(run_dir: Path, dataset: Path, obj_ids: Iterable[int] | None,
 
 def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: list[int],
           trials_csv: Path, report_dir: Path, reference_grasps: dict[str, str], dataset: Path,
-          plots: bool = True) -> int:
+          plots: bool = True, start_limit_s: float = BRIDGE_START_LIMIT_S) -> int:
     bridge, metrics = graph.procs[BRIDGE_NODE], graph.procs[METRICS_NODE]
     recorder = graph.procs[RECORDER_NODE]
     bridge_done_at: float | None = None
@@ -399,6 +404,17 @@ def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: 
             bridge_done_at = time.monotonic()  # before a restart below: that one comes after
         for event in graph.supervise():
             print(f"\ngrasp-eval: {event}", file=sys.stderr)
+        now = time.monotonic()
+        settled = [MONITOR_NODE] + [n for n in (RECORDER_NODE, METRICS_NODE) if graph.procs[n].alive
+                                    and now - (graph.procs[n].started_at or now) > start_limit_s]
+        cut_off = bridge.alive and bridge_cut_off(bridge.started_at, now, monitor.status_at,
+                                                  monitor.status, settled, start_limit_s)
+        if cut_off:
+            print(f"\ngrasp-eval: the bridge looks cut off from the graph ({cut_off}); "
+                  "killing it to restart it", file=sys.stderr)
+            bridge.popen.kill()
+            bridge.popen.wait()
+            continue  # supervise restarts it (a signal's exit), counted as one of its restarts
         if bridge.returncode not in (None, 0) and not _will_restart(bridge):
             print(f"\ngrasp-eval: the bridge failed (exit {bridge.returncode}):\n{bridge.tail()}",
                   file=sys.stderr)
@@ -438,6 +454,32 @@ def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: 
         if metrics.returncode not in (None, 0) and metrics.restarts >= metrics.max_restarts:
             print(f"\ngrasp-eval: the metrics node failed:\n{metrics.tail()}", file=sys.stderr)
             return 1
+
+
+def bridge_cut_off(started_at: float | None, now: float, status_at: float | None, status: Any,
+                   announced_long_ago: Iterable[str], limit_s: float) -> str:
+    """Why the bridge (re)started at ``started_at`` (monotonic) looks cut off from the graph,
+    "" if it does not. It publishes a RunStatus every second, so after ``limit_s``:
+    nothing received from it since its start (``status_at``: when the latest ``status``
+    came), or it still says it waits for the announcement of a node of this run that
+    announced itself at its start, longer ago than the limit (``announced_long_ago``).
+    Seen once after a SIGKILLed bridge was restarted: the new one heard none of the others
+    (FastDDS on one host); a fresh process is matched normally. A wait for remote workers
+    is neither, so it is never cut short."""
+    from grasp_eval_msgs.msg import RunStatus
+
+    from grasp_eval_core.ready import waits_for_announcement
+
+    if started_at is None or now - started_at < limit_s:
+        return ""
+    if status_at is None or status_at < started_at:
+        return f"nothing heard from it in the {now - started_at:.0f} s since its start"
+    if status.state == RunStatus.STATE_STARTING:
+        deaf = [n for n in announced_long_ago if waits_for_announcement(status.message, n)]
+        if deaf:
+            return (f"{now - started_at:.0f} s after its start it still waits for "
+                    f"{', '.join(deaf)} to announce itself")
+    return ""
 
 
 def _will_restart(proc: Proc) -> bool:
@@ -532,6 +574,7 @@ class Monitor:
         self.executor = rclpy.executors.SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.status: Any = None
+        self.status_at: float | None = None  # time.monotonic() when `status` came
         self.summary: Any = None
         self.node.create_subscription(RunStatus, TOPIC_RUN_STATUS, self._on_status, QOS_LATCHED)
         self.node.create_subscription(EvalSummary, TOPIC_SUMMARY, self._on_summary, QOS_LATCHED)
@@ -546,7 +589,7 @@ class Monitor:
 
     def _on_status(self, msg: Any) -> None:
         if msg.run_id == self.run_id:
-            self.status = msg
+            self.status, self.status_at = msg, time.monotonic()
 
     def _on_summary(self, msg: Any) -> None:
         if msg.run_id == self.run_id:

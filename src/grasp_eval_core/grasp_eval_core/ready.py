@@ -25,6 +25,15 @@ def subscribes_to(patterns: Iterable[str], topic: str) -> bool:
     return any(fnmatchcase(topic, p) for p in patterns)
 
 
+def _announce_phrase(name: str) -> str:
+    return f"{name} to announce itself"
+
+
+def waits_for_announcement(message: str, name: str) -> bool:
+    """Whether a "waiting for ..." text (RunStatus.message) names `name`'s announcement."""
+    return _announce_phrase(name) in message
+
+
 def waiting_for(topic: str, matched: int, announced: Mapping[str, Collection[str]],
                 required: Iterable[str] = ()) -> list[str]:
     """What publishing on `topic` still waits for ([] = nothing), one phrase each.
@@ -32,7 +41,7 @@ def waiting_for(topic: str, matched: int, announced: Mapping[str, Collection[str
     `announced`: node name -> its subscribed patterns, as announced; `required`: nodes that
     must have announced themselves; `matched`: the publisher's matched subscriptions now.
     """
-    missing = [f"{name} to announce itself" for name in required if name not in announced]
+    missing = [_announce_phrase(name) for name in required if name not in announced]
     listeners = sorted(n for n, patterns in announced.items() if subscribes_to(patterns, topic))
     if matched < len(listeners):
         missing.append(f"{topic} to reach {len(listeners)} announced subscribers "

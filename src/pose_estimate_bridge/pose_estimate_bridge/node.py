@@ -55,6 +55,7 @@ from .sources import PairSource, make_source
 # racing for it. The rename is what claims it and names the holder: it holds once (a
 # restarted bridge finds nothing), and a test that removes the file first has disarmed it.
 TEST_HOLD_ENV = "GRASP_EVAL_TEST_HOLD_BRIDGE"
+HOLD_START = "start"  # loaded, before announcing itself or publishing any RunStatus
 HOLD_DONE = "done"   # every trial is acknowledged as in the table; RunStatus DONE is not published yet
 HOLD_EXIT = "exit"   # DONE was published and acknowledged; the bridge is about to exit
 WAITING_NOTICE_S = 3.0  # a worker not usable this long after its first heartbeat is logged
@@ -118,6 +119,7 @@ class BridgeNode(Node):
         self._verify: tuple[float, int] | None = None  # since when, how many trials missing
         self.source: PairSource = make_source(self.params.source)
         self.source.attach(self)
+        hold_for_test(HOLD_START)
         self.readiness.announce()  # its subscriptions exist: workers may publish to it
         self._publish_status("loaded")
         self.create_timer(0.05, self._tick)
