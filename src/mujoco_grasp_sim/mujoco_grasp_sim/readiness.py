@@ -91,8 +91,9 @@ def check_can_simulate(dataset_name: str, obj_ids: Iterable[int], grippers: Sequ
         synth = [o for o in objects if kinds[(o, g)] == SYNTHESISED]
         if not synth:
             continue
+        where = (f"in {grasps_file}" if hand_made else "used (hand_made_grasps: false)")
         say(f"{_objects(synth, 'no hand-made reference grasp')} for the {g} gripper "
-            f"in {grasps_file}: using grasps synthesised from the mesh"
+            f"{where}: using grasps synthesised from the mesh"
             + ("" if dataset is None else " (planned now if not cached)"))
         if dataset is not None:
             from .grasp_source import GraspSource, GraspSourceSettings
