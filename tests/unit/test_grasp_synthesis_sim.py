@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from grasp_eval_core.bop import BopDataset
+from grasp_eval_core.bop import BopDataset, ModelWarning
 from grasp_eval_core.study import GRIPPERS
 from mujoco_grasp_sim.commands import plan_grasps, simulate, trial, validate_grasps
 from mujoco_grasp_sim.config import gripper_params
@@ -172,7 +172,8 @@ def test_plan_grasps_names_each_bad_mesh_and_still_plans_the_others(tmp_path, mo
                                            "property list uchar int vertex_indices\nend_header\n")
     out = tmp_path / "grasps.yaml"
     argv = ["--dataset", str(root), "--gripper", "parallel", "--out", str(out), "--jobs", "1"]
-    assert plan_grasps.run(parse(plan_grasps, argv)) == 2
+    with pytest.warns(ModelWarning, match="obj_000003.ply: mesh is not watertight"):  # the flat one
+        assert plan_grasps.run(parse(plan_grasps, argv)) == 2
     err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("plan-grasps: ")]
     named = {o: [line for line in err if f"object {o}:" in line] for o in (2, 3, 4, 5)}
     assert all(len(lines) == 1 for lines in named.values()), err
