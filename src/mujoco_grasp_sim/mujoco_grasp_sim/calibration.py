@@ -543,6 +543,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:  # bad input: one line naming it, never a traceback
         print(f"calibration: error: {exc}", file=sys.stderr)
         return 2
+    except SimulatorProcessDied as exc:
+        print(f"calibration: error: {exc}", file=sys.stderr)
+        return 1
 
 
 def _main(argv: list[str] | None) -> int:
