@@ -113,7 +113,7 @@ def proc_state(pid: int) -> str:
 
 class BridgeHold:
     """The bridge's one-shot test hook (pose_estimate_bridge.node.hold_for_test), armed at
-    `point`: HOLD_START (loaded, before it announces itself or says anything), HOLD_DONE
+    `point`: HOLD_START (before it reads its inputs or says anything), HOLD_DONE
     (every trial is in the table, the end not announced yet) or HOLD_EXIT (the end
     announced and acknowledged, the bridge about to exit). The bridge that gets
     there stops itself with SIGSTOP, so the run cannot end before `release()`: a test makes

@@ -459,7 +459,8 @@ def _wait(graph: Graph, monitor: "Monitor", workers: list[str], stop_requested: 
 def bridge_cut_off(started_at: float | None, now: float, status_at: float | None, status: Any,
                    announced_long_ago: Iterable[str], limit_s: float) -> str:
     """Why the bridge (re)started at ``started_at`` (monotonic) looks cut off from the graph,
-    "" if it does not. It publishes a RunStatus every second, so after ``limit_s``:
+    "" if it does not. It publishes a RunStatus before it reads its inputs and then every
+    second, so after ``limit_s``:
     nothing received from it since its start (``status_at``: when the latest ``status``
     came), or it still says it waits for the announcement of a node of this run that
     announced itself at its start, longer ago than the limit (``announced_long_ago``).

@@ -55,7 +55,7 @@ from .sources import PairSource, make_source
 # racing for it. The rename is what claims it and names the holder: it holds once (a
 # restarted bridge finds nothing), and a test that removes the file first has disarmed it.
 TEST_HOLD_ENV = "GRASP_EVAL_TEST_HOLD_BRIDGE"
-HOLD_START = "start"  # loaded, before announcing itself or publishing any RunStatus
+HOLD_START = "start"  # before it reads its inputs, announces itself or publishes a RunStatus
 HOLD_DONE = "done"   # every trial is acknowledged as in the table; RunStatus DONE is not published yet
 HOLD_EXIT = "exit"   # DONE was published and acknowledged; the bridge is about to exit
 WAITING_NOTICE_S = 3.0  # a worker not usable this long after its first heartbeat is logged
@@ -113,13 +113,16 @@ class BridgeNode(Node):
         # (pose pair, gripper) accounted for by the metrics node: in the table when this
         # bridge started, or acknowledged since (recorded, or counted as errored).
         self.recorded: set[tuple[str, str]] = set()
-        self.done = self._done_trials()
         self.input_done = False  # no more pose pairs will come (dataset read / live input ended)
         self.rejected = 0        # live mode: estimates not evaluated
         self._verify: tuple[float, int] | None = None  # since when, how many trials missing
+        hold_for_test(HOLD_START)
+        # Said before the inputs are read (a large results file takes a while), so the run
+        # script knows this bridge is heard however long that takes (run_graph.bridge_cut_off).
+        self._publish_status("loading the inputs")
+        self.done = self._done_trials()
         self.source: PairSource = make_source(self.params.source)
         self.source.attach(self)
-        hold_for_test(HOLD_START)
         self.readiness.announce()  # its subscriptions exist: workers may publish to it
         self._publish_status("loaded")
         self.create_timer(0.05, self._tick)
