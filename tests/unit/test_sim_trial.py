@@ -74,6 +74,21 @@ def test_landing_on_top_is_an_approach_collision(runners) -> None:
     assert out.fail_stage == "approach_collision"
 
 
+def test_the_underactuated_hand_runs_on_through_an_approach_collision(runners, dataset, tmp_path) -> None:
+    # 4 cm off along the can's x axis: a sprung-open finger of the tendon hand lands on the
+    # can. Its rule is a label only (grippers/underactuated_hand.yaml): the trial runs on
+    # and the closure decides. With the Franka Hand's rule (is_failure) it stops at Stage I.
+    T_est = T_GT @ make_T(np.eye(3), [0.04, 0.0, 0.0])
+    out = run(runners["underactuated"], 4, T_GT, T_est)
+    assert out.approach_collision
+    assert out.success and out.fail_stage is None and "stage3" in out.stage_times
+    strict = GraspSource(TrialRunner(dataset, "underactuated", TrialSettings(
+        cache_dir=tmp_path, gripper={"approach_collision": {"is_failure": True}})))
+    out = run(strict, 4, T_GT, T_est)
+    assert out.approach_collision and not out.success
+    assert out.fail_stage == "approach_collision" and "stage2" not in out.stage_times
+
+
 def test_same_input_same_outcome(runners) -> None:
     T_est = T_GT @ make_T(Rotation.from_euler("xyz", [4, -3, 6], degrees=True).as_matrix(),
                           [0.006, -0.004, 0.008])

@@ -222,10 +222,6 @@ class TrialSettings:
     hold_settled_motion_m: float
     hold_settled_turn_deg: float
     success_tolerance_m: float
-    approach_object_shift_m: float
-    approach_object_turn_deg: float
-    approach_push_force_n: float
-    approach_collision_is_failure: bool
 
 
 @dataclasses.dataclass(frozen=True)
@@ -243,6 +239,16 @@ def sim_config(override: dict[str, Any] | None = None,
     path = PACKAGE_DIR / "sim.yaml"
     return build_typed(SimConfig, deep_update(load_yaml(path), override), path, override,
                        override_source)
+
+
+@dataclasses.dataclass(frozen=True)
+class ApproachCollision:
+    """A hand's approach-collision rule (grippers/*.yaml, approach_collision): the
+    thresholds that label a trial's Stage I a collision, and whether that ends the trial."""
+    object_shift_m: float
+    object_turn_deg: float
+    push_force_n: float
+    is_failure: bool
 
 
 @dataclasses.dataclass(frozen=True)
@@ -293,6 +299,7 @@ class FrankaHand:
     finger: FrankaFinger
     actuator: FrankaActuator
     tcp_offset_m: float
+    approach_collision: ApproachCollision
 
 
 @dataclasses.dataclass(frozen=True)
@@ -342,6 +349,7 @@ class UnderactuatedHand:
     fingers: Fingers
     actuator: TendonActuator
     tcp_offset_m: float
+    approach_collision: ApproachCollision
 
 
 GRIPPER_TYPES: dict[str, type] = {"parallel": FrankaHand, "underactuated": UnderactuatedHand}

@@ -35,15 +35,5 @@ trial:
   hold_settled_motion_m: 1.0e-3
   hold_settled_turn_deg: 0.5
   success_tolerance_m: 0.05  # the paper: |d_final - d_ref| <= 5 cm
-  # approach_collision: before Stage II the object moved (or turned) more than this, or the
-  # hand pushed on the object or the table harder than approach_push_force_n. Calibrated
-  # against the published outcomes (calibration.py): the authors' parallel-gripper results
-  # fail sharply once a finger would land on the object, which a hard "collision = failure"
-  # rule reproduces better (per-trial agreement 0.74 -> 0.78 on the parallel subsample)
-  # than letting the fingers shove the object into the grasp.
-  approach_object_shift_m: 0.003
-  approach_object_turn_deg: 3.0
-  approach_push_force_n: 5.0
-  # true: the trial fails and stops at the end of Stage I (a real controller would abort);
-  # false: label only, the trial runs on and the paper's distance test alone decides.
-  approach_collision_is_failure: true
+  # What counts as an approach collision, and whether it ends the trial, is the hand's
+  # own (grippers/*.yaml, approach_collision): a rigid and a compliant hand differ there.

@@ -11,10 +11,10 @@ half the lift).
 
 Failure stages (the first one that explains the failure):
 - ``approach_collision``: before Stage II the object was pushed (shifted or turned beyond
-  sim.yaml's thresholds) or the hand pressed on it or on the table harder than sim.yaml's
-  ``approach_push_force_n``; with ``approach_collision_is_failure`` (sim.yaml: true) the
-  trial fails and stops at the end of Stage I, otherwise it runs on and this is only the
-  label;
+  the hand's thresholds, grippers/*.yaml ``approach_collision``) or the hand pressed on it
+  or on the table harder than its ``push_force_n``; where that rule ``is_failure`` (the
+  Franka Hand) the trial fails and stops at the end of Stage I; otherwise (the compliant
+  underactuated hand) it runs on, and this is only the label of a trial that then fails;
 - ``nothing_grasped``: no finger touches the object after Stage II, or the lift left it on
   the table;
 - ``slipped_on_lift``: held at first but out of tolerance at the end of Stage III;
@@ -408,11 +408,12 @@ class TrialRunner:
         hook("stage0", scene.model, data)
         body = scene.object_body
         p_obj0, q_obj0 = data.xpos[body].copy(), data.xquat[body].copy()
-        # sim.yaml is the one source of the thresholds (no code default to drift from it).
-        shift_max_sq = float(tr.approach_object_shift_m) ** 2
+        # the hand's YAML is the one source of the rule (no code default to drift from it)
+        rule = self.gripper_config.approach_collision
+        shift_max_sq = float(rule.object_shift_m) ** 2
         # turned by more than a: |q0 . q| < cos(a / 2) (unit quaternions; no matrices per check)
-        cos_half_turn = float(np.cos(np.radians(float(tr.approach_object_turn_deg)) / 2.0))
-        push_max = float(tr.approach_push_force_n)
+        cos_half_turn = float(np.cos(np.radians(float(rule.object_turn_deg)) / 2.0))
+        push_max = float(rule.push_force_n)
         collided = [False]
 
         def check_approach() -> None:
@@ -429,7 +430,7 @@ class TrialRunner:
         sim.move(plan.pregrasp, plan.grasp, float(tr.stage1_to_grasp_s), check_approach)
         stage_times["stage1"] = data.time
         hook("stage1", scene.model, data)
-        if collided[0] and tr.approach_collision_is_failure:
+        if collided[0] and rule.is_failure:
             # The plan hit the object or the table: a real controller would abort here.
             d_now = sim.hand_object_distance()
             return TrialOutcome(

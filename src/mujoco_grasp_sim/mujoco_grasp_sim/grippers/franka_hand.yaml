@@ -36,3 +36,16 @@ actuator:
   force_limit_n: 70.0
   open_command: 0.08           # m, commanded opening width (fully open)
 tcp_offset_m: 0.1034           # flange -> grasp centre (between the pad centres)
+approach_collision:
+  # Before Stage II the object moved (or turned) more than this, or the hand pushed on the
+  # object or the table harder than push_force_n. Calibrated against the published
+  # outcomes (calibration.py): the authors' parallel-gripper results fail sharply once a
+  # finger would land on the object, which a hard "collision = failure" rule reproduces
+  # better (per-trial agreement 0.74 -> 0.78 on the parallel subsample) than letting the
+  # rigid fingers shove the object into the grasp.
+  object_shift_m: 0.003
+  object_turn_deg: 3.0
+  push_force_n: 5.0
+  # true: the trial fails and stops at the end of Stage I (a real controller would abort);
+  # false: label only, the trial runs on and the paper's distance test alone decides.
+  is_failure: true

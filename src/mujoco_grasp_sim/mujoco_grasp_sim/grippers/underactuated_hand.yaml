@@ -45,3 +45,16 @@ actuator:
   # Pull-only tendon force (N), ctrl in [0, 1] of the maximum (no push: a tendon).
   max_tendon_force_n: 60.0
 tcp_offset_m: 0.085            # flange -> grasp centre: 45 mm beyond the palm (fingers reach 90 mm)
+approach_collision:
+  # The same thresholds as the Franka Hand's, but a label only: the fingers are sprung
+  # open and give way, so a fingertip that lands on the object nudges it and the closure
+  # still decides (the paper's reason for the hand: compliance that tolerates pose error).
+  # Chosen on the paper's DOPE/NCF rows (docs/calibration.md, "The approach rule of the
+  # underactuated hand"): YCB-V rows within 0.15 of the published rate 4 -> 7 of 13 (mean
+  # gap 0.192 -> 0.168); checked where nothing was chosen: EPOS rows 5 -> 7 of 7,
+  # per-trial agreement on the accurate estimators' LM-O trials 0.78 / 0.75 -> 0.81 / 0.81,
+  # YCB-V 1.00 / 0.95 -> 1.00 / 0.94.
+  object_shift_m: 0.003
+  object_turn_deg: 3.0
+  push_force_n: 5.0
+  is_failure: false
