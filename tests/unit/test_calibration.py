@@ -188,6 +188,32 @@ def test_a_missing_config_file_is_one_line_naming_it(tmp_path, capsys) -> None:
     assert err.strip() == f"calibration: error: {missing}: file not found"
 
 
+@pytest.mark.parametrize("content, problem", [
+    (None, "not a report: [Errno 2]"),  # not there (a run still going, a typo)
+    ("{\"trials\": 3", "not a report: Expecting"),  # cut short
+    ("{\"folds\": 1}", "not a report of this command: no "),  # another command's JSON
+])
+def test_markdown_of_a_file_that_is_not_a_report_is_one_line_naming_it(tmp_path, capsys, content,
+                                                                       problem) -> None:
+    report = tmp_path / "ycbv.json"
+    if content is not None:
+        report.write_text(content)
+    assert calibration.main(["--markdown", str(report)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"calibration: error: {report}: {problem}") and "\n" not in err
+
+
+def test_the_check_commands_name_a_markdown_file_that_is_not_their_report(tmp_path, capsys) -> None:
+    from grasp_eval import large_error
+
+    report = tmp_path / "calibration.json"
+    report.write_text("[1, 2]")
+    assert large_error.main(["--markdown", str(report)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"large_error: error: {report}: not a report of this command: "
+                          "unexpected layout"), err
+
+
 def test_a_second_target_moves_a_choice_by_its_gap_and_never_sees_the_held_out_part() -> None:
     zebra = _published("zebrapose", 5, "parallel", 20, 0.5)
     gdr = _published("gdrnpp", 5, "parallel", 20, 0.5)

@@ -63,25 +63,25 @@ def run(p: argparse.ArgumentParser, args: argparse.Namespace, name: str,
     """--markdown FILE: print an earlier report's tables; otherwise compute the report, write
     it to --out and print its tables. Bad input: one line, exit 2; a simulator process
     that died: one line, exit 1 (the finished trials are kept for the next run)."""
-    from mujoco_grasp_sim.calibration import SimulatorProcessDied
+    from mujoco_grasp_sim.calibration import SimulatorProcessDied, report_markdown
 
     if args.markdown:
         try:
-            report = json.loads(args.markdown.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            print(f"{name}: error: {args.markdown}: not a report: {exc}", file=sys.stderr)
-            return 2
-    else:
-        if not (args.published and args.dataset_dir and args.out):
-            p.error("--published, --dataset-dir and --out are required (or --markdown FILE)")
-        try:
-            report = compute()
-            args.out.write_text(json.dumps(report, indent=1))
-        except (InputError, OSError) as exc:  # OSError: --out cannot be written, say
+            print(report_markdown(args.markdown, markdown), end="")
+        except InputError as exc:
             print(f"{name}: error: {exc}", file=sys.stderr)
             return 2
-        except SimulatorProcessDied as exc:
-            print(f"{name}: error: {exc}", file=sys.stderr)
-            return 1
+        return 0
+    if not (args.published and args.dataset_dir and args.out):
+        p.error("--published, --dataset-dir and --out are required (or --markdown FILE)")
+    try:
+        report = compute()
+        args.out.write_text(json.dumps(report, indent=1))
+    except (InputError, OSError) as exc:  # OSError: --out cannot be written, say
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        return 2
+    except SimulatorProcessDied as exc:
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        return 1
     print(markdown(report), end="")
     return 0

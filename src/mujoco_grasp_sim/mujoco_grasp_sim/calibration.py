@@ -537,6 +537,22 @@ def markdown(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def report_markdown(path: Path, markdown_of: Callable[[dict[str, Any]], str]) -> str:
+    """The tables of a finished report file (``--markdown FILE`` of the check commands): an
+    unreadable file, or one that is not such a report, is an InputError naming it."""
+    try:
+        report = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"not a report: {exc}", source=path) from None
+    try:
+        return markdown_of(report)
+    except KeyError as exc:
+        problem = f"no {exc} key"
+    except (TypeError, IndexError, AttributeError) as exc:
+        problem = f"unexpected layout ({exc})"
+    raise InputError(f"not a report of this command: {problem}", source=path)
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         return _main(argv)
@@ -573,7 +589,7 @@ def _main(argv: list[str] | None) -> int:
     args = ap.parse_args(argv)
     if args.markdown:
         for path in args.markdown:
-            print(markdown(json.loads(path.read_text(encoding="utf-8"))))
+            print(report_markdown(path, markdown))
         return 0
     if args.published is None or args.out is None:
         ap.error("--published and --out are required (or --markdown REPORT.json)")
